@@ -1,0 +1,39 @@
+//! `hopper`: the command-line face of hopper-calib. Thin over the library crates.
+
+mod cmd;
+
+use clap::{Parser, Subcommand};
+
+#[derive(Parser)]
+#[command(name = "hopper", version, about = "Calibrate a DEM model of a quasi-2D wedge hopper against measured velocity fields")]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Fit the paper's velocity-field model (eqs 4.1–4.3, two-stage) to a profile CSV.
+    Fit(cmd::fit::FitArgs),
+    /// Compare two profile CSVs on their common bins.
+    Compare(cmd::compare::CompareArgs),
+}
+
+fn main() -> std::process::ExitCode {
+    tracing_subscriber::fmt()
+        .with_env_filter(tracing_subscriber::EnvFilter::from_default_env())
+        .with_writer(std::io::stderr)
+        .init();
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Fit(args) => cmd::fit::run(args),
+        Command::Compare(args) => cmd::compare::run(args),
+    };
+    match result {
+        Ok(code) => code,
+        Err(err) => {
+            eprintln!("error: {err:#}");
+            std::process::ExitCode::from(2)
+        }
+    }
+}
