@@ -1,0 +1,337 @@
+//! Cell grid and Verlet half lists with a skin; tangential history lives with the list
+//! entries and is carried over each rebuild (and over the spatial reordering).
+
+use rayon::prelude::*;
+
+use crate::Vec3;
+
+/// Rows of particles processed together. Fixed, so that the work split — and therefore
+/// every floating-point result — does not depend on the number of threads.
+pub(crate) const CHUNK: usize = 256;
+
+/// Neighbour list in compressed-row form: row `i` lists the `j > i` within the cutoff
+/// `r_i + r_j + skin` at the last build, with the contact history of each pair.
+#[derive(Default)]
+pub(crate) struct NeighborList {
+    pub offsets: Vec<u32>,
+    pub j: Vec<u32>,
+    pub shear: Vec<Vec3>,
+    /// Rolling-spring history, empty unless the rolling model keeps one.
+    pub roll: Vec<Vec3>,
+    /// Transpose: for particle `j`, the pair indices in which it is the second member.
+    pub t_offsets: Vec<u32>,
+    pub t_pairs: Vec<u32>,
+    /// Positions at the last build, for the half-skin rebuild criterion.
+    pub x_ref: Vec<Vec3>,
+}
+
+/// A uniform grid over the particles' bounding box, cells at least one cutoff wide.
+pub(crate) struct CellGrid {
+    origin: Vec3,
+    inv_h: [f64; 3],
+    dims: [usize; 3],
+    periodic_z: bool,
+    /// Particle indices sorted by cell, and where each cell's run starts.
+    pub order: Vec<u32>,
+    pub start: Vec<u32>,
+    pub cell_of: Vec<u32>,
+}
+
+impl CellGrid {
+    /// Bins `pos` into cells of width ≥ `h`. With `z_period = Some((z0, lz))` the grid spans
+    /// exactly one period in z and wraps there (the caller guarantees lz ≥ 3h).
+    pub fn build(pos: &[Vec3], h: f64, z_period: Option<(f64, f64)>) -> Self {
+        let mut lo = Vec3::repeat(f64::INFINITY);
+        let mut hi = Vec3::repeat(f64::NEG_INFINITY);
+        for p in pos {
+            if p.iter().all(|c| c.is_finite()) {
+                lo = lo.inf(p);
+                hi = hi.sup(p);
+            }
+        }
+        if !lo.x.is_finite() {
+            lo = Vec3::zeros();
+            hi = Vec3::zeros();
+        }
+        let mut h = h;
+        // A particle that has flown far away must not blow the grid up: widen the cells.
+        let n_max = (8 * pos.len()).max(1 << 16) as f64;
+        loop {
+            let cells = ((hi - lo) / h).map(|e| e.floor() + 1.0);
+            if cells.x * cells.y * cells.z <= n_max {
+                break;
+            }
+            h *= 1.5;
+        }
+        let mut dims = [0usize; 3];
+        let mut inv_h = [0.0; 3];
+        for a in 0..3 {
+            dims[a] = (((hi[a] - lo[a]) / h).floor() as usize + 1).max(1);
+            inv_h[a] = 1.0 / h;
+        }
+        let mut origin = lo;
+        if let Some((z0, lz)) = z_period {
+            let nz = ((lz / h).floor() as usize).max(1);
+            dims[2] = nz;
+            inv_h[2] = nz as f64 / lz;
+            origin.z = z0;
+        }
+        let mut grid = CellGrid {
+            origin,
+            inv_h,
+            dims,
+            periodic_z: z_period.is_some(),
+            order: Vec::new(),
+            start: Vec::new(),
+            cell_of: Vec::with_capacity(pos.len()),
+        };
+        let ncell = dims[0] * dims[1] * dims[2];
+        let mut count = vec![0u32; ncell + 1];
+        for p in pos {
+            let c = grid.cell_index(p);
+            grid.cell_of.push(c as u32);
+            count[c + 1] += 1;
+        }
+        for c in 0..ncell {
+            count[c + 1] += count[c];
+        }
+        let mut fill = count.clone();
+        let mut order = vec![0u32; pos.len()];
+        for (i, &c) in grid.cell_of.iter().enumerate() {
+            let slot = &mut fill[c as usize];
+            order[*slot as usize] = i as u32;
+            *slot += 1;
+        }
+        grid.order = order;
+        grid.start = count;
+        grid
+    }
+
+    #[inline]
+    fn coords(&self, p: &Vec3) -> [usize; 3] {
+        let mut c = [0usize; 3];
+        for a in 0..3 {
+            // `as usize` saturates (NaN → 0), so a non-finite particle lands in a corner cell.
+            let f = ((p[a] - self.origin[a]) * self.inv_h[a]).floor();
+            let k = if f < 0.0 { 0 } else { f as usize };
+            c[a] = if self.periodic_z && a == 2 {
+                k % self.dims[2]
+            } else {
+                k.min(self.dims[a] - 1)
+            };
+        }
+        c
+    }
+
+    #[inline]
+    fn cell_index(&self, p: &Vec3) -> usize {
+        let [x, y, z] = self.coords(p);
+        (z * self.dims[1] + y) * self.dims[0] + x
+    }
+
+    /// Calls `f(j)` for every particle in the 27 cells around `p`.
+    #[inline]
+    pub fn for_each_near(&self, p: &Vec3, mut f: impl FnMut(u32)) {
+        let [cx, cy, cz] = self.coords(p);
+        let [nx, ny, nz] = self.dims;
+        let zs: [Option<usize>; 3] = if self.periodic_z {
+            if nz >= 3 {
+                [Some((cz + nz - 1) % nz), Some(cz), Some((cz + 1) % nz)]
+            } else {
+                [Some(cz), None, None]
+            }
+        } else {
+            [cz.checked_sub(1), Some(cz), (cz + 1 < nz).then_some(cz + 1)]
+        };
+        for z in zs.into_iter().flatten() {
+            for y in cy.saturating_sub(1)..=(cy + 1).min(ny - 1) {
+                let row = (z * ny + y) * nx;
+                let x0 = row + cx.saturating_sub(1);
+                let x1 = row + (cx + 1).min(nx - 1);
+                let (s, e) = (self.start[x0] as usize, self.start[x1 + 1] as usize);
+                for &j in &self.order[s..e] {
+                    f(j);
+                }
+            }
+        }
+    }
+}
+
+/// Old contact history re-indexed by the new particle order: row `a` holds `(b, shear, roll)`
+/// for the pairs (a, b), a < b, whose history was non-zero.
+struct OldHistory {
+    offsets: Vec<u32>,
+    b: Vec<u32>,
+    shear: Vec<Vec3>,
+    roll: Vec<Vec3>,
+}
+
+impl OldHistory {
+    fn collect(old: &NeighborList, n: usize, inv_perm: Option<&[u32]>, has_roll: bool) -> Self {
+        let map = |i: u32| inv_perm.map_or(i, |p| p[i as usize]);
+        let mut entries: Vec<(u32, u32, Vec3, Vec3)> = Vec::new();
+        let rows = old.offsets.len().saturating_sub(1);
+        for i in 0..rows {
+            for k in old.offsets[i] as usize..old.offsets[i + 1] as usize {
+                let s = old.shear[k];
+                let r = if has_roll { old.roll[k] } else { Vec3::zeros() };
+                if s == Vec3::zeros() && r == Vec3::zeros() {
+                    continue;
+                }
+                let (a, b) = (map(i as u32), map(old.j[k]));
+                // History is i's displacement relative to j; swapping the pair flips its sign.
+                if a < b {
+                    entries.push((a, b, s, r));
+                } else {
+                    entries.push((b, a, -s, -r));
+                }
+            }
+        }
+        entries.sort_unstable_by_key(|e| (e.0, e.1));
+        let mut offsets = vec![0u32; n + 1];
+        for e in &entries {
+            offsets[e.0 as usize + 1] += 1;
+        }
+        for a in 0..n {
+            offsets[a + 1] += offsets[a];
+        }
+        OldHistory {
+            offsets,
+            b: entries.iter().map(|e| e.1).collect(),
+            shear: entries.iter().map(|e| e.2).collect(),
+            roll: entries.iter().map(|e| e.3).collect(),
+        }
+    }
+
+    #[inline]
+    fn find(&self, a: usize, b: u32) -> Option<usize> {
+        let (s, e) = (self.offsets[a] as usize, self.offsets[a + 1] as usize);
+        self.b[s..e].binary_search(&b).ok().map(|k| s + k)
+    }
+}
+
+/// Inputs of a rebuild that do not change with it.
+pub(crate) struct BuildParams<'a> {
+    pub pos: &'a [Vec3],
+    pub radius: &'a [f64],
+    pub inv_mass: &'a [f64],
+    pub skin: f64,
+    pub z_period: Option<(f64, f64)>,
+    pub has_roll: bool,
+}
+
+/// Builds the new list from `grid` and carries the history of `old` (whose indices map to the
+/// new ones through `inv_perm`, when the particles were reordered).
+pub(crate) fn rebuild(
+    bp: &BuildParams<'_>,
+    grid: &CellGrid,
+    old: &NeighborList,
+    inv_perm: Option<&[u32]>,
+    pool: &rayon::ThreadPool,
+) -> NeighborList {
+    let n = bp.pos.len();
+    let hist = OldHistory::collect(old, n, inv_perm, bp.has_roll);
+    let lz = bp.z_period.map(|(_, l)| l);
+    let nchunks = n.div_ceil(CHUNK);
+    type Rows = (Vec<u32>, Vec<u32>, Vec<Vec3>, Vec<Vec3>);
+    let chunks: Vec<Rows> = pool.install(|| {
+        (0..nchunks)
+            .into_par_iter()
+            .map(|c| {
+                let (i0, i1) = (c * CHUNK, ((c + 1) * CHUNK).min(n));
+                let mut counts = Vec::with_capacity(i1 - i0);
+                let mut js: Vec<u32> = Vec::with_capacity((i1 - i0) * 8);
+                let mut shear = Vec::with_capacity((i1 - i0) * 8);
+                let mut roll = Vec::new();
+                for i in i0..i1 {
+                    let row_start = js.len();
+                    let pi = bp.pos[i];
+                    let ri = bp.radius[i];
+                    let fixed_i = bp.inv_mass[i] == 0.0;
+                    grid.for_each_near(&pi, |j| {
+                        let ju = j as usize;
+                        if ju <= i || (fixed_i && bp.inv_mass[ju] == 0.0) {
+                            return;
+                        }
+                        let mut d = pi - bp.pos[ju];
+                        if let Some(l) = lz {
+                            d.z -= l * (d.z / l).round();
+                        }
+                        let cut = ri + bp.radius[ju] + bp.skin;
+                        if d.norm_squared() < cut * cut {
+                            js.push(j);
+                        }
+                    });
+                    js[row_start..].sort_unstable();
+                    for &j in &js[row_start..] {
+                        match hist.find(i, j) {
+                            Some(k) => {
+                                shear.push(hist.shear[k]);
+                                if bp.has_roll {
+                                    roll.push(hist.roll[k]);
+                                }
+                            }
+                            None => {
+                                shear.push(Vec3::zeros());
+                                if bp.has_roll {
+                                    roll.push(Vec3::zeros());
+                                }
+                            }
+                        }
+                    }
+                    counts.push((js.len() - row_start) as u32);
+                }
+                (counts, js, shear, roll)
+            })
+            .collect()
+    });
+    let total: usize = chunks.iter().map(|c| c.1.len()).sum();
+    let mut nl = NeighborList {
+        offsets: Vec::with_capacity(n + 1),
+        j: Vec::with_capacity(total),
+        shear: Vec::with_capacity(total),
+        roll: Vec::with_capacity(if bp.has_roll { total } else { 0 }),
+        ..Default::default()
+    };
+    nl.offsets.push(0);
+    let mut acc = 0u32;
+    for (counts, js, shear, roll) in chunks {
+        for c in counts {
+            acc += c;
+            nl.offsets.push(acc);
+        }
+        nl.j.extend_from_slice(&js);
+        nl.shear.extend_from_slice(&shear);
+        nl.roll.extend_from_slice(&roll);
+    }
+    // Transpose, in ascending pair order so the gather sums in a fixed order.
+    let mut t_off = vec![0u32; n + 1];
+    for &j in &nl.j {
+        t_off[j as usize + 1] += 1;
+    }
+    for a in 0..n {
+        t_off[a + 1] += t_off[a];
+    }
+    let mut fill = t_off.clone();
+    let mut t_pairs = vec![0u32; nl.j.len()];
+    for (k, &j) in nl.j.iter().enumerate() {
+        let slot = &mut fill[j as usize];
+        t_pairs[*slot as usize] = k as u32;
+        *slot += 1;
+    }
+    nl.t_offsets = t_off;
+    nl.t_pairs = t_pairs;
+    nl.x_ref = bp.pos.to_vec();
+    nl
+}
+
+/// Splits `data` into the consecutive pieces `[bounds[k], bounds[k+1])`.
+pub(crate) fn split_by<'a, T>(mut data: &'a mut [T], bounds: &[usize]) -> Vec<&'a mut [T]> {
+    let mut out = Vec::with_capacity(bounds.len().saturating_sub(1));
+    for w in bounds.windows(2) {
+        let (head, tail) = data.split_at_mut(w[1] - w[0]);
+        out.push(head);
+        data = tail;
+    }
+    out
+}

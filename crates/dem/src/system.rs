@@ -1,0 +1,648 @@
+//! The stepping system: velocity-Verlet integration of translation and rotation, contact
+//! forces from the neighbour list and the walls, periodic boundaries, diagnostics.
+
+use std::time::Instant;
+
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use crate::contact::{hooke_history, ContactInput};
+use crate::error::{invalid, Result};
+use crate::neighbor::{self, split_by, BuildParams, CellGrid, NeighborList, CHUNK};
+use crate::params::{Adhesion, ContactLaw, Friction, RollingModel};
+use crate::particles::{Particles, SPHERE_INERTIA_FACTOR};
+use crate::walls::Wall;
+use crate::Vec3;
+
+/// Boundaries that are not walls.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Domain {
+    /// `(z0, z1)`: periodic in z over [z0, z1) (a hopper without front and back walls).
+    pub periodic_z: Option<(f64, f64)>,
+    /// `(y_lo, y_hi)`: a particle that falls below `y_lo` re-enters shifted up by
+    /// `y_hi − y_lo` with its velocity, as LAMMPS's periodic vertical boundary does. The shift
+    /// is applied at the next neighbour rebuild (a particle that has left through the orifice
+    /// is in free fall and touches nothing meanwhile).
+    pub recycle_y: Option<(f64, f64)>,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct SystemConfig {
+    pub law: ContactLaw,
+    pub friction: Friction,
+    pub rolling: RollingModel,
+    pub adhesion: Adhesion,
+    pub gravity: Vec3,
+    pub dt: f64,
+    /// Verlet skin (m): lists hold pairs closer than r_i + r_j + skin and are rebuilt when a
+    /// particle has moved more than half of it.
+    pub skin: f64,
+    pub domain: Domain,
+    /// Worker threads; results do not depend on it.
+    pub threads: usize,
+    /// Reorder particles along the cell grid every this many rebuilds (0: never).
+    pub sort_every: u32,
+}
+
+/// Wall-clock seconds spent per stage, for `bench`.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct StageTimes {
+    pub neighbor_s: f64,
+    pub pair_force_s: f64,
+    pub gather_wall_s: f64,
+    pub integrate_s: f64,
+}
+
+/// What a run has seen so far.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct StepStats {
+    pub steps: u64,
+    pub rebuilds: u64,
+    pub sorts: u64,
+    pub recycled: u64,
+    /// Largest overlap seen, over the pair's mean diameter (walls: over the diameter).
+    pub max_overlap_over_d: f64,
+    /// Set when a position or velocity became NaN or infinite.
+    pub non_finite: bool,
+    pub times: StageTimes,
+}
+
+/// Per-pair result of the pair kernel, gathered per particle afterwards.
+#[derive(Clone, Copy, Default)]
+struct PairOut {
+    f: Vec3,
+    ti: Vec3,
+    tj: Vec3,
+}
+
+pub struct System {
+    /// The particles; positions and velocities may be read (and set between steps).
+    pub p: Particles,
+    walls: Vec<Wall>,
+    cfg: SystemConfig,
+    wall_shear: Vec<Vec3>,
+    wall_roll: Vec<Vec3>,
+    nl: NeighborList,
+    buf: Vec<PairOut>,
+    pool: rayon::ThreadPool,
+    pub stats: StepStats,
+    time: f64,
+    max_r: f64,
+    need_rebuild: bool,
+}
+
+impl System {
+    pub fn new(p: Particles, walls: Vec<Wall>, cfg: SystemConfig) -> Result<Self> {
+        cfg.law.validate()?;
+        cfg.friction.validate()?;
+        cfg.rolling.validate()?;
+        cfg.adhesion.validate()?;
+        if !(cfg.dt > 0.0 && cfg.dt.is_finite()) {
+            return Err(invalid("dt_s", format!("must be positive, got {}", cfg.dt)));
+        }
+        if !(cfg.skin > 0.0 && cfg.skin.is_finite()) {
+            return Err(invalid("skin", format!("must be positive, got {}", cfg.skin)));
+        }
+        if cfg.threads == 0 {
+            return Err(invalid("threads", "must be at least 1"));
+        }
+        for w in &walls {
+            if !(w.mu >= 0.0 && w.mu.is_finite()) {
+                return Err(invalid("wall.mu", format!("friction must be ≥ 0, got {}", w.mu)));
+            }
+        }
+        let mut max_r: f64 = 0.0;
+        for (i, &r) in p.radius.iter().enumerate() {
+            if !(r > 0.0 && r.is_finite()) {
+                return Err(invalid("radius", format!("particle {i}: must be positive, got {r}")));
+            }
+            if !(p.inv_mass[i] >= 0.0 && p.inv_mass[i].is_finite()) {
+                return Err(invalid("mass", format!("particle {i}: mass must be positive")));
+            }
+            max_r = max_r.max(r);
+        }
+        if let Some((z0, z1)) = cfg.domain.periodic_z {
+            if !(z1 > z0) {
+                return Err(invalid("periodic_z", "z1 must exceed z0"));
+            }
+            let h = 2.0 * max_r + cfg.skin;
+            if z1 - z0 < 3.0 * h {
+                return Err(invalid(
+                    "b_cm",
+                    format!(
+                        "a periodic thickness of {:.4} m is under 3 neighbour cells ({:.4} m)",
+                        z1 - z0,
+                        3.0 * h
+                    ),
+                ));
+            }
+        }
+        if let Some((lo, hi)) = cfg.domain.recycle_y {
+            if !(hi > lo) {
+                return Err(invalid("recycle_y", "y_hi must exceed y_lo"));
+            }
+        }
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(cfg.threads)
+            .build()
+            .map_err(|e| invalid("threads", e.to_string()))?;
+        let nw = walls.len();
+        let n = p.len();
+        let has_epsd = matches!(cfg.rolling, RollingModel::Epsd { .. });
+        let mut sys = System {
+            p,
+            walls,
+            wall_shear: vec![Vec3::zeros(); n * nw],
+            wall_roll: if has_epsd { vec![Vec3::zeros(); n * nw] } else { Vec::new() },
+            cfg,
+            nl: NeighborList::default(),
+            buf: Vec::new(),
+            pool,
+            stats: StepStats::default(),
+            time: 0.0,
+            max_r,
+            need_rebuild: true,
+        };
+        sys.rebuild();
+        sys.compute_forces();
+        Ok(sys)
+    }
+
+    pub fn config(&self) -> &SystemConfig {
+        &self.cfg
+    }
+
+    pub fn time(&self) -> f64 {
+        self.time
+    }
+
+    pub fn walls(&self) -> &[Wall] {
+        &self.walls
+    }
+
+    /// Opens or closes a wall (the floor under the orifice). Opening drops its history.
+    pub fn set_wall_enabled(&mut self, k: usize, enabled: bool) {
+        if let Some(w) = self.walls.get_mut(k) {
+            w.enabled = enabled;
+            if !enabled {
+                let nw = self.walls.len();
+                for i in 0..self.p.len() {
+                    self.wall_shear[i * nw + k] = Vec3::zeros();
+                    if !self.wall_roll.is_empty() {
+                        self.wall_roll[i * nw + k] = Vec3::zeros();
+                    }
+                }
+            }
+        }
+    }
+
+    /// Call after moving particles by hand, so the lists are rebuilt before the next force.
+    pub fn invalidate_neighbors(&mut self) {
+        self.need_rebuild = true;
+    }
+
+    /// Advances one velocity-Verlet step.
+    pub fn step(&mut self) {
+        let t0 = Instant::now();
+        let max_disp2 = self.kick_drift();
+        let t1 = Instant::now();
+        self.stats.times.integrate_s += (t1 - t0).as_secs_f64();
+        let half_skin = 0.5 * self.cfg.skin;
+        if self.need_rebuild || max_disp2 > half_skin * half_skin {
+            self.rebuild();
+            self.stats.times.neighbor_s += t1.elapsed().as_secs_f64();
+        }
+        self.compute_forces();
+        self.time += self.cfg.dt;
+        self.stats.steps += 1;
+    }
+
+    pub fn run(&mut self, steps: u64) {
+        for _ in 0..steps {
+            self.step();
+        }
+    }
+
+    /// First half kick and drift; returns the largest squared displacement since the last
+    /// neighbour build over the particles that can still touch something.
+    fn kick_drift(&mut self) -> f64 {
+        let dt = self.cfg.dt;
+        let g = self.cfg.gravity;
+        let p = &mut self.p;
+        let x_ref = &self.nl.x_ref;
+        let y_lo = self.cfg.domain.recycle_y.map(|(lo, _)| lo);
+        let results: Vec<(f64, bool)> = self.pool.install(|| {
+            p.pos
+                .par_chunks_mut(CHUNK)
+                .zip(p.vel.par_chunks_mut(CHUNK))
+                .zip(p.omega.par_chunks_mut(CHUNK))
+                .enumerate()
+                .map(|(c, ((pos, vel), omega))| {
+                    let base = c * CHUNK;
+                    let mut md2: f64 = 0.0;
+                    let mut bad = false;
+                    for k in 0..pos.len() {
+                        let i = base + k;
+                        let im = p.inv_mass[i];
+                        if im == 0.0 {
+                            continue;
+                        }
+                        vel[k] += 0.5 * dt * (p.force[i] * im + g);
+                        omega[k] += 0.5 * dt * p.inv_inertia[i] * p.torque[i];
+                        pos[k] += dt * vel[k];
+                        // A particle below the recycling level is in free fall until the
+                        // rebuild moves it, so it does not trigger rebuilds itself.
+                        if y_lo.is_some_and(|lo| pos[k].y < lo) {
+                            continue;
+                        }
+                        let d2 = (pos[k] - x_ref[i]).norm_squared();
+                        if d2.is_nan() || !pos[k].iter().all(|v| v.is_finite()) {
+                            bad = true;
+                        } else {
+                            md2 = md2.max(d2);
+                        }
+                    }
+                    (md2, bad)
+                })
+                .collect()
+        });
+        let mut md2: f64 = 0.0;
+        for (d, bad) in results {
+            md2 = md2.max(d);
+            self.stats.non_finite |= bad;
+        }
+        md2
+    }
+
+    /// Applies periodic shifts, optionally reorders particles along the grid, and rebuilds
+    /// the lists, carrying the contact history over.
+    fn rebuild(&mut self) {
+        self.need_rebuild = false;
+        self.stats.rebuilds += 1;
+        if let Some((lo, hi)) = self.cfg.domain.recycle_y {
+            let period = hi - lo;
+            for i in 0..self.p.len() {
+                if self.p.inv_mass[i] > 0.0 && self.p.pos[i].y < lo {
+                    self.p.pos[i].y += period;
+                    self.stats.recycled += 1;
+                }
+            }
+        }
+        if let Some((z0, z1)) = self.cfg.domain.periodic_z {
+            let l = z1 - z0;
+            for x in &mut self.p.pos {
+                if x.z < z0 || x.z >= z1 {
+                    x.z -= l * ((x.z - z0) / l).floor();
+                }
+            }
+        }
+        let h = 2.0 * self.max_r + self.cfg.skin;
+        let zp = self.cfg.domain.periodic_z.map(|(z0, z1)| (z0, z1 - z0));
+        let mut grid = CellGrid::build(&self.p.pos, h, zp);
+        let sort_now = self.cfg.sort_every > 0
+            && (self.stats.rebuilds == 1 || self.stats.rebuilds % self.cfg.sort_every as u64 == 0);
+        let mut inv_perm: Option<Vec<u32>> = None;
+        if sort_now {
+            let perm = std::mem::take(&mut grid.order);
+            let mut inv = vec![0u32; perm.len()];
+            for (new, &old) in perm.iter().enumerate() {
+                inv[old as usize] = new as u32;
+            }
+            self.p.permute(&perm);
+            let nw = self.walls.len();
+            let permute_hist = |h: &mut Vec<Vec3>| {
+                if h.is_empty() {
+                    return;
+                }
+                let mut out = Vec::with_capacity(h.len());
+                for &old in &perm {
+                    out.extend_from_slice(&h[old as usize * nw..(old as usize + 1) * nw]);
+                }
+                *h = out;
+            };
+            permute_hist(&mut self.wall_shear);
+            permute_hist(&mut self.wall_roll);
+            // The cell runs now hold consecutive new indices.
+            grid.order = (0..perm.len() as u32).collect();
+            self.stats.sorts += 1;
+            inv_perm = Some(inv);
+        }
+        let bp = BuildParams {
+            pos: &self.p.pos,
+            radius: &self.p.radius,
+            inv_mass: &self.p.inv_mass,
+            skin: self.cfg.skin,
+            z_period: zp,
+            has_roll: matches!(self.cfg.rolling, RollingModel::Epsd { .. }),
+        };
+        self.nl = neighbor::rebuild(&bp, &grid, &self.nl, inv_perm.as_deref(), &self.pool);
+        self.buf.clear();
+        self.buf.resize(self.nl.j.len(), PairOut::default());
+    }
+
+    /// Pair kernel, then per-particle gather of pair and wall forces and the second half kick.
+    fn compute_forces(&mut self) {
+        let t0 = Instant::now();
+        let n = self.p.len();
+        let nchunks = n.div_ceil(CHUNK);
+        let bounds: Vec<usize> = (0..=nchunks)
+            .map(|c| self.nl.offsets[(c * CHUNK).min(n)] as usize)
+            .collect();
+        let has_roll = !self.nl.roll.is_empty();
+        let shear_parts = split_by(&mut self.nl.shear, &bounds);
+        let buf_parts = split_by(&mut self.buf, &bounds);
+        let roll_parts: Vec<&mut [Vec3]> = if has_roll {
+            split_by(&mut self.nl.roll, &bounds)
+        } else {
+            (0..nchunks).map(|_| <&mut [Vec3]>::default()).collect()
+        };
+        let p = &self.p;
+        let nl_off = &self.nl.offsets;
+        let nl_j = &self.nl.j;
+        let cfg = &self.cfg;
+        let lz = cfg.domain.periodic_z.map(|(z0, z1)| z1 - z0);
+        let rolling_on = cfg.rolling.is_on();
+        let pair_max: Vec<f64> = self.pool.install(|| {
+            shear_parts
+                .into_par_iter()
+                .zip(buf_parts)
+                .zip(roll_parts)
+                .enumerate()
+                .map(|(c, ((shear, buf), roll))| {
+                    let (i0, i1) = (c * CHUNK, ((c + 1) * CHUNK).min(n));
+                    let k0 = nl_off[i0] as usize;
+                    let mut max_ov: f64 = 0.0;
+                    for i in i0..i1 {
+                        let (pi, vi, wi, ri) = (p.pos[i], p.vel[i], p.omega[i], p.radius[i]);
+                        let (imi, iii) = (p.inv_mass[i], p.inv_inertia[i]);
+                        for k in nl_off[i] as usize..nl_off[i + 1] as usize {
+                            let j = nl_j[k] as usize;
+                            let local = k - k0;
+                            let mut d = pi - p.pos[j];
+                            if let Some(l) = lz {
+                                d.z -= l * (d.z / l).round();
+                            }
+                            let rj = p.radius[j];
+                            let rsum = ri + rj;
+                            let dist2 = d.norm_squared();
+                            if dist2 >= rsum * rsum {
+                                shear[local] = Vec3::zeros();
+                                if has_roll {
+                                    roll[local] = Vec3::zeros();
+                                }
+                                buf[local] = PairOut::default();
+                                continue;
+                            }
+                            let dist = dist2.sqrt();
+                            let nrm = d / dist;
+                            let delta = rsum - dist;
+                            max_ov = max_ov.max(delta / rsum);
+                            let imj = p.inv_mass[j];
+                            let iij = p.inv_inertia[j];
+                            let wj = p.omega[j];
+                            let r_eff = ri * rj / rsum;
+                            let (i_roll, inv_i_sum) = if rolling_on {
+                                (roll_inertia(imi, iii, ri, imj, iij, rj), iii + iij)
+                            } else {
+                                (0.0, 0.0)
+                            };
+                            let input = ContactInput {
+                                n: nrm,
+                                delta,
+                                v_rel: vi - p.vel[j],
+                                w_arm: ri * wi + rj * wj,
+                                w_rel: wi - wj,
+                                m_eff: 1.0 / (imi + imj),
+                                r_eff,
+                                i_roll,
+                                inv_i_sum,
+                                mu: if imi == 0.0 || imj == 0.0 {
+                                    cfg.friction.fixed
+                                } else {
+                                    cfg.friction.particle
+                                },
+                            };
+                            let out = hooke_history(
+                                &input,
+                                &cfg.law,
+                                &cfg.rolling,
+                                &cfg.adhesion,
+                                cfg.dt,
+                                &mut shear[local],
+                                if has_roll { Some(&mut roll[local]) } else { None },
+                            );
+                            buf[local] = PairOut {
+                                f: out.force,
+                                ti: -ri * out.n_cross_ft + out.m_roll,
+                                tj: -rj * out.n_cross_ft - out.m_roll,
+                            };
+                        }
+                    }
+                    max_ov
+                })
+                .collect()
+        });
+        let t1 = Instant::now();
+        let walls = &self.walls;
+        let nw = walls.len();
+        let buf = &self.buf;
+        let (t_off, t_pairs) = (&self.nl.t_offsets, &self.nl.t_pairs);
+        let dt = cfg.dt;
+        let g = cfg.gravity;
+        let wall_roll_on = !self.wall_roll.is_empty();
+        let pp = &mut self.p;
+        let (pos, radius, inv_mass, inv_inertia) =
+            (&pp.pos, &pp.radius, &pp.inv_mass, &pp.inv_inertia);
+        // One slice of wall history per chunk of particles (empty slices when there is none,
+        // so the zip below still visits every chunk).
+        let wall_roll_parts = chunks_or_empty(&mut self.wall_roll, CHUNK * nw, nchunks);
+        let wall_shear_parts = chunks_or_empty(&mut self.wall_shear, CHUNK * nw, nchunks);
+        let wall_max: Vec<f64> = self.pool.install(|| {
+            pp.force
+                .par_chunks_mut(CHUNK)
+                .zip(pp.torque.par_chunks_mut(CHUNK))
+                .zip(pp.vel.par_chunks_mut(CHUNK))
+                .zip(pp.omega.par_chunks_mut(CHUNK))
+                .zip(wall_shear_parts)
+                .zip(wall_roll_parts)
+                .enumerate()
+                .map(|(c, (((((force, torque), vel), omega), wshear), wroll))| {
+                    let base = c * CHUNK;
+                    let mut max_ov: f64 = 0.0;
+                    for k in 0..force.len() {
+                        let i = base + k;
+                        let mut f = Vec3::zeros();
+                        let mut t = Vec3::zeros();
+                        for q in nl_off[i] as usize..nl_off[i + 1] as usize {
+                            f += buf[q].f;
+                            t += buf[q].ti;
+                        }
+                        for &q in &t_pairs[t_off[i] as usize..t_off[i + 1] as usize] {
+                            f -= buf[q as usize].f;
+                            t += buf[q as usize].tj;
+                        }
+                        let im = inv_mass[i];
+                        if im > 0.0 && nw > 0 {
+                            let ri = radius[i];
+                            let xi = pos[i];
+                            let m = 1.0 / im;
+                            for (w, wall) in walls.iter().enumerate() {
+                                let hs = &mut wshear[k * nw + w];
+                                if !wall.enabled {
+                                    continue;
+                                }
+                                let sep = wall.separation(&xi);
+                                let Some((dist, nrm)) = sep.filter(|s| s.0 < ri) else {
+                                    *hs = Vec3::zeros();
+                                    if wall_roll_on {
+                                        wroll[k * nw + w] = Vec3::zeros();
+                                    }
+                                    continue;
+                                };
+                                let delta = ri - dist;
+                                max_ov = max_ov.max(0.5 * delta / ri);
+                                let ii = inv_inertia[i];
+                                let input = ContactInput {
+                                    n: nrm,
+                                    delta,
+                                    v_rel: vel[k],
+                                    w_arm: ri * omega[k],
+                                    w_rel: omega[k],
+                                    m_eff: m,
+                                    r_eff: ri,
+                                    i_roll: 1.0 / ii + m * ri * ri,
+                                    inv_i_sum: ii,
+                                    mu: wall.mu,
+                                };
+                                let out = hooke_history(
+                                    &input,
+                                    &cfg.law,
+                                    &cfg.rolling,
+                                    &cfg.adhesion,
+                                    dt,
+                                    hs,
+                                    if wall_roll_on { Some(&mut wroll[k * nw + w]) } else { None },
+                                );
+                                f += out.force;
+                                t += -ri * out.n_cross_ft + out.m_roll;
+                            }
+                        }
+                        force[k] = f;
+                        torque[k] = t;
+                        if im > 0.0 {
+                            vel[k] += 0.5 * dt * (f * im + g);
+                            omega[k] += 0.5 * dt * inv_inertia[i] * t;
+                        }
+                    }
+                    max_ov
+                })
+                .collect()
+        });
+        let t2 = Instant::now();
+        for m in pair_max.into_iter().chain(wall_max) {
+            self.stats.max_overlap_over_d = self.stats.max_overlap_over_d.max(m);
+        }
+        self.stats.times.pair_force_s += (t1 - t0).as_secs_f64();
+        self.stats.times.gather_wall_s += (t2 - t1).as_secs_f64();
+    }
+
+    /// Translational plus rotational kinetic energy of the mobile particles (J).
+    pub fn kinetic_energy(&self) -> f64 {
+        let mut e = 0.0;
+        for i in 0..self.p.len() {
+            let im = self.p.inv_mass[i];
+            if im > 0.0 {
+                e += 0.5 * self.p.vel[i].norm_squared() / im;
+                e += 0.5 * self.p.omega[i].norm_squared() / self.p.inv_inertia[i];
+            }
+        }
+        e
+    }
+
+    /// Energy stored in the normal springs of all contacts, ½ kn δ² each (J).
+    pub fn normal_spring_energy(&self) -> f64 {
+        let kn = self.cfg.law.kn;
+        let lz = self.cfg.domain.periodic_z.map(|(z0, z1)| z1 - z0);
+        let mut e = 0.0;
+        for i in 0..self.p.len() {
+            for k in self.nl.offsets[i] as usize..self.nl.offsets[i + 1] as usize {
+                let j = self.nl.j[k] as usize;
+                let mut d = self.p.pos[i] - self.p.pos[j];
+                if let Some(l) = lz {
+                    d.z -= l * (d.z / l).round();
+                }
+                let delta = self.p.radius[i] + self.p.radius[j] - d.norm();
+                if delta > 0.0 {
+                    e += 0.5 * kn * delta * delta;
+                }
+            }
+            if self.p.inv_mass[i] > 0.0 {
+                for w in self.walls.iter().filter(|w| w.enabled) {
+                    if let Some((dist, _)) = w.separation(&self.p.pos[i]) {
+                        let delta = self.p.radius[i] - dist;
+                        if delta > 0.0 {
+                            e += 0.5 * kn * delta * delta;
+                        }
+                    }
+                }
+            }
+        }
+        e
+    }
+
+    /// Gravitational potential energy −Σ m g·x of the mobile particles (J).
+    pub fn gravity_energy(&self) -> f64 {
+        let g = self.cfg.gravity;
+        (0..self.p.len())
+            .filter(|&i| self.p.inv_mass[i] > 0.0)
+            .map(|i| -g.dot(&self.p.pos[i]) / self.p.inv_mass[i])
+            .sum()
+    }
+
+    /// Number of entries in the neighbour list and of those in contact.
+    pub fn pair_counts(&self) -> (usize, usize) {
+        let touching = self.buf.iter().filter(|b| b.f != Vec3::zeros()).count();
+        (self.nl.j.len(), touching)
+    }
+
+    /// Heap bytes held for the particles, lists and histories.
+    pub fn memory_bytes(&self) -> usize {
+        let v3 = std::mem::size_of::<Vec3>();
+        let n = self.p.len();
+        n * Particles::bytes_per_particle()
+            + self.nl.j.capacity() * 4
+            + self.nl.shear.capacity() * v3
+            + self.nl.roll.capacity() * v3
+            + self.nl.t_pairs.capacity() * 4
+            + (self.nl.offsets.capacity() + self.nl.t_offsets.capacity()) * 4
+            + self.nl.x_ref.capacity() * v3
+            + self.buf.capacity() * std::mem::size_of::<PairOut>()
+            + (self.wall_shear.capacity() + self.wall_roll.capacity()) * v3
+    }
+}
+
+/// `data` in pieces of `size`, or `n` empty pieces when `data` is empty.
+fn chunks_or_empty<T>(data: &mut [T], size: usize, n: usize) -> Vec<&mut [T]> {
+    if data.is_empty() {
+        (0..n).map(|_| <&mut [T]>::default()).collect()
+    } else {
+        data.chunks_mut(size).collect()
+    }
+}
+
+/// Reduced rolling inertia 1/(1/I'_i + 1/I'_j) with I' = I + m r² (a fixed body counts as
+/// infinitely heavy).
+#[inline(always)]
+fn roll_inertia(imi: f64, iii: f64, ri: f64, imj: f64, iij: f64, rj: f64) -> f64 {
+    let inv = |im: f64, ii: f64, r: f64| {
+        if im == 0.0 {
+            0.0
+        } else {
+            1.0 / (1.0 / ii + r * r / im)
+        }
+    };
+    1.0 / (inv(imi, iii, ri) + inv(imj, iij, rj))
+}
+
+#[allow(dead_code)]
+const _: f64 = SPHERE_INERTIA_FACTOR;

@@ -1,0 +1,398 @@
+//! Physics of the contact law and the integrator, against closed-form results.
+#![allow(clippy::unwrap_used)]
+
+use dem::*;
+
+const R: f64 = 0.93e-3;
+const RHO: f64 = 2470.0;
+
+fn mass(r: f64) -> f64 {
+    RHO * 4.0 / 3.0 * std::f64::consts::PI * r * r * r
+}
+
+fn law(e: f64, tc: f64) -> ContactLaw {
+    ContactLaw::from_restitution(e, tc, 0.5 * mass(R)).unwrap()
+}
+
+fn config(law: ContactLaw, dt: f64, mu: f64, gravity: f64) -> SystemConfig {
+    SystemConfig {
+        law,
+        friction: Friction { particle: mu, fixed: mu },
+        rolling: RollingModel::None,
+        adhesion: Adhesion::default(),
+        gravity: Vec3::new(0.0, -gravity, 0.0),
+        dt,
+        skin: 0.3 * 2.0 * R,
+        domain: Domain::default(),
+        threads: 1,
+        sort_every: 10,
+    }
+}
+
+/// Runs a head-on collision and returns (restitution, contact duration).
+fn collide(mut sys: System, v0: f64, wall: bool) -> (f64, f64) {
+    let dt = sys.config().dt;
+    let (mut t_first, mut t_last) = (None, 0.0);
+    let gap = |s: &System| {
+        if wall {
+            s.p.pos[0].y - R
+        } else {
+            (s.p.pos[0] - s.p.pos[1]).norm() - 2.0 * R
+        }
+    };
+    for step in 0..200_000 {
+        sys.step();
+        let t = (step + 1) as f64 * dt;
+        if gap(&sys) < 0.0 {
+            t_first.get_or_insert(t);
+            t_last = t;
+        } else if t_first.is_some() {
+            break;
+        }
+    }
+    let v_after = if wall {
+        sys.p.vel[0].y
+    } else {
+        (sys.p.vel[0] - sys.p.vel[1]).x
+    };
+    // Overlap starts and ends between steps: count the contact from the first to one past
+    // the last step in overlap, centred, which is exact to O(dt).
+    let duration = t_last - t_first.unwrap() + dt;
+    (v_after.abs() / v0, duration)
+}
+
+#[test]
+fn head_on_pair_restitution_and_duration() {
+    let (e, tc) = (0.9, 5e-4);
+    let l = law(e, tc);
+    let mut p = Particles::default();
+    p.push_sphere(Vec3::new(-R - 1e-5, 0.0, 0.0), R, RHO);
+    p.push_sphere(Vec3::new(R + 1e-5, 0.0, 0.0), R, RHO);
+    p.vel[0].x = 0.1;
+    p.vel[1].x = -0.1;
+    let sys = System::new(p, vec![], config(l, tc / 1000.0, 0.4, 0.0)).unwrap();
+    let (e_meas, t_meas) = collide(sys, 0.2, false);
+    assert!((e_meas / e - 1.0).abs() < 0.01, "restitution {e_meas} vs {e}");
+    let tc_analytic = collision_time(l.kn, l.gamma_n, 0.5 * mass(R));
+    assert!((tc_analytic / tc - 1.0).abs() < 1e-12);
+    assert!((t_meas / tc - 1.0).abs() < 0.02, "duration {t_meas} vs {tc}");
+}
+
+#[test]
+fn head_on_wall_restitution_and_duration() {
+    // The wall uses the same kn and γn with m_eff = m (LAMMPS fix wall/gran), so its
+    // collision time and restitution follow from the same closed forms with m_eff = m.
+    let l = law(0.9, 5e-4);
+    let m = mass(R);
+    let tc_wall = collision_time(l.kn, l.gamma_n, m);
+    let e_wall = (-0.5 * l.gamma_n * tc_wall).exp();
+    let mut p = Particles::default();
+    p.push_sphere(Vec3::new(0.0, R + 1e-5, 0.0), R, RHO);
+    p.vel[0].y = -0.2;
+    let floor = Wall::plane(Vec3::zeros(), Vec3::y(), 0.4);
+    let sys = System::new(p, vec![floor], config(l, tc_wall / 1000.0, 0.4, 0.0)).unwrap();
+    let (e_meas, t_meas) = collide(sys, 0.2, true);
+    assert!((e_meas / e_wall - 1.0).abs() < 0.01, "restitution {e_meas} vs {e_wall}");
+    assert!((t_meas / tc_wall - 1.0).abs() < 0.02, "duration {t_meas} vs {tc_wall}");
+}
+
+#[test]
+fn sliding_sphere_decelerates_at_mu_g_and_rolls_at_five_sevenths() {
+    let (mu, g, v0) = (0.3, 9.81, 0.2);
+    let l = law(0.9, 5e-4);
+    let m = mass(R);
+    let dt = 5e-4 / 50.0;
+    let mut p = Particles::default();
+    // Start at the static overlap so the normal force is m g from the first step.
+    p.push_sphere(Vec3::new(0.0, R - m * g / l.kn, 0.0), R, RHO);
+    p.vel[0].x = v0;
+    let floor = Wall::plane(Vec3::zeros(), Vec3::y(), mu);
+    let mut sys = System::new(p, vec![floor], config(l, dt, 0.3, g)).unwrap();
+    let t_slip = 2.0 * v0 / (7.0 * mu * g);
+    // Deceleration over the middle of the sliding phase.
+    let (ta, tb) = (0.2 * t_slip, 0.8 * t_slip);
+    let mut va = None;
+    let mut vb = None;
+    let steps = (3.0 * t_slip / dt) as u64;
+    for s in 0..steps {
+        sys.step();
+        let t = (s + 1) as f64 * dt;
+        if va.is_none() && t >= ta {
+            va = Some((t, sys.p.vel[0].x));
+        }
+        if vb.is_none() && t >= tb {
+            vb = Some((t, sys.p.vel[0].x));
+        }
+    }
+    let ((t1, v1), (t2, v2)) = (va.unwrap(), vb.unwrap());
+    let decel = (v1 - v2) / (t2 - t1);
+    assert!((decel / (mu * g) - 1.0).abs() < 0.01, "deceleration {decel} vs {}", mu * g);
+    let v_end = sys.p.vel[0].x;
+    assert!((v_end / (5.0 / 7.0 * v0) - 1.0).abs() < 0.01, "final speed {v_end}");
+    // And it rolls: surface speed at the contact is ~0.
+    let slip = v_end + R * sys.p.omega[0].z;
+    assert!(slip.abs() < 1e-3 * v0, "still slipping at {slip}");
+}
+
+#[test]
+fn resting_sphere_settles_to_mg_over_kn() {
+    let l = law(0.9, 5e-4);
+    let g = 9.81;
+    let mut p = Particles::default();
+    p.push_sphere(Vec3::new(0.0, R, 0.0), R, RHO);
+    let floor = Wall::plane(Vec3::zeros(), Vec3::y(), 0.4);
+    let mut sys = System::new(p, vec![floor], config(l, 1e-5, 0.4, g)).unwrap();
+    sys.run(20_000);
+    let overlap = R - sys.p.pos[0].y;
+    let expect = mass(R) * g / l.kn;
+    assert!((overlap / expect - 1.0).abs() < 1e-3, "overlap {overlap} vs {expect}");
+}
+
+/// A closed box of frictionless, undamped spheres conserves kinetic plus spring energy.
+#[test]
+fn undamped_frictionless_box_conserves_energy() {
+    let tc = 5e-4;
+    let mut l = law(0.9, tc);
+    l.gamma_n = 0.0;
+    l.gamma_t = 0.0;
+    let side = 0.02;
+    let mut walls = Vec::new();
+    for a in 0..3 {
+        let mut nrm = Vec3::zeros();
+        nrm[a] = 1.0;
+        walls.push(Wall::plane(Vec3::zeros(), nrm, 0.0));
+        walls.push(Wall::plane(nrm * side, -nrm, 0.0));
+    }
+    let mut p = Particles::default();
+    let mut seed = 12345u64;
+    let mut rnd = || {
+        seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        (seed >> 11) as f64 / (1u64 << 53) as f64
+    };
+    let spacing = 2.4 * R;
+    let n_side = (side / spacing) as usize;
+    for ix in 0..n_side {
+        for iy in 0..n_side {
+            for iz in 0..n_side {
+                let c = Vec3::new(ix as f64 + 0.5, iy as f64 + 0.5, iz as f64 + 0.5) * spacing;
+                let r = R * (0.9 + 0.2 * rnd());
+                let k = p.push_sphere(c, r, RHO) as usize;
+                p.vel[k] = Vec3::new(rnd() - 0.5, rnd() - 0.5, rnd() - 0.5) * 0.4;
+            }
+        }
+    }
+    let mut cfg = config(l, tc / 50.0, 0.0, 0.0);
+    cfg.threads = 2;
+    let mut sys = System::new(p, walls, cfg).unwrap();
+    let e0 = sys.kinetic_energy() + sys.normal_spring_energy();
+    let mut worst: f64 = 0.0;
+    for _ in 0..100 {
+        sys.run(100);
+        let e = sys.kinetic_energy() + sys.normal_spring_energy();
+        worst = worst.max((e / e0 - 1.0).abs());
+    }
+    assert!(sys.stats.steps == 10_000);
+    assert!(sys.stats.rebuilds > 5, "the lists were rebuilt: {}", sys.stats.rebuilds);
+    assert!(worst < 1e-4, "relative energy drift {worst}");
+}
+
+fn falling_pile(threads: usize, rolling: RollingModel, sort_every: u32) -> System {
+    let l = law(0.9, 5e-4);
+    let side = 0.015;
+    let mut walls = vec![Wall::plane(Vec3::zeros(), Vec3::y(), 0.5)];
+    for a in [0usize, 2] {
+        let mut nrm = Vec3::zeros();
+        nrm[a] = 1.0;
+        walls.push(Wall::plane(Vec3::zeros(), nrm, 0.3));
+        walls.push(Wall::plane(nrm * side, -nrm, 0.3));
+    }
+    let mut p = Particles::default();
+    let spacing = 2.3 * R;
+    let n = (side / spacing) as usize;
+    for iy in 0..12 {
+        for ix in 0..n {
+            for iz in 0..n {
+                let jitter = ((ix * 7 + iy * 13 + iz * 29) % 11) as f64 / 11.0 - 0.5;
+                let c = Vec3::new(
+                    (ix as f64 + 0.5) * spacing + 0.1 * R * jitter,
+                    (iy as f64 + 0.5) * spacing + R,
+                    (iz as f64 + 0.5) * spacing - 0.1 * R * jitter,
+                );
+                p.push_sphere(c, R * (1.0 + 0.1 * jitter), RHO);
+            }
+        }
+    }
+    let mut cfg = config(l, 1e-5, 0.5, 9.81);
+    cfg.threads = threads;
+    cfg.rolling = rolling;
+    cfg.sort_every = sort_every;
+    let mut sys = System::new(p, walls, cfg).unwrap();
+    sys.run(3000);
+    sys
+}
+
+fn by_id(sys: &System) -> Vec<(u32, [f64; 9])> {
+    let p = &sys.p;
+    let mut v: Vec<_> = (0..p.len())
+        .map(|i| {
+            let (x, v, w) = (p.pos[i], p.vel[i], p.omega[i]);
+            (p.id[i], [x.x, x.y, x.z, v.x, v.y, v.z, w.x, w.y, w.z])
+        })
+        .collect();
+    v.sort_by_key(|e| e.0);
+    v
+}
+
+#[test]
+fn bit_identical_on_one_and_two_threads() {
+    let rolling = RollingModel::Epsd { mu_r: 0.1, eta_r: 0.3 };
+    let a = falling_pile(1, rolling, 5);
+    let b = falling_pile(2, rolling, 5);
+    assert!(a.p.len() > 500);
+    assert!(a.stats.sorts > 1, "the run reordered particles");
+    assert_eq!(by_id(&a), by_id(&b));
+}
+
+/// Reordering particles permutes the history with them: a run that sorts often and one that
+/// never sorts follow the same trajectory (to round-off, since sums run in another order).
+#[test]
+fn history_survives_reordering() {
+    let a = falling_pile(2, RollingModel::None, 1);
+    let b = falling_pile(2, RollingModel::None, 0);
+    assert!(a.stats.sorts >= a.stats.rebuilds - 1 && b.stats.sorts == 0);
+    let (ta, tb) = (by_id(&a), by_id(&b));
+    let mut worst: f64 = 0.0;
+    for (x, y) in ta.iter().zip(&tb) {
+        for k in 0..3 {
+            worst = worst.max((x.1[k] - y.1[k]).abs());
+        }
+    }
+    // Chaotic granular dynamics amplify round-off, but over 3000 steps positions must agree
+    // to far below a diameter; lost history would change the pile at the scale of overlaps.
+    assert!(worst < 1e-3 * R, "positions differ by {worst} m");
+}
+
+/// Rolling resistance: a ball rolling on a plane with a resisting torque μr R m g decelerates
+/// at (5/7) μr g (from m a = f and I α = f R − μr R m g with rolling, α = a/R).
+#[test]
+fn rolling_resistance_decelerates_at_five_sevenths_mu_r_g() {
+    for model in [
+        RollingModel::ConstantTorque { mu_r: 0.1 },
+        RollingModel::Epsd { mu_r: 0.1, eta_r: 0.3 },
+    ] {
+        let (g, v0, mu_r) = (9.81, 0.2, 0.1);
+        let l = law(0.9, 5e-4);
+        let m = mass(R);
+        let dt = 1e-5;
+        let mut p = Particles::default();
+        p.push_sphere(Vec3::new(0.0, R - m * g / l.kn, 0.0), R, RHO);
+        p.vel[0].x = v0;
+        p.omega[0].z = -v0 / R;
+        let floor = Wall::plane(Vec3::zeros(), Vec3::y(), 0.5);
+        let mut cfg = config(l, dt, 0.5, g);
+        cfg.rolling = model;
+        let mut sys = System::new(p, vec![floor], cfg).unwrap();
+        sys.run(2000);
+        let (t1, v1) = (sys.time(), sys.p.vel[0].x);
+        sys.run(8000);
+        let (t2, v2) = (sys.time(), sys.p.vel[0].x);
+        let decel = (v1 - v2) / (t2 - t1);
+        let expect = 5.0 / 7.0 * mu_r * g;
+        assert!((decel / expect - 1.0).abs() < 0.02, "{model:?}: {decel} vs {expect}");
+        // Once stopped it stays stopped (no chatter).
+        sys.run(40_000);
+        assert!(sys.p.vel[0].x.abs() < 1e-4, "{model:?}: creeps at {}", sys.p.vel[0].x);
+    }
+}
+
+/// Adhesion: a sphere on a plane sinks to (m g + F_adh)/kn and stays stuck upside down.
+#[test]
+fn adhesion_adds_pull_off_force() {
+    let l = law(0.9, 5e-4);
+    let m = mass(R);
+    let g = 9.81;
+    let adhesion = Adhesion { surface_energy_j_m2: 0.05 };
+    let f_adh = adhesion.pull_off_force(R);
+    assert!(f_adh > 2.0 * m * g, "test needs adhesion stronger than weight");
+    for (gravity, expect) in [(g, (m * g + f_adh) / l.kn), (-g, (f_adh - m * g) / l.kn)] {
+        let mut p = Particles::default();
+        // Start just touching: adhesion acts only in contact.
+        p.push_sphere(Vec3::new(0.0, R - 1e-7, 0.0), R, RHO);
+        let floor = Wall::plane(Vec3::zeros(), Vec3::y(), 0.4);
+        let mut cfg = config(l, 1e-5, 0.4, gravity);
+        cfg.adhesion = adhesion;
+        let mut sys = System::new(p, vec![floor], cfg).unwrap();
+        sys.run(30_000);
+        let overlap = R - sys.p.pos[0].y;
+        assert!((overlap / expect - 1.0).abs() < 1e-3, "g={gravity}: {overlap} vs {expect}");
+    }
+    // Without adhesion, hanging under the plane it falls off.
+    let mut p = Particles::default();
+    p.push_sphere(Vec3::new(0.0, R - 1e-7, 0.0), R, RHO);
+    let floor = Wall::plane(Vec3::zeros(), Vec3::y(), 0.4);
+    let mut sys = System::new(p, vec![floor], config(l, 1e-5, 0.4, -g)).unwrap();
+    sys.run(10_000);
+    assert!(sys.p.pos[0].y > 2.0 * R);
+}
+
+/// Periodic z: two spheres on either side of the boundary collide through it.
+#[test]
+fn periodic_z_pairs_interact_through_the_boundary() {
+    let l = law(0.9, 5e-4);
+    let lz = 0.012;
+    let mut p = Particles::default();
+    p.push_sphere(Vec3::new(0.0, 0.0, R + 2e-5), R, RHO);
+    p.push_sphere(Vec3::new(0.0, 0.0, lz - R - 2e-5), R, RHO);
+    p.vel[0].z = -0.1;
+    p.vel[1].z = 0.1;
+    let mut cfg = config(l, 1e-5, 0.4, 0.0);
+    cfg.domain.periodic_z = Some((0.0, lz));
+    let mut sys = System::new(p, vec![], cfg).unwrap();
+    sys.run(400);
+    // They bounced: velocities reversed, with restitution 0.9.
+    assert!(sys.p.vel[0].z > 0.0 && sys.p.vel[1].z < 0.0);
+    assert!(((sys.p.vel[0].z - sys.p.vel[1].z) / 0.2 - 0.9).abs() < 0.02);
+    for x in &sys.p.pos {
+        assert!(x.z >= 0.0 && x.z < lz, "wrapped into the period: {}", x.z);
+    }
+}
+
+/// A corner: a sphere dropped onto the lower end of a half-plane wall bounces off the edge.
+#[test]
+fn half_plane_edge_is_a_corner() {
+    let l = law(0.9, 5e-4);
+    let mut p = Particles::default();
+    // The wall is the half-plane x = 0, y ≥ 0; the sphere rises into its lower edge.
+    p.push_sphere(Vec3::new(0.0, -R - 1e-5, 0.005), R, RHO);
+    p.vel[0].y = 0.1;
+    let wall = Wall::half_plane_z([0.0, 0.0], [0.0, 1.0], 0.0);
+    let mut sys = System::new(p, vec![wall], config(l, 1e-5, 0.0, 0.0)).unwrap();
+    sys.run(300);
+    assert!(sys.p.vel[0].y < 0.0, "reflected by the edge: {}", sys.p.vel[0].y);
+    // The same sphere beside the wall face slides past it untouched when moving along it.
+    let mut p = Particles::default();
+    p.push_sphere(Vec3::new(R + 1e-4, -0.01, 0.005), R, RHO);
+    p.vel[0].y = 0.1;
+    let mut sys = System::new(p, vec![wall], config(l, 1e-5, 0.0, 0.0)).unwrap();
+    sys.run(2000);
+    assert!((sys.p.vel[0].y - 0.1).abs() < 1e-12 && sys.p.vel[0].x == 0.0);
+}
+
+#[test]
+fn bad_parameters_name_the_field() {
+    let l = law(0.9, 5e-4);
+    let mut p = Particles::default();
+    p.push_sphere(Vec3::zeros(), R, RHO);
+    let mut cfg = config(l, 1e-5, 0.4, 9.81);
+    cfg.friction.particle = -0.1;
+    let err = System::new(p.clone(), vec![], cfg).err().unwrap();
+    assert!(err.to_string().starts_with("mu_p:"), "{err}");
+    let mut cfg = config(l, 0.0, 0.4, 9.81);
+    cfg.dt = 0.0;
+    assert!(System::new(p.clone(), vec![], cfg).err().unwrap().to_string().starts_with("dt_s:"));
+    let e = ContactLaw::from_restitution(1.5, 5e-4, 1e-6).err().unwrap();
+    assert!(e.to_string().starts_with("e:"), "{e}");
+    let mut cfg = config(l, 1e-5, 0.4, 9.81);
+    cfg.rolling = RollingModel::ConstantTorque { mu_r: -1.0 };
+    assert!(System::new(p, vec![], cfg).err().unwrap().to_string().starts_with("mu_r:"));
+}
