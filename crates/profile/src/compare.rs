@@ -1,0 +1,360 @@
+//! Two velocity fields (measured and model, or any two) on their common bins: weighted RMSE
+//! of v_r, χ² per degree of freedom from both standard errors, relative error per bin, and the
+//! differences of the fitted constants a0…b1. The ranking of DEM candidates uses this.
+
+use std::collections::HashMap;
+
+use serde::{Deserialize, Serialize};
+
+use crate::field::bin_key;
+use crate::fit::{fit_two_stage, FieldFit, FitOptions};
+use crate::{Bin, Profile};
+
+/// Options of [`compare`].
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[serde(default)]
+pub struct CompareOptions {
+    /// Use only bins with r ≥ this, cm (e.g. the range a simulation preset resolves
+    /// faithfully).
+    pub r_min_cm: Option<f64>,
+    /// Use only bins with r ≤ this, cm.
+    pub r_max_cm: Option<f64>,
+    /// Options of the two fits whose constants are compared.
+    pub fit: FitOptions,
+    /// Skip the fits (only the bin-by-bin numbers).
+    pub skip_fits: bool,
+}
+
+/// Why a comparison failed.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum CompareError {
+    /// The two fields are on wedges of different half-angles.
+    #[error("the fields have different θw ({measured}° and {model}°)")]
+    ThetaWMismatch {
+        /// θw of the measured field.
+        measured: f64,
+        /// θw of the model field.
+        model: f64,
+    },
+    /// The r range is empty or inverted.
+    #[error("invalid r range [{r_min_cm:?}, {r_max_cm:?}] cm")]
+    InvalidRange {
+        /// Lower bound.
+        r_min_cm: Option<f64>,
+        /// Upper bound.
+        r_max_cm: Option<f64>,
+    },
+    /// No bin is in both fields (within the r range).
+    #[error("the fields have no bin in common{range}")]
+    NoCommonBins {
+        /// Description of the r range, or empty.
+        range: String,
+    },
+}
+
+/// Which standard errors weighted the comparison.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum CompareWeighting {
+    /// 1/(se_measured² + se_model²).
+    BothSe,
+    /// 1/se_measured² (the model has none).
+    MeasuredSe,
+    /// 1/se_model² (the measurement has none).
+    ModelSe,
+    /// Equal weights.
+    Unweighted,
+}
+
+/// One common bin.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct BinComparison {
+    /// Radius, cm.
+    pub r_cm: f64,
+    /// Angle, degrees.
+    pub theta_deg: f64,
+    /// Measured v_r, cm/s.
+    pub vr_measured_cm_s: f64,
+    /// Model v_r, cm/s.
+    pub vr_model_cm_s: f64,
+    /// Model − measured, cm/s.
+    pub diff_cm_s: f64,
+    /// (model − measured)/measured; `None` where the measured v_r is 0.
+    pub rel_err: Option<f64>,
+    /// (model − measured)/√(se_measured² + se_model²), where both are known.
+    pub pull: Option<f64>,
+}
+
+/// Difference of one fitted constant.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct ConstantDiff {
+    /// Measured field's value.
+    pub measured: f64,
+    /// Model field's value.
+    pub model: f64,
+    /// Model − measured.
+    pub diff: f64,
+    /// (model − measured)/measured; `None` where the measured value is 0.
+    pub rel_diff: Option<f64>,
+    /// √(se_measured² + se_model²).
+    pub se: f64,
+}
+
+impl ConstantDiff {
+    fn new(measured: f64, measured_se: f64, model: f64, model_se: f64) -> Self {
+        ConstantDiff {
+            measured,
+            model,
+            diff: model - measured,
+            rel_diff: (measured != 0.0).then(|| (model - measured) / measured),
+            se: measured_se.hypot(model_se),
+        }
+    }
+}
+
+/// Differences of a0…b1 between the two fits (on the common bins).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct ConstantsDiff {
+    /// Eq 4.2, cm²/s.
+    pub a0: ConstantDiff,
+    /// Eq 4.2, cm/s.
+    pub a1: ConstantDiff,
+    /// Eq 4.3.
+    pub b0: ConstantDiff,
+    /// Eq 4.3, 1/cm.
+    pub b1: ConstantDiff,
+}
+
+/// Result of [`compare`].
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Comparison {
+    /// The r range asked for, cm.
+    pub r_min_requested_cm: Option<f64>,
+    /// The r range asked for, cm.
+    pub r_max_requested_cm: Option<f64>,
+    /// Smallest radius of the bins used, cm.
+    pub r_min_cm: f64,
+    /// Largest radius of the bins used, cm.
+    pub r_max_cm: f64,
+    /// Bins used: in both fields and in the r range.
+    pub n_bins: usize,
+    /// Radii used.
+    pub n_radii: usize,
+    /// Bins of the measured field.
+    pub n_measured_bins: usize,
+    /// Bins of the model field.
+    pub n_model_bins: usize,
+    /// Which standard errors weighted the RMSE.
+    pub weighting: CompareWeighting,
+    /// Weighted RMSE of v_r, √(Σ w d² / Σ w), cm/s.
+    pub vr_rmse_cm_s: f64,
+    /// Unweighted RMSE of v_r, cm/s.
+    pub vr_rmse_unweighted_cm_s: f64,
+    /// Σ d²/(se_measured² + se_model²) over bins where both are known.
+    pub chi2: Option<f64>,
+    /// Degrees of freedom of `chi2` (the bins in it: no parameter is fitted).
+    pub dof: Option<usize>,
+    /// `chi2 / dof`.
+    pub chi2_per_dof: Option<f64>,
+    /// Mean |relative error| of v_r.
+    pub mean_abs_rel_err: Option<f64>,
+    /// Largest |relative error| of v_r.
+    pub max_abs_rel_err: Option<f64>,
+    /// RMSE of v_θ over common bins where both have one, cm/s.
+    pub vtheta_rmse_cm_s: Option<f64>,
+    /// Fit of the measured field on the bins used.
+    pub measured_fit: Option<FieldFit>,
+    /// Fit of the model field on the bins used.
+    pub model_fit: Option<FieldFit>,
+    /// Model − measured a0…b1.
+    pub constants: Option<ConstantsDiff>,
+    /// Why the fits or their difference are missing, if they are.
+    pub fit_error: Option<String>,
+    /// Per-bin values, sorted by r then θ.
+    pub bins: Vec<BinComparison>,
+}
+
+/// Compares `model` with `measured` on their common bins (same (r, θ) centre) within the r
+/// range of `opts`.
+pub fn compare(
+    measured: &Profile,
+    model: &Profile,
+    opts: &CompareOptions,
+) -> Result<Comparison, CompareError> {
+    if (measured.theta_w_deg - model.theta_w_deg).abs() > 1e-9 {
+        return Err(CompareError::ThetaWMismatch {
+            measured: measured.theta_w_deg,
+            model: model.theta_w_deg,
+        });
+    }
+    let bad_bound = |b: Option<f64>| b.is_some_and(|v| !v.is_finite());
+    if bad_bound(opts.r_min_cm)
+        || bad_bound(opts.r_max_cm)
+        || matches!((opts.r_min_cm, opts.r_max_cm), (Some(lo), Some(hi)) if lo > hi)
+    {
+        return Err(CompareError::InvalidRange {
+            r_min_cm: opts.r_min_cm,
+            r_max_cm: opts.r_max_cm,
+        });
+    }
+    let in_range = |b: &Bin| {
+        opts.r_min_cm.is_none_or(|lo| b.r_cm >= lo - 1e-9)
+            && opts.r_max_cm.is_none_or(|hi| b.r_cm <= hi + 1e-9)
+    };
+    let model_bins: HashMap<(i64, i64), &Bin> = model
+        .bins()
+        .iter()
+        .map(|b| (bin_key(b.r_cm, b.theta_deg), b))
+        .collect();
+    let mut pairs: Vec<(&Bin, &Bin)> = measured
+        .bins()
+        .iter()
+        .filter(|b| in_range(b))
+        .filter_map(|a| {
+            model_bins
+                .get(&bin_key(a.r_cm, a.theta_deg))
+                .map(|b| (a, *b))
+        })
+        .collect();
+    if pairs.is_empty() {
+        let range = match (opts.r_min_cm, opts.r_max_cm) {
+            (None, None) => String::new(),
+            (lo, hi) => format!(" in r ∈ [{lo:?}, {hi:?}] cm"),
+        };
+        return Err(CompareError::NoCommonBins { range });
+    }
+    pairs.sort_by(|(a, _), (b, _)| {
+        a.r_cm
+            .total_cmp(&b.r_cm)
+            .then(a.theta_deg.total_cmp(&b.theta_deg))
+    });
+
+    let all = |f: fn(&Bin) -> bool, side: usize| {
+        pairs.iter().all(|p| f(if side == 0 { p.0 } else { p.1 }))
+    };
+    let has_se = |b: &Bin| b.vr_se_cm_s.is_some();
+    let weighting = match (all(has_se, 0), all(has_se, 1)) {
+        (true, true) => CompareWeighting::BothSe,
+        (true, false) => CompareWeighting::MeasuredSe,
+        (false, true) => CompareWeighting::ModelSe,
+        (false, false) => CompareWeighting::Unweighted,
+    };
+    let var = |a: &Bin, b: &Bin| -> f64 {
+        let sq = |s: Option<f64>| s.map_or(0.0, |s| s * s);
+        match weighting {
+            CompareWeighting::BothSe => sq(a.vr_se_cm_s) + sq(b.vr_se_cm_s),
+            CompareWeighting::MeasuredSe => sq(a.vr_se_cm_s),
+            CompareWeighting::ModelSe => sq(b.vr_se_cm_s),
+            CompareWeighting::Unweighted => 1.0,
+        }
+    };
+
+    let bins: Vec<BinComparison> = pairs
+        .iter()
+        .map(|(a, b)| {
+            let d = b.vr_cm_s - a.vr_cm_s;
+            let pull = match (a.vr_se_cm_s, b.vr_se_cm_s) {
+                (Some(sa), Some(sb)) => Some(d / sa.hypot(sb)),
+                _ => None,
+            };
+            BinComparison {
+                r_cm: a.r_cm,
+                theta_deg: a.theta_deg,
+                vr_measured_cm_s: a.vr_cm_s,
+                vr_model_cm_s: b.vr_cm_s,
+                diff_cm_s: d,
+                rel_err: (a.vr_cm_s != 0.0).then(|| d / a.vr_cm_s),
+                pull,
+            }
+        })
+        .collect();
+    let n = bins.len();
+    let (mut swd2, mut sw) = (0.0, 0.0);
+    for (a, b) in &pairs {
+        let w = 1.0 / var(a, b);
+        swd2 += w * (b.vr_cm_s - a.vr_cm_s).powi(2);
+        sw += w;
+    }
+    let rmse_unweighted = (bins.iter().map(|b| b.diff_cm_s.powi(2)).sum::<f64>() / n as f64).sqrt();
+    let pulls: Vec<f64> = bins.iter().filter_map(|b| b.pull).collect();
+    let chi2 = (!pulls.is_empty()).then(|| pulls.iter().map(|p| p * p).sum::<f64>());
+    let dof = chi2.map(|_| pulls.len());
+    let rels: Vec<f64> = bins
+        .iter()
+        .filter_map(|b| b.rel_err.map(f64::abs))
+        .collect();
+    let vtheta: Vec<f64> = pairs
+        .iter()
+        .filter_map(|(a, b)| Some(b.vtheta_cm_s? - a.vtheta_cm_s?))
+        .collect();
+    let mut radii: Vec<i64> = bins
+        .iter()
+        .map(|b| crate::field::radius_key(b.r_cm))
+        .collect();
+    radii.dedup();
+
+    let mut out = Comparison {
+        r_min_requested_cm: opts.r_min_cm,
+        r_max_requested_cm: opts.r_max_cm,
+        r_min_cm: bins.iter().map(|b| b.r_cm).fold(f64::INFINITY, f64::min),
+        r_max_cm: bins
+            .iter()
+            .map(|b| b.r_cm)
+            .fold(f64::NEG_INFINITY, f64::max),
+        n_bins: n,
+        n_radii: radii.len(),
+        n_measured_bins: measured.len(),
+        n_model_bins: model.len(),
+        weighting,
+        vr_rmse_cm_s: (swd2 / sw).sqrt(),
+        vr_rmse_unweighted_cm_s: rmse_unweighted,
+        chi2,
+        dof,
+        chi2_per_dof: chi2.zip(dof).map(|(c, d)| c / d as f64),
+        mean_abs_rel_err: (!rels.is_empty()).then(|| rels.iter().sum::<f64>() / rels.len() as f64),
+        max_abs_rel_err: rels.iter().copied().reduce(f64::max),
+        vtheta_rmse_cm_s: (!vtheta.is_empty())
+            .then(|| (vtheta.iter().map(|d| d * d).sum::<f64>() / vtheta.len() as f64).sqrt()),
+        measured_fit: None,
+        model_fit: None,
+        constants: None,
+        fit_error: None,
+        bins,
+    };
+    if !opts.skip_fits {
+        fit_both(&pairs, measured.theta_w_deg, &opts.fit, &mut out);
+    }
+    Ok(out)
+}
+
+/// Fits both fields on the common bins, so the constants are compared on equal footing.
+fn fit_both(pairs: &[(&Bin, &Bin)], theta_w: f64, opts: &FitOptions, out: &mut Comparison) {
+    let side = |i: usize| -> Result<FieldFit, String> {
+        let bins = pairs
+            .iter()
+            .map(|p| if i == 0 { *p.0 } else { *p.1 })
+            .collect();
+        let profile = Profile::new(bins, theta_w).map_err(|e| e.to_string())?;
+        fit_two_stage(&profile, opts).map_err(|e| e.to_string())
+    };
+    let (a, b) = (side(0), side(1));
+    match (&a, &b) {
+        (Ok(fa), Ok(fb)) => {
+            out.constants = Some(ConstantsDiff {
+                a0: ConstantDiff::new(fa.a0, fa.a0_se, fb.a0, fb.a0_se),
+                a1: ConstantDiff::new(fa.a1, fa.a1_se, fb.a1, fb.a1_se),
+                b0: ConstantDiff::new(fa.b0, fa.b0_se, fb.b0, fb.b0_se),
+                b1: ConstantDiff::new(fa.b1, fa.b1_se, fb.b1, fb.b1_se),
+            });
+        }
+        _ => {
+            let msgs: Vec<String> = [("measured", &a), ("model", &b)]
+                .iter()
+                .filter_map(|(name, r)| r.as_ref().err().map(|e| format!("{name} fit: {e}")))
+                .collect();
+            out.fit_error = Some(msgs.join("; "));
+        }
+    }
+    out.measured_fit = a.ok();
+    out.model_fit = b.ok();
+}
