@@ -81,10 +81,26 @@ pub struct RadiusBins<'a> {
 /// finite; r > 0; θ in [0, θw]; standard errors > 0; no two bins share (r, θ); every radius has
 /// at least three angles (eq 4.1 has two parameters).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(try_from = "RawProfile")]
 pub struct Profile {
     /// The hopper half-angle θw, degrees.
     pub theta_w_deg: f64,
     bins: Vec<Bin>,
+}
+
+/// What a serialized profile holds, checked by [`Profile::new`] on deserialization so the
+/// invariants hold whatever the source.
+#[derive(Deserialize)]
+struct RawProfile {
+    theta_w_deg: f64,
+    bins: Vec<Bin>,
+}
+
+impl TryFrom<RawProfile> for Profile {
+    type Error = ProfileError;
+    fn try_from(raw: RawProfile) -> Result<Self, Self::Error> {
+        Profile::new(raw.bins, raw.theta_w_deg)
+    }
 }
 
 /// Two bins are the same bin when their centres agree to 1e-6 cm and 1e-6°, far below any
@@ -224,8 +240,7 @@ impl Profile {
     }
 
     /// The bins with r in [r_min_cm, r_max_cm] (either bound optional), as a profile; `None`
-    /// when what is left breaks an invariant (no bins, or a radius cut to fewer than 3 angles
-    /// cannot happen since whole radii are kept or dropped).
+    /// when no bin is left. Whole radii are kept or dropped, so the invariants still hold.
     pub fn restrict_r(&self, r_min_cm: Option<f64>, r_max_cm: Option<f64>) -> Option<Profile> {
         let bins: Vec<Bin> = self
             .bins

@@ -2,7 +2,7 @@
 //! then eq 4.1 again with F(r) fixed by eq 4.3 and eq 4.2 refitted, as the paper does to damp
 //! the scatter of F that comes from fitting a slope at each radius.
 //!
-//! Every fit is a linear (weighted) least-squares fit through [`crate::linfit`]:
+//! Every fit is a linear (weighted) least-squares fit by one solver (nalgebra's SVD):
 //! eq 4.1 is linear in (v_r0, −v_r0 F) against x = (θ/θw)², eq 4.2 in (a0, a1) against 1/r,
 //! eq 4.3 in (b0, b1) against r, and the stage-2 refit in v_r0 against 1 − F(r) x.
 //!
@@ -15,8 +15,13 @@
 //! unweighted. The standard errors reported come from the fit covariance scaled by the reduced
 //! χ² ([`SeScaling::ReducedChi2`], the default; [`SeScaling::Absolute`] keeps it unscaled).
 //! The standard error of F at a radius is propagated from the covariance of (v_r0, −v_r0 F).
-//! `a0`, `a1` and their errors are those of stage 2; `b0`, `b1` those of eq 4.3 in stage 1
-//! (stage 2 keeps them); stage-1 `a0`, `a1` are reported too.
+//! `a0`, `a1` are those of stage 2, and their standard errors add to the stage-2 eq 4.2
+//! covariance the part that comes from the uncertainty of (b0, b1), which stage 2 takes as
+//! exact: J cov(b) Jᵀ with J = ∂(a0, a1)/∂(b0, b1). Without it they are about 25 % too small
+//! (checked against the scatter over synthetic replicas in the tests); the conditional values
+//! are reported as `a0_se_fixed_f`, `a1_se_fixed_f`. `b0`, `b1` are those of eq 4.3 in stage 1
+//! (stage 2 keeps them); stage-1 `a0`, `a1` are reported too. R² values are weighted the same
+//! way as their fit.
 //!
 //! # Rough walls
 //!

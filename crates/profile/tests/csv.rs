@@ -290,3 +290,16 @@ fn restrict_r_keeps_whole_radii() {
     assert_eq!(q.len() % 10, 0);
     assert!(p.restrict_r(Some(50.0), None).is_none());
 }
+
+#[test]
+fn serde_round_trip_checks_invariants() {
+    let p = profile::datasets::gs15_d25_smooth().unwrap();
+    let json = serde_json::to_string(&p).unwrap();
+    let back: Profile = serde_json::from_str(&json).unwrap();
+    assert_eq!(back, p);
+    let bad = r#"{"theta_w_deg": 20.0, "bins": [
+        {"r_cm": 5.0, "theta_deg": 1.0, "vr_cm_s": 40.0, "vr_se_cm_s": null, "vtheta_cm_s": null,
+         "vtheta_se_cm_s": null, "phi": null, "count": null}]}"#;
+    let err = serde_json::from_str::<Profile>(bad).unwrap_err();
+    assert!(err.to_string().contains("at least 3"), "{err}");
+}
