@@ -9,8 +9,9 @@ use crate::Vec3;
 /// every floating-point result — does not depend on the number of threads.
 pub(crate) const CHUNK: usize = 256;
 
-/// Neighbour list in compressed-row form: row `i` lists the `j > i` within the cutoff
-/// `r_i + r_j + skin` at the last build, with the contact history of each pair.
+/// Neighbour list in compressed-row form: row `i` of a mobile particle lists the `j > i`, and
+/// every fixed `j`, within the cutoff `r_i + r_j + skin` at the last build, with the contact
+/// history of each pair. History is i's tangential displacement relative to j.
 #[derive(Default)]
 pub(crate) struct NeighborList {
     pub offsets: Vec<u32>,
@@ -25,12 +26,33 @@ pub(crate) struct NeighborList {
     pub x_ref: Vec<Vec3>,
 }
 
-/// A uniform grid over the particles' bounding box, cells at least one cutoff wide.
+/// Periods of the domain per axis (x, y, z): `Some((origin, length))` where periodic.
+pub(crate) type Periods = [Option<(f64, f64)>; 3];
+
+/// Shifts `d` to its nearest periodic image. Positions stay within about one period of the
+/// box (z is wrapped at each rebuild, y re-enters from below), so one correction suffices;
+/// comparisons instead of `round` keep this free of a libm call in the pair loop.
+#[inline(always)]
+pub(crate) fn min_image(d: &mut Vec3, periods: &Periods) {
+    for a in 1..3 {
+        if let Some((_, l)) = periods[a] {
+            let half = 0.5 * l;
+            if d[a] > half {
+                d[a] -= l;
+            } else if d[a] < -half {
+                d[a] += l;
+            }
+        }
+    }
+}
+
+/// A uniform grid over the particles' bounding box, cells at least one cutoff wide; a
+/// periodic axis spans exactly one period and wraps.
 pub(crate) struct CellGrid {
     origin: Vec3,
     inv_h: [f64; 3],
     dims: [usize; 3],
-    periodic_z: bool,
+    periods: Periods,
     /// Particle indices sorted by cell, and where each cell's run starts.
     pub order: Vec<u32>,
     pub start: Vec<u32>,
@@ -38,9 +60,9 @@ pub(crate) struct CellGrid {
 }
 
 impl CellGrid {
-    /// Bins `pos` into cells of width ≥ `h`. With `z_period = Some((z0, lz))` the grid spans
-    /// exactly one period in z and wraps there (the caller guarantees lz ≥ 3h).
-    pub fn build(pos: &[Vec3], h: f64, z_period: Option<(f64, f64)>) -> Self {
+    /// Bins `pos` into cells of width ≥ `h`. A periodic axis must be at least 3h long (the
+    /// caller checks), so that the 27 neighbouring cells are distinct.
+    pub fn build(pos: &[Vec3], h: f64, periods: Periods) -> Self {
         let mut lo = Vec3::repeat(f64::INFINITY);
         let mut hi = Vec3::repeat(f64::NEG_INFINITY);
         for p in pos {
@@ -52,6 +74,12 @@ impl CellGrid {
         if !lo.x.is_finite() {
             lo = Vec3::zeros();
             hi = Vec3::zeros();
+        }
+        for a in 0..3 {
+            if let Some((o, l)) = periods[a] {
+                lo[a] = o;
+                hi[a] = o + l;
+            }
         }
         let mut h = h;
         // A particle that has flown far away must not blow the grid up: widen the cells.
@@ -66,21 +94,20 @@ impl CellGrid {
         let mut dims = [0usize; 3];
         let mut inv_h = [0.0; 3];
         for a in 0..3 {
-            dims[a] = (((hi[a] - lo[a]) / h).floor() as usize + 1).max(1);
-            inv_h[a] = 1.0 / h;
-        }
-        let mut origin = lo;
-        if let Some((z0, lz)) = z_period {
-            let nz = ((lz / h).floor() as usize).max(1);
-            dims[2] = nz;
-            inv_h[2] = nz as f64 / lz;
-            origin.z = z0;
+            if let Some((_, l)) = periods[a] {
+                let n = ((l / h).floor() as usize).max(1);
+                dims[a] = n;
+                inv_h[a] = n as f64 / l;
+            } else {
+                dims[a] = (((hi[a] - lo[a]) / h).floor() as usize + 1).max(1);
+                inv_h[a] = 1.0 / h;
+            }
         }
         let mut grid = CellGrid {
-            origin,
+            origin: lo,
             inv_h,
             dims,
-            periodic_z: z_period.is_some(),
+            periods,
             order: Vec::new(),
             start: Vec::new(),
             cell_of: Vec::with_capacity(pos.len()),
@@ -111,13 +138,17 @@ impl CellGrid {
     fn coords(&self, p: &Vec3) -> [usize; 3] {
         let mut c = [0usize; 3];
         for a in 0..3 {
-            // `as usize` saturates (NaN → 0), so a non-finite particle lands in a corner cell.
-            let f = ((p[a] - self.origin[a]) * self.inv_h[a]).floor();
-            let k = if f < 0.0 { 0 } else { f as usize };
-            c[a] = if self.periodic_z && a == 2 {
-                k % self.dims[2]
-            } else {
-                k.min(self.dims[a] - 1)
+            c[a] = match self.periods[a] {
+                Some((o, l)) => {
+                    let f = ((p[a] - o).rem_euclid(l) * self.inv_h[a]).floor();
+                    // `as usize` saturates (NaN → 0), so a non-finite particle lands in cell 0.
+                    (f as usize).min(self.dims[a] - 1)
+                }
+                None => {
+                    let f = ((p[a] - self.origin[a]) * self.inv_h[a]).floor();
+                    let k = if f < 0.0 { 0 } else { f as usize };
+                    k.min(self.dims[a] - 1)
+                }
             };
         }
         c
@@ -129,26 +160,32 @@ impl CellGrid {
         (z * self.dims[1] + y) * self.dims[0] + x
     }
 
+    /// The (up to 3) neighbouring cell coordinates along one axis.
+    #[inline]
+    fn around(&self, a: usize, c: usize) -> [Option<usize>; 3] {
+        let n = self.dims[a];
+        if self.periods[a].is_some() {
+            if n >= 3 {
+                [Some((c + n - 1) % n), Some(c), Some((c + 1) % n)]
+            } else {
+                [Some(c), (n == 2).then_some(1 - c), None]
+            }
+        } else {
+            [c.checked_sub(1), Some(c), (c + 1 < n).then_some(c + 1)]
+        }
+    }
+
     /// Calls `f(j)` for every particle in the 27 cells around `p`.
     #[inline]
     pub fn for_each_near(&self, p: &Vec3, mut f: impl FnMut(u32)) {
         let [cx, cy, cz] = self.coords(p);
-        let [nx, ny, nz] = self.dims;
-        let zs: [Option<usize>; 3] = if self.periodic_z {
-            if nz >= 3 {
-                [Some((cz + nz - 1) % nz), Some(cz), Some((cz + 1) % nz)]
-            } else {
-                [Some(cz), None, None]
-            }
-        } else {
-            [cz.checked_sub(1), Some(cz), (cz + 1 < nz).then_some(cz + 1)]
-        };
-        for z in zs.into_iter().flatten() {
-            for y in cy.saturating_sub(1)..=(cy + 1).min(ny - 1) {
+        let [nx, ny, _] = self.dims;
+        let x_lo = cx.saturating_sub(1);
+        let x_hi = (cx + 1).min(nx - 1);
+        for z in self.around(2, cz).into_iter().flatten() {
+            for y in self.around(1, cy).into_iter().flatten() {
                 let row = (z * ny + y) * nx;
-                let x0 = row + cx.saturating_sub(1);
-                let x1 = row + (cx + 1).min(nx - 1);
-                let (s, e) = (self.start[x0] as usize, self.start[x1 + 1] as usize);
+                let (s, e) = (self.start[row + x_lo] as usize, self.start[row + x_hi + 1] as usize);
                 for &j in &self.order[s..e] {
                     f(j);
                 }
@@ -216,7 +253,7 @@ pub(crate) struct BuildParams<'a> {
     pub radius: &'a [f64],
     pub inv_mass: &'a [f64],
     pub skin: f64,
-    pub z_period: Option<(f64, f64)>,
+    pub periods: Periods,
     pub has_roll: bool,
 }
 
@@ -231,7 +268,6 @@ pub(crate) fn rebuild(
 ) -> NeighborList {
     let n = bp.pos.len();
     let hist = OldHistory::collect(old, n, inv_perm, bp.has_roll);
-    let lz = bp.z_period.map(|(_, l)| l);
     let nchunks = n.div_ceil(CHUNK);
     type Rows = (Vec<u32>, Vec<u32>, Vec<Vec3>, Vec<Vec3>);
     let chunks: Vec<Rows> = pool.install(|| {
@@ -247,28 +283,37 @@ pub(crate) fn rebuild(
                     let row_start = js.len();
                     let pi = bp.pos[i];
                     let ri = bp.radius[i];
+                    // Each pair once: mobile–mobile from the lower index, mobile–fixed from
+                    // the mobile side (fixed grit has no rows, so it never scans its cells).
                     let fixed_i = bp.inv_mass[i] == 0.0;
-                    grid.for_each_near(&pi, |j| {
-                        let ju = j as usize;
-                        if ju <= i || (fixed_i && bp.inv_mass[ju] == 0.0) {
-                            return;
-                        }
-                        let mut d = pi - bp.pos[ju];
-                        if let Some(l) = lz {
-                            d.z -= l * (d.z / l).round();
-                        }
-                        let cut = ri + bp.radius[ju] + bp.skin;
-                        if d.norm_squared() < cut * cut {
-                            js.push(j);
-                        }
-                    });
+                    if !fixed_i {
+                        grid.for_each_near(&pi, |j| {
+                            let ju = j as usize;
+                            if ju == i || (ju < i && bp.inv_mass[ju] != 0.0) {
+                                return;
+                            }
+                            let mut d = pi - bp.pos[ju];
+                            min_image(&mut d, &bp.periods);
+                            let cut = ri + bp.radius[ju] + bp.skin;
+                            if d.norm_squared() < cut * cut {
+                                js.push(j);
+                            }
+                        });
+                    }
                     js[row_start..].sort_unstable();
                     for &j in &js[row_start..] {
-                        match hist.find(i, j) {
+                        // Old history is filed under (min, max); a row owned by the larger
+                        // index (mobile i, fixed j < i) sees it with the opposite sign.
+                        let (a, b, sign) = if (i as u32) < j {
+                            (i, j, 1.0)
+                        } else {
+                            (j as usize, i as u32, -1.0)
+                        };
+                        match hist.find(a, b) {
                             Some(k) => {
-                                shear.push(hist.shear[k]);
+                                shear.push(sign * hist.shear[k]);
                                 if bp.has_roll {
-                                    roll.push(hist.roll[k]);
+                                    roll.push(sign * hist.roll[k]);
                                 }
                             }
                             None => {

@@ -24,7 +24,10 @@ impl ContactLaw {
     /// mass is `m_eff`, with kt = 2/7 kn and γt = γn/2.
     pub fn from_restitution(e: f64, tc: f64, m_eff: f64) -> Result<Self> {
         if !(e > 0.0 && e <= 1.0) {
-            return Err(invalid("e", format!("restitution must be in (0, 1], got {e}")));
+            return Err(invalid(
+                "e",
+                format!("restitution must be in (0, 1], got {e}"),
+            ));
         }
         if !(tc > 0.0 && tc.is_finite()) {
             return Err(invalid(
@@ -44,16 +47,28 @@ impl ContactLaw {
 
     pub(crate) fn validate(&self) -> Result<()> {
         if !(self.kn > 0.0 && self.kn.is_finite()) {
-            return Err(invalid("kn_n_m", format!("must be positive, got {}", self.kn)));
+            return Err(invalid(
+                "kn_n_m",
+                format!("must be positive, got {}", self.kn),
+            ));
         }
         if !(self.kt >= 0.0 && self.kt.is_finite()) {
-            return Err(invalid("kt_n_m", format!("must be non-negative, got {}", self.kt)));
+            return Err(invalid(
+                "kt_n_m",
+                format!("must be non-negative, got {}", self.kt),
+            ));
         }
         if !(self.gamma_n >= 0.0 && self.gamma_n.is_finite()) {
-            return Err(invalid("gamma_n", format!("must be non-negative, got {}", self.gamma_n)));
+            return Err(invalid(
+                "gamma_n",
+                format!("must be non-negative, got {}", self.gamma_n),
+            ));
         }
         if !(self.gamma_t >= 0.0 && self.gamma_t.is_finite()) {
-            return Err(invalid("gamma_t", format!("must be non-negative, got {}", self.gamma_t)));
+            return Err(invalid(
+                "gamma_t",
+                format!("must be non-negative, got {}", self.gamma_t),
+            ));
         }
         Ok(())
     }
@@ -139,7 +154,10 @@ impl Adhesion {
     pub(crate) fn validate(&self) -> Result<()> {
         let g = self.surface_energy_j_m2;
         if !(g >= 0.0 && g.is_finite()) {
-            return Err(invalid("surface_energy_j_m2", format!("must be ≥ 0, got {g}")));
+            return Err(invalid(
+                "surface_energy_j_m2",
+                format!("must be ≥ 0, got {g}"),
+            ));
         }
         Ok(())
     }

@@ -33,7 +33,13 @@ impl Particles {
     /// Adds a mobile solid sphere of radius `r` and density `rho` at rest.
     pub fn push_sphere(&mut self, pos: Vec3, r: f64, rho: f64) -> u32 {
         let m = rho * 4.0 / 3.0 * std::f64::consts::PI * r * r * r;
-        self.push_raw(pos, Vec3::zeros(), r, 1.0 / m, 1.0 / (SPHERE_INERTIA_FACTOR * m * r * r))
+        self.push_raw(
+            pos,
+            Vec3::zeros(),
+            r,
+            1.0 / m,
+            1.0 / (SPHERE_INERTIA_FACTOR * m * r * r),
+        )
     }
 
     /// Adds a fixed sphere (infinite mass and inertia).
@@ -41,7 +47,14 @@ impl Particles {
         self.push_raw(pos, Vec3::zeros(), r, 0.0, 0.0)
     }
 
-    pub fn push_raw(&mut self, pos: Vec3, vel: Vec3, r: f64, inv_mass: f64, inv_inertia: f64) -> u32 {
+    pub fn push_raw(
+        &mut self,
+        pos: Vec3,
+        vel: Vec3,
+        r: f64,
+        inv_mass: f64,
+        inv_inertia: f64,
+    ) -> u32 {
         let id = self.pos.len() as u32;
         self.pos.push(pos);
         self.vel.push(vel);
@@ -86,6 +99,8 @@ impl Particles {
 
     /// Bytes of per-particle state held here.
     pub fn bytes_per_particle() -> usize {
-        5 * std::mem::size_of::<Vec3>() + 3 * std::mem::size_of::<f64>() + std::mem::size_of::<u32>()
+        5 * std::mem::size_of::<Vec3>()
+            + 3 * std::mem::size_of::<f64>()
+            + std::mem::size_of::<u32>()
     }
 }

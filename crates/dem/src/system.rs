@@ -8,7 +8,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::contact::{hooke_history, ContactInput};
 use crate::error::{invalid, Result};
-use crate::neighbor::{self, split_by, BuildParams, CellGrid, NeighborList, CHUNK};
+use crate::neighbor::{self, min_image, split_by, BuildParams, CellGrid, NeighborList, Periods, CHUNK};
 use crate::params::{Adhesion, ContactLaw, Friction, RollingModel};
 use crate::particles::{Particles, SPHERE_INERTIA_FACTOR};
 use crate::walls::Wall;
@@ -19,10 +19,10 @@ use crate::Vec3;
 pub struct Domain {
     /// `(z0, z1)`: periodic in z over [z0, z1) (a hopper without front and back walls).
     pub periodic_z: Option<(f64, f64)>,
-    /// `(y_lo, y_hi)`: a particle that falls below `y_lo` re-enters shifted up by
-    /// `y_hi − y_lo` with its velocity, as LAMMPS's periodic vertical boundary does. The shift
-    /// is applied at the next neighbour rebuild (a particle that has left through the orifice
-    /// is in free fall and touches nothing meanwhile).
+    /// `(y_lo, y_hi)`: periodic in y, as LAMMPS's vertical boundary in the paper: a particle
+    /// that falls below `y_lo` re-enters shifted up by `y_hi − y_lo` with its velocity (the
+    /// shift is applied at the next neighbour rebuild; contacts use the nearest image, so
+    /// the beads leaving at the bottom touch those near the top, as in a periodic box).
     pub recycle_y: Option<(f64, f64)>,
 }
 
@@ -42,6 +42,8 @@ pub struct SystemConfig {
     pub threads: usize,
     /// Reorder particles along the cell grid every this many rebuilds (0: never).
     pub sort_every: u32,
+    /// Count the mass crossing this plane (downward positive).
+    pub flux_plane: Option<FluxPlane>,
 }
 
 /// Wall-clock seconds spent per stage, for `bench`.
@@ -67,12 +69,22 @@ pub struct StepStats {
     pub times: StageTimes,
 }
 
-/// Per-pair result of the pair kernel, gathered per particle afterwards.
+/// Per-pair result of the pair kernel, gathered per particle afterwards: the force on i and
+/// c = n × F_t, from which the friction torques are −r_i c on i and −r_j c on j.
 #[derive(Clone, Copy, Default)]
 struct PairOut {
     f: Vec3,
-    ti: Vec3,
-    tj: Vec3,
+    c: Vec3,
+}
+
+/// A plane y = `y` through which the mass flux of particles with x in [x_min, x_max] is
+/// counted every step (the orifice), in bins of `bin_s` seconds.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct FluxPlane {
+    pub y: f64,
+    pub x_min: f64,
+    pub x_max: f64,
+    pub bin_s: f64,
 }
 
 pub struct System {
@@ -84,7 +96,13 @@ pub struct System {
     wall_roll: Vec<Vec3>,
     nl: NeighborList,
     buf: Vec<PairOut>,
-    pool: rayon::ThreadPool,
+    /// Rolling torque on i per pair (empty unless rolling resistance is on).
+    roll_out: Vec<Vec3>,
+    /// 1 where the pair touched at the last force evaluation.
+    active: Vec<u8>,
+    /// Mass (kg) through the flux plane per time bin.
+    flux_kg: Vec<f64>,
+    pool: std::sync::Arc<rayon::ThreadPool>,
     pub stats: StepStats,
     time: f64,
     max_r: f64,
@@ -101,23 +119,35 @@ impl System {
             return Err(invalid("dt_s", format!("must be positive, got {}", cfg.dt)));
         }
         if !(cfg.skin > 0.0 && cfg.skin.is_finite()) {
-            return Err(invalid("skin", format!("must be positive, got {}", cfg.skin)));
+            return Err(invalid(
+                "skin",
+                format!("must be positive, got {}", cfg.skin),
+            ));
         }
         if cfg.threads == 0 {
             return Err(invalid("threads", "must be at least 1"));
         }
         for w in &walls {
             if !(w.mu >= 0.0 && w.mu.is_finite()) {
-                return Err(invalid("wall.mu", format!("friction must be ≥ 0, got {}", w.mu)));
+                return Err(invalid(
+                    "wall.mu",
+                    format!("friction must be ≥ 0, got {}", w.mu),
+                ));
             }
         }
         let mut max_r: f64 = 0.0;
         for (i, &r) in p.radius.iter().enumerate() {
             if !(r > 0.0 && r.is_finite()) {
-                return Err(invalid("radius", format!("particle {i}: must be positive, got {r}")));
+                return Err(invalid(
+                    "radius",
+                    format!("particle {i}: must be positive, got {r}"),
+                ));
             }
             if !(p.inv_mass[i] >= 0.0 && p.inv_mass[i].is_finite()) {
-                return Err(invalid("mass", format!("particle {i}: mass must be positive")));
+                return Err(invalid(
+                    "mass",
+                    format!("particle {i}: mass must be positive"),
+                ));
             }
             max_r = max_r.max(r);
         }
@@ -138,8 +168,8 @@ impl System {
             }
         }
         if let Some((lo, hi)) = cfg.domain.recycle_y {
-            if !(hi > lo) {
-                return Err(invalid("recycle_y", "y_hi must exceed y_lo"));
+            if !(hi - lo >= 3.0 * (2.0 * max_r + cfg.skin)) {
+                return Err(invalid("height_cm", "the periodic height must exceed 3 neighbour cells"));
             }
         }
         let pool = rayon::ThreadPoolBuilder::new()
@@ -153,19 +183,54 @@ impl System {
             p,
             walls,
             wall_shear: vec![Vec3::zeros(); n * nw],
-            wall_roll: if has_epsd { vec![Vec3::zeros(); n * nw] } else { Vec::new() },
+            wall_roll: if has_epsd {
+                vec![Vec3::zeros(); n * nw]
+            } else {
+                Vec::new()
+            },
             cfg,
             nl: NeighborList::default(),
             buf: Vec::new(),
-            pool,
+            roll_out: Vec::new(),
+            active: Vec::new(),
+            flux_kg: Vec::new(),
+            pool: std::sync::Arc::new(pool),
             stats: StepStats::default(),
             time: 0.0,
             max_r,
             need_rebuild: true,
         };
-        sys.rebuild();
-        sys.compute_forces();
+        let pool = sys.pool.clone();
+        pool.install(|| {
+            sys.rebuild();
+            sys.compute_forces();
+        });
         Ok(sys)
+    }
+
+    /// Changes the number of worker threads; the trajectory does not depend on it.
+    pub fn set_threads(&mut self, threads: usize) -> Result<()> {
+        if threads == 0 {
+            return Err(invalid("threads", "must be at least 1"));
+        }
+        self.pool = std::sync::Arc::new(
+            rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .map_err(|e| invalid("threads", e.to_string()))?,
+        );
+        self.cfg.threads = threads;
+        Ok(())
+    }
+
+    /// Periods per axis for the nearest-image convention.
+    fn periods(&self) -> Periods {
+        let d = &self.cfg.domain;
+        [
+            None,
+            d.recycle_y.map(|(lo, hi)| (lo, hi - lo)),
+            d.periodic_z.map(|(z0, z1)| (z0, z1 - z0)),
+        ]
     }
 
     pub fn config(&self) -> &SystemConfig {
@@ -203,6 +268,27 @@ impl System {
 
     /// Advances one velocity-Verlet step.
     pub fn step(&mut self) {
+        self.run(1);
+    }
+
+    /// Advances `steps` steps. The stepping runs inside the thread pool, so the parallel
+    /// loops of each step start without handing work across threads (on one thread they run
+    /// inline).
+    pub fn run(&mut self, steps: u64) {
+        let pool = self.pool.clone();
+        pool.install(|| {
+            for _ in 0..steps {
+                self.step_inner();
+            }
+        });
+    }
+
+    /// Mass (kg) that crossed the flux plane downward, per bin of `FluxPlane::bin_s`.
+    pub fn flux_kg(&self) -> &[f64] {
+        &self.flux_kg
+    }
+
+    fn step_inner(&mut self) {
         let t0 = Instant::now();
         let max_disp2 = self.kick_drift();
         let t1 = Instant::now();
@@ -217,59 +303,64 @@ impl System {
         self.stats.steps += 1;
     }
 
-    pub fn run(&mut self, steps: u64) {
-        for _ in 0..steps {
-            self.step();
-        }
-    }
-
     /// First half kick and drift; returns the largest squared displacement since the last
-    /// neighbour build over the particles that can still touch something.
+    /// neighbour build, and counts the mass through the flux plane.
     fn kick_drift(&mut self) -> f64 {
         let dt = self.cfg.dt;
         let g = self.cfg.gravity;
+        let flux = self.cfg.flux_plane;
         let p = &mut self.p;
         let x_ref = &self.nl.x_ref;
-        let y_lo = self.cfg.domain.recycle_y.map(|(lo, _)| lo);
-        let results: Vec<(f64, bool)> = self.pool.install(|| {
-            p.pos
-                .par_chunks_mut(CHUNK)
-                .zip(p.vel.par_chunks_mut(CHUNK))
-                .zip(p.omega.par_chunks_mut(CHUNK))
-                .enumerate()
-                .map(|(c, ((pos, vel), omega))| {
-                    let base = c * CHUNK;
-                    let mut md2: f64 = 0.0;
-                    let mut bad = false;
-                    for k in 0..pos.len() {
-                        let i = base + k;
-                        let im = p.inv_mass[i];
-                        if im == 0.0 {
-                            continue;
-                        }
-                        vel[k] += 0.5 * dt * (p.force[i] * im + g);
-                        omega[k] += 0.5 * dt * p.inv_inertia[i] * p.torque[i];
-                        pos[k] += dt * vel[k];
-                        // A particle below the recycling level is in free fall until the
-                        // rebuild moves it, so it does not trigger rebuilds itself.
-                        if y_lo.is_some_and(|lo| pos[k].y < lo) {
-                            continue;
-                        }
-                        let d2 = (pos[k] - x_ref[i]).norm_squared();
-                        if d2.is_nan() || !pos[k].iter().all(|v| v.is_finite()) {
-                            bad = true;
-                        } else {
-                            md2 = md2.max(d2);
+        let results: Vec<(f64, bool, f64)> = p
+            .pos
+            .par_chunks_mut(CHUNK)
+            .zip(p.vel.par_chunks_mut(CHUNK))
+            .zip(p.omega.par_chunks_mut(CHUNK))
+            .enumerate()
+            .map(|(c, ((pos, vel), omega))| {
+                let base = c * CHUNK;
+                let mut md2: f64 = 0.0;
+                let mut bad = false;
+                let mut through = 0.0;
+                for k in 0..pos.len() {
+                    let i = base + k;
+                    let im = p.inv_mass[i];
+                    if im == 0.0 {
+                        continue;
+                    }
+                    vel[k] += 0.5 * dt * (p.force[i] * im + g);
+                    omega[k] += 0.5 * dt * p.inv_inertia[i] * p.torque[i];
+                    let y_old = pos[k].y;
+                    pos[k] += dt * vel[k];
+                    if let Some(fp) = flux {
+                        let (yo, yn) = (y_old >= fp.y, pos[k].y >= fp.y);
+                        if yo != yn && pos[k].x >= fp.x_min && pos[k].x <= fp.x_max {
+                            through += if yo { 1.0 / im } else { -1.0 / im };
                         }
                     }
-                    (md2, bad)
-                })
-                .collect()
-        });
+                    let d2 = (pos[k] - x_ref[i]).norm_squared();
+                    if d2.is_nan() || !pos[k].iter().all(|v| v.is_finite()) {
+                        bad = true;
+                    } else {
+                        md2 = md2.max(d2);
+                    }
+                }
+                (md2, bad, through)
+            })
+            .collect();
         let mut md2: f64 = 0.0;
-        for (d, bad) in results {
+        let mut through = 0.0;
+        for (d, bad, m) in results {
             md2 = md2.max(d);
             self.stats.non_finite |= bad;
+            through += m;
+        }
+        if let Some(fp) = flux {
+            let k = ((self.time + 0.5 * dt) / fp.bin_s).floor().max(0.0) as usize;
+            if self.flux_kg.len() <= k {
+                self.flux_kg.resize(k + 1, 0.0);
+            }
+            self.flux_kg[k] += through;
         }
         md2
     }
@@ -297,8 +388,8 @@ impl System {
             }
         }
         let h = 2.0 * self.max_r + self.cfg.skin;
-        let zp = self.cfg.domain.periodic_z.map(|(z0, z1)| (z0, z1 - z0));
-        let mut grid = CellGrid::build(&self.p.pos, h, zp);
+        let periods = self.periods();
+        let mut grid = CellGrid::build(&self.p.pos, h, periods);
         let sort_now = self.cfg.sort_every > 0
             && (self.stats.rebuilds == 1 || self.stats.rebuilds % self.cfg.sort_every as u64 == 0);
         let mut inv_perm: Option<Vec<u32>> = None;
@@ -332,212 +423,226 @@ impl System {
             radius: &self.p.radius,
             inv_mass: &self.p.inv_mass,
             skin: self.cfg.skin,
-            z_period: zp,
+            periods,
             has_roll: matches!(self.cfg.rolling, RollingModel::Epsd { .. }),
         };
         self.nl = neighbor::rebuild(&bp, &grid, &self.nl, inv_perm.as_deref(), &self.pool);
+        let np = self.nl.j.len();
         self.buf.clear();
-        self.buf.resize(self.nl.j.len(), PairOut::default());
+        self.buf.resize(np, PairOut::default());
+        self.buf.shrink_to(np + np / 8);
+        self.active.clear();
+        self.active.resize(np, 0);
     }
 
     /// Pair kernel, then per-particle gather of pair and wall forces and the second half kick.
     fn compute_forces(&mut self) {
         let t0 = Instant::now();
+        let periods = self.periods();
         let n = self.p.len();
         let nchunks = n.div_ceil(CHUNK);
         let bounds: Vec<usize> = (0..=nchunks)
             .map(|c| self.nl.offsets[(c * CHUNK).min(n)] as usize)
             .collect();
-        let has_roll = !self.nl.roll.is_empty();
+        let has_roll_hist = !self.nl.roll.is_empty();
+        let rolling_on = self.cfg.rolling.is_on();
+        let npairs = self.nl.j.len();
+        self.roll_out.resize(if rolling_on { npairs } else { 0 }, Vec3::zeros());
         let shear_parts = split_by(&mut self.nl.shear, &bounds);
         let buf_parts = split_by(&mut self.buf, &bounds);
-        let roll_parts: Vec<&mut [Vec3]> = if has_roll {
-            split_by(&mut self.nl.roll, &bounds)
-        } else {
-            (0..nchunks).map(|_| <&mut [Vec3]>::default()).collect()
-        };
+        let active_parts = split_by(&mut self.active, &bounds);
+        let roll_parts = split_or_empty(&mut self.nl.roll, &bounds, nchunks);
+        let rout_parts = split_or_empty(&mut self.roll_out, &bounds, nchunks);
         let p = &self.p;
         let nl_off = &self.nl.offsets;
         let nl_j = &self.nl.j;
         let cfg = &self.cfg;
-        let lz = cfg.domain.periodic_z.map(|(z0, z1)| z1 - z0);
-        let rolling_on = cfg.rolling.is_on();
-        let pair_max: Vec<f64> = self.pool.install(|| {
-            shear_parts
-                .into_par_iter()
-                .zip(buf_parts)
-                .zip(roll_parts)
-                .enumerate()
-                .map(|(c, ((shear, buf), roll))| {
-                    let (i0, i1) = (c * CHUNK, ((c + 1) * CHUNK).min(n));
-                    let k0 = nl_off[i0] as usize;
-                    let mut max_ov: f64 = 0.0;
-                    for i in i0..i1 {
-                        let (pi, vi, wi, ri) = (p.pos[i], p.vel[i], p.omega[i], p.radius[i]);
-                        let (imi, iii) = (p.inv_mass[i], p.inv_inertia[i]);
-                        for k in nl_off[i] as usize..nl_off[i + 1] as usize {
-                            let j = nl_j[k] as usize;
-                            let local = k - k0;
-                            let mut d = pi - p.pos[j];
-                            if let Some(l) = lz {
-                                d.z -= l * (d.z / l).round();
-                            }
-                            let rj = p.radius[j];
-                            let rsum = ri + rj;
-                            let dist2 = d.norm_squared();
-                            if dist2 >= rsum * rsum {
+        let pair_max: Vec<f64> = shear_parts
+            .into_par_iter()
+            .zip(buf_parts)
+            .zip(active_parts)
+            .zip(roll_parts)
+            .zip(rout_parts)
+            .enumerate()
+            .map(|(c, ((((shear, buf), active), roll), rout))| {
+                let (i0, i1) = (c * CHUNK, ((c + 1) * CHUNK).min(n));
+                let k0 = nl_off[i0] as usize;
+                let mut max_ov: f64 = 0.0;
+                for i in i0..i1 {
+                    let (pi, vi, wi, ri) = (p.pos[i], p.vel[i], p.omega[i], p.radius[i]);
+                    let (imi, iii) = (p.inv_mass[i], p.inv_inertia[i]);
+                    for k in nl_off[i] as usize..nl_off[i + 1] as usize {
+                        let j = nl_j[k] as usize;
+                        let local = k - k0;
+                        let mut d = pi - p.pos[j];
+                        min_image(&mut d, &periods);
+                        let rj = p.radius[j];
+                        let rsum = ri + rj;
+                        let dist2 = d.norm_squared();
+                        if dist2 >= rsum * rsum {
+                            active[local] = 0;
+                            if shear[local] != Vec3::zeros() {
                                 shear[local] = Vec3::zeros();
-                                if has_roll {
-                                    roll[local] = Vec3::zeros();
-                                }
-                                buf[local] = PairOut::default();
-                                continue;
                             }
-                            let dist = dist2.sqrt();
-                            let nrm = d / dist;
-                            let delta = rsum - dist;
-                            max_ov = max_ov.max(delta / rsum);
-                            let imj = p.inv_mass[j];
-                            let iij = p.inv_inertia[j];
-                            let wj = p.omega[j];
-                            let r_eff = ri * rj / rsum;
-                            let (i_roll, inv_i_sum) = if rolling_on {
-                                (roll_inertia(imi, iii, ri, imj, iij, rj), iii + iij)
+                            if has_roll_hist {
+                                roll[local] = Vec3::zeros();
+                            }
+                            continue;
+                        }
+                        let dist = dist2.sqrt();
+                        let nrm = d / dist;
+                        let delta = rsum - dist;
+                        max_ov = max_ov.max(delta / rsum);
+                        let imj = p.inv_mass[j];
+                        let iij = p.inv_inertia[j];
+                        let wj = p.omega[j];
+                        let (i_roll, inv_i_sum) = if rolling_on {
+                            (roll_inertia(imi, iii, ri, imj, iij, rj), iii + iij)
+                        } else {
+                            (0.0, 0.0)
+                        };
+                        let input = ContactInput {
+                            n: nrm,
+                            delta,
+                            v_rel: vi - p.vel[j],
+                            w_arm: ri * wi + rj * wj,
+                            w_rel: wi - wj,
+                            m_eff: 1.0 / (imi + imj),
+                            r_eff: ri * rj / rsum,
+                            i_roll,
+                            inv_i_sum,
+                            mu: if imi == 0.0 || imj == 0.0 {
+                                cfg.friction.fixed
                             } else {
-                                (0.0, 0.0)
+                                cfg.friction.particle
+                            },
+                        };
+                        let out = hooke_history(
+                            &input,
+                            &cfg.law,
+                            &cfg.rolling,
+                            &cfg.adhesion,
+                            cfg.dt,
+                            &mut shear[local],
+                            if has_roll_hist { Some(&mut roll[local]) } else { None },
+                        );
+                        buf[local] = PairOut {
+                            f: out.force,
+                            c: out.n_cross_ft,
+                        };
+                        if rolling_on {
+                            rout[local] = out.m_roll;
+                        }
+                        active[local] = 1;
+                    }
+                }
+                max_ov
+            })
+            .collect();
+        let t1 = Instant::now();
+        let walls = &self.walls;
+        let nw = walls.len();
+        let buf = &self.buf;
+        let active = &self.active;
+        let roll_out = &self.roll_out;
+        let (t_off, t_pairs) = (&self.nl.t_offsets, &self.nl.t_pairs);
+        let dt = cfg.dt;
+        let g = cfg.gravity;
+        let wall_roll_on = !self.wall_roll.is_empty();
+        let pp = &mut self.p;
+        let (pos, radius, inv_mass, inv_inertia) = (&pp.pos, &pp.radius, &pp.inv_mass, &pp.inv_inertia);
+        let wall_roll_parts = chunks_or_empty(&mut self.wall_roll, CHUNK * nw, nchunks);
+        let wall_shear_parts = chunks_or_empty(&mut self.wall_shear, CHUNK * nw, nchunks);
+        let wall_max: Vec<f64> = pp
+            .force
+            .par_chunks_mut(CHUNK)
+            .zip(pp.torque.par_chunks_mut(CHUNK))
+            .zip(pp.vel.par_chunks_mut(CHUNK))
+            .zip(pp.omega.par_chunks_mut(CHUNK))
+            .zip(wall_shear_parts)
+            .zip(wall_roll_parts)
+            .enumerate()
+            .map(|(c, (((((force, torque), vel), omega), wshear), wroll))| {
+                let base = c * CHUNK;
+                let mut max_ov: f64 = 0.0;
+                for k in 0..force.len() {
+                    let i = base + k;
+                    let ri = radius[i];
+                    let mut f = Vec3::zeros();
+                    let mut t = Vec3::zeros();
+                    for q in nl_off[i] as usize..nl_off[i + 1] as usize {
+                        if active[q] != 0 {
+                            f += buf[q].f;
+                            t -= ri * buf[q].c;
+                            if rolling_on {
+                                t += roll_out[q];
+                            }
+                        }
+                    }
+                    for &q in &t_pairs[t_off[i] as usize..t_off[i + 1] as usize] {
+                        let q = q as usize;
+                        if active[q] != 0 {
+                            f -= buf[q].f;
+                            t -= ri * buf[q].c;
+                            if rolling_on {
+                                t -= roll_out[q];
+                            }
+                        }
+                    }
+                    let im = inv_mass[i];
+                    if im > 0.0 && nw > 0 {
+                        let xi = pos[i];
+                        for (w, wall) in walls.iter().enumerate() {
+                            let hs = &mut wshear[k * nw + w];
+                            let sep = if wall.enabled { wall.separation_within(&xi, ri) } else { None };
+                            let Some((dist, nrm)) = sep else {
+                                if *hs != Vec3::zeros() {
+                                    *hs = Vec3::zeros();
+                                }
+                                if wall_roll_on {
+                                    wroll[k * nw + w] = Vec3::zeros();
+                                }
+                                continue;
                             };
+                            let delta = ri - dist;
+                            max_ov = max_ov.max(0.5 * delta / ri);
+                            let ii = inv_inertia[i];
+                            let m = 1.0 / im;
                             let input = ContactInput {
                                 n: nrm,
                                 delta,
-                                v_rel: vi - p.vel[j],
-                                w_arm: ri * wi + rj * wj,
-                                w_rel: wi - wj,
-                                m_eff: 1.0 / (imi + imj),
-                                r_eff,
-                                i_roll,
-                                inv_i_sum,
-                                mu: if imi == 0.0 || imj == 0.0 {
-                                    cfg.friction.fixed
-                                } else {
-                                    cfg.friction.particle
-                                },
+                                v_rel: vel[k],
+                                w_arm: ri * omega[k],
+                                w_rel: omega[k],
+                                m_eff: m,
+                                r_eff: ri,
+                                i_roll: 1.0 / ii + m * ri * ri,
+                                inv_i_sum: ii,
+                                mu: wall.mu,
                             };
                             let out = hooke_history(
                                 &input,
                                 &cfg.law,
                                 &cfg.rolling,
                                 &cfg.adhesion,
-                                cfg.dt,
-                                &mut shear[local],
-                                if has_roll { Some(&mut roll[local]) } else { None },
+                                dt,
+                                hs,
+                                if wall_roll_on { Some(&mut wroll[k * nw + w]) } else { None },
                             );
-                            buf[local] = PairOut {
-                                f: out.force,
-                                ti: -ri * out.n_cross_ft + out.m_roll,
-                                tj: -rj * out.n_cross_ft - out.m_roll,
-                            };
+                            f += out.force;
+                            t += -ri * out.n_cross_ft + out.m_roll;
                         }
                     }
-                    max_ov
-                })
-                .collect()
-        });
-        let t1 = Instant::now();
-        let walls = &self.walls;
-        let nw = walls.len();
-        let buf = &self.buf;
-        let (t_off, t_pairs) = (&self.nl.t_offsets, &self.nl.t_pairs);
-        let dt = cfg.dt;
-        let g = cfg.gravity;
-        let wall_roll_on = !self.wall_roll.is_empty();
-        let pp = &mut self.p;
-        let (pos, radius, inv_mass, inv_inertia) =
-            (&pp.pos, &pp.radius, &pp.inv_mass, &pp.inv_inertia);
-        // One slice of wall history per chunk of particles (empty slices when there is none,
-        // so the zip below still visits every chunk).
-        let wall_roll_parts = chunks_or_empty(&mut self.wall_roll, CHUNK * nw, nchunks);
-        let wall_shear_parts = chunks_or_empty(&mut self.wall_shear, CHUNK * nw, nchunks);
-        let wall_max: Vec<f64> = self.pool.install(|| {
-            pp.force
-                .par_chunks_mut(CHUNK)
-                .zip(pp.torque.par_chunks_mut(CHUNK))
-                .zip(pp.vel.par_chunks_mut(CHUNK))
-                .zip(pp.omega.par_chunks_mut(CHUNK))
-                .zip(wall_shear_parts)
-                .zip(wall_roll_parts)
-                .enumerate()
-                .map(|(c, (((((force, torque), vel), omega), wshear), wroll))| {
-                    let base = c * CHUNK;
-                    let mut max_ov: f64 = 0.0;
-                    for k in 0..force.len() {
-                        let i = base + k;
-                        let mut f = Vec3::zeros();
-                        let mut t = Vec3::zeros();
-                        for q in nl_off[i] as usize..nl_off[i + 1] as usize {
-                            f += buf[q].f;
-                            t += buf[q].ti;
-                        }
-                        for &q in &t_pairs[t_off[i] as usize..t_off[i + 1] as usize] {
-                            f -= buf[q as usize].f;
-                            t += buf[q as usize].tj;
-                        }
-                        let im = inv_mass[i];
-                        if im > 0.0 && nw > 0 {
-                            let ri = radius[i];
-                            let xi = pos[i];
-                            let m = 1.0 / im;
-                            for (w, wall) in walls.iter().enumerate() {
-                                let hs = &mut wshear[k * nw + w];
-                                if !wall.enabled {
-                                    continue;
-                                }
-                                let sep = wall.separation(&xi);
-                                let Some((dist, nrm)) = sep.filter(|s| s.0 < ri) else {
-                                    *hs = Vec3::zeros();
-                                    if wall_roll_on {
-                                        wroll[k * nw + w] = Vec3::zeros();
-                                    }
-                                    continue;
-                                };
-                                let delta = ri - dist;
-                                max_ov = max_ov.max(0.5 * delta / ri);
-                                let ii = inv_inertia[i];
-                                let input = ContactInput {
-                                    n: nrm,
-                                    delta,
-                                    v_rel: vel[k],
-                                    w_arm: ri * omega[k],
-                                    w_rel: omega[k],
-                                    m_eff: m,
-                                    r_eff: ri,
-                                    i_roll: 1.0 / ii + m * ri * ri,
-                                    inv_i_sum: ii,
-                                    mu: wall.mu,
-                                };
-                                let out = hooke_history(
-                                    &input,
-                                    &cfg.law,
-                                    &cfg.rolling,
-                                    &cfg.adhesion,
-                                    dt,
-                                    hs,
-                                    if wall_roll_on { Some(&mut wroll[k * nw + w]) } else { None },
-                                );
-                                f += out.force;
-                                t += -ri * out.n_cross_ft + out.m_roll;
-                            }
-                        }
-                        force[k] = f;
-                        torque[k] = t;
-                        if im > 0.0 {
-                            vel[k] += 0.5 * dt * (f * im + g);
-                            omega[k] += 0.5 * dt * inv_inertia[i] * t;
-                        }
+                    force[k] = f;
+                    torque[k] = t;
+                    if im > 0.0 {
+                        vel[k] += 0.5 * dt * (f * im + g);
+                        omega[k] += 0.5 * dt * inv_inertia[i] * t;
                     }
-                    max_ov
-                })
-                .collect()
-        });
+                }
+                max_ov
+            })
+            .collect();
         let t2 = Instant::now();
         for m in pair_max.into_iter().chain(wall_max) {
             self.stats.max_overlap_over_d = self.stats.max_overlap_over_d.max(m);
@@ -562,15 +667,13 @@ impl System {
     /// Energy stored in the normal springs of all contacts, ½ kn δ² each (J).
     pub fn normal_spring_energy(&self) -> f64 {
         let kn = self.cfg.law.kn;
-        let lz = self.cfg.domain.periodic_z.map(|(z0, z1)| z1 - z0);
+        let periods = self.periods();
         let mut e = 0.0;
         for i in 0..self.p.len() {
             for k in self.nl.offsets[i] as usize..self.nl.offsets[i + 1] as usize {
                 let j = self.nl.j[k] as usize;
                 let mut d = self.p.pos[i] - self.p.pos[j];
-                if let Some(l) = lz {
-                    d.z -= l * (d.z / l).round();
-                }
+                min_image(&mut d, &periods);
                 let delta = self.p.radius[i] + self.p.radius[j] - d.norm();
                 if delta > 0.0 {
                     e += 0.5 * kn * delta * delta;
@@ -599,9 +702,43 @@ impl System {
             .sum()
     }
 
+    /// The deepest contact now: (i, Some(j) or None for a wall with its index, overlap / d).
+    pub fn deepest_contact(&self) -> Option<(usize, Option<usize>, Option<usize>, f64)> {
+        let periods = self.periods();
+        let mut best: Option<(usize, Option<usize>, Option<usize>, f64)> = None;
+        let mut consider = |c: (usize, Option<usize>, Option<usize>, f64)| {
+            if best.is_none_or(|b| c.3 > b.3) {
+                best = Some(c);
+            }
+        };
+        for i in 0..self.p.len() {
+            for k in self.nl.offsets[i] as usize..self.nl.offsets[i + 1] as usize {
+                let j = self.nl.j[k] as usize;
+                let mut d = self.p.pos[i] - self.p.pos[j];
+                min_image(&mut d, &periods);
+                let rs = self.p.radius[i] + self.p.radius[j];
+                let delta = rs - d.norm();
+                if delta > 0.0 {
+                    consider((i, Some(j), None, delta / rs));
+                }
+            }
+            if self.p.inv_mass[i] > 0.0 {
+                for (w, wall) in self.walls.iter().enumerate().filter(|(_, w)| w.enabled) {
+                    if let Some((dist, _)) = wall.separation(&self.p.pos[i]) {
+                        let delta = self.p.radius[i] - dist;
+                        if delta > 0.0 {
+                            consider((i, None, Some(w), 0.5 * delta / self.p.radius[i]));
+                        }
+                    }
+                }
+            }
+        }
+        best
+    }
+
     /// Number of entries in the neighbour list and of those in contact.
     pub fn pair_counts(&self) -> (usize, usize) {
-        let touching = self.buf.iter().filter(|b| b.f != Vec3::zeros()).count();
+        let touching = self.active.iter().filter(|&&a| a != 0).count();
         (self.nl.j.len(), touching)
     }
 
@@ -617,7 +754,18 @@ impl System {
             + (self.nl.offsets.capacity() + self.nl.t_offsets.capacity()) * 4
             + self.nl.x_ref.capacity() * v3
             + self.buf.capacity() * std::mem::size_of::<PairOut>()
+            + self.active.capacity()
+            + self.roll_out.capacity() * v3
             + (self.wall_shear.capacity() + self.wall_roll.capacity()) * v3
+    }
+}
+
+/// `data` split at `bounds`, or empty pieces when `data` is empty.
+fn split_or_empty<'a, T>(data: &'a mut [T], bounds: &[usize], n: usize) -> Vec<&'a mut [T]> {
+    if data.is_empty() {
+        (0..n).map(|_| <&mut [T]>::default()).collect()
+    } else {
+        split_by(data, bounds)
     }
 }
 

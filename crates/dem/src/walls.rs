@@ -49,6 +49,45 @@ impl Wall {
         }
     }
 
+    /// Like [`Wall::separation`], but returns `None` cheaply, without a square root, when the
+    /// centre is `r` or farther from the wall.
+    #[inline(always)]
+    pub(crate) fn separation_within(&self, p: &Vec3, r: f64) -> Option<(f64, Vec3)> {
+        match self.shape {
+            WallShape::Plane { point, normal } => {
+                let d = (p - point).dot(&normal);
+                if d.abs() >= r {
+                    None
+                } else if d >= 0.0 {
+                    Some((d, normal))
+                } else {
+                    Some((-d, -normal))
+                }
+            }
+            WallShape::HalfPlaneZ { origin, dir } => {
+                let wx = p.x - origin[0];
+                let wy = p.y - origin[1];
+                let t = wx * dir[0] + wy * dir[1];
+                if t >= 0.0 {
+                    // Beside the face: distance along the face normal.
+                    let cross = wx * dir[1] - wy * dir[0];
+                    if cross.abs() >= r {
+                        return None;
+                    }
+                    let s = cross.signum();
+                    Some((cross.abs(), Vec3::new(s * dir[1], -s * dir[0], 0.0)))
+                } else {
+                    let d2 = wx * wx + wy * wy;
+                    if d2 >= r * r || d2 == 0.0 {
+                        return None;
+                    }
+                    let dist = d2.sqrt();
+                    Some((dist, Vec3::new(wx / dist, wy / dist, 0.0)))
+                }
+            }
+        }
+    }
+
     /// Signed distance and unit normal (pointing from the wall to the particle centre) of the
     /// nearest wall point to `p`. Returns `None` when `p` lies exactly on the wall.
     #[inline(always)]

@@ -17,7 +17,10 @@ fn law(e: f64, tc: f64) -> ContactLaw {
 fn config(law: ContactLaw, dt: f64, mu: f64, gravity: f64) -> SystemConfig {
     SystemConfig {
         law,
-        friction: Friction { particle: mu, fixed: mu },
+        friction: Friction {
+            particle: mu,
+            fixed: mu,
+        },
         rolling: RollingModel::None,
         adhesion: Adhesion::default(),
         gravity: Vec3::new(0.0, -gravity, 0.0),
@@ -26,6 +29,7 @@ fn config(law: ContactLaw, dt: f64, mu: f64, gravity: f64) -> SystemConfig {
         domain: Domain::default(),
         threads: 1,
         sort_every: 10,
+        flux_plane: None,
     }
 }
 
@@ -72,10 +76,16 @@ fn head_on_pair_restitution_and_duration() {
     p.vel[1].x = -0.1;
     let sys = System::new(p, vec![], config(l, tc / 1000.0, 0.4, 0.0)).unwrap();
     let (e_meas, t_meas) = collide(sys, 0.2, false);
-    assert!((e_meas / e - 1.0).abs() < 0.01, "restitution {e_meas} vs {e}");
+    assert!(
+        (e_meas / e - 1.0).abs() < 0.01,
+        "restitution {e_meas} vs {e}"
+    );
     let tc_analytic = collision_time(l.kn, l.gamma_n, 0.5 * mass(R));
     assert!((tc_analytic / tc - 1.0).abs() < 1e-12);
-    assert!((t_meas / tc - 1.0).abs() < 0.02, "duration {t_meas} vs {tc}");
+    assert!(
+        (t_meas / tc - 1.0).abs() < 0.02,
+        "duration {t_meas} vs {tc}"
+    );
 }
 
 #[test]
@@ -92,8 +102,14 @@ fn head_on_wall_restitution_and_duration() {
     let floor = Wall::plane(Vec3::zeros(), Vec3::y(), 0.4);
     let sys = System::new(p, vec![floor], config(l, tc_wall / 1000.0, 0.4, 0.0)).unwrap();
     let (e_meas, t_meas) = collide(sys, 0.2, true);
-    assert!((e_meas / e_wall - 1.0).abs() < 0.01, "restitution {e_meas} vs {e_wall}");
-    assert!((t_meas / tc_wall - 1.0).abs() < 0.02, "duration {t_meas} vs {tc_wall}");
+    assert!(
+        (e_meas / e_wall - 1.0).abs() < 0.01,
+        "restitution {e_meas} vs {e_wall}"
+    );
+    assert!(
+        (t_meas / tc_wall - 1.0).abs() < 0.02,
+        "duration {t_meas} vs {tc_wall}"
+    );
 }
 
 #[test]
@@ -126,9 +142,16 @@ fn sliding_sphere_decelerates_at_mu_g_and_rolls_at_five_sevenths() {
     }
     let ((t1, v1), (t2, v2)) = (va.unwrap(), vb.unwrap());
     let decel = (v1 - v2) / (t2 - t1);
-    assert!((decel / (mu * g) - 1.0).abs() < 0.01, "deceleration {decel} vs {}", mu * g);
+    assert!(
+        (decel / (mu * g) - 1.0).abs() < 0.01,
+        "deceleration {decel} vs {}",
+        mu * g
+    );
     let v_end = sys.p.vel[0].x;
-    assert!((v_end / (5.0 / 7.0 * v0) - 1.0).abs() < 0.01, "final speed {v_end}");
+    assert!(
+        (v_end / (5.0 / 7.0 * v0) - 1.0).abs() < 0.01,
+        "final speed {v_end}"
+    );
     // And it rolls: surface speed at the contact is ~0.
     let slip = v_end + R * sys.p.omega[0].z;
     assert!(slip.abs() < 1e-3 * v0, "still slipping at {slip}");
@@ -145,7 +168,10 @@ fn resting_sphere_settles_to_mg_over_kn() {
     sys.run(20_000);
     let overlap = R - sys.p.pos[0].y;
     let expect = mass(R) * g / l.kn;
-    assert!((overlap / expect - 1.0).abs() < 1e-3, "overlap {overlap} vs {expect}");
+    assert!(
+        (overlap / expect - 1.0).abs() < 1e-3,
+        "overlap {overlap} vs {expect}"
+    );
 }
 
 /// A closed box of frictionless, undamped spheres conserves kinetic plus spring energy.
@@ -166,7 +192,9 @@ fn undamped_frictionless_box_conserves_energy() {
     let mut p = Particles::default();
     let mut seed = 12345u64;
     let mut rnd = || {
-        seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        seed = seed
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
         (seed >> 11) as f64 / (1u64 << 53) as f64
     };
     let spacing = 2.4 * R;
@@ -192,7 +220,11 @@ fn undamped_frictionless_box_conserves_energy() {
         worst = worst.max((e / e0 - 1.0).abs());
     }
     assert!(sys.stats.steps == 10_000);
-    assert!(sys.stats.rebuilds > 5, "the lists were rebuilt: {}", sys.stats.rebuilds);
+    assert!(
+        sys.stats.rebuilds > 5,
+        "the lists were rebuilt: {}",
+        sys.stats.rebuilds
+    );
     assert!(worst < 1e-4, "relative energy drift {worst}");
 }
 
@@ -245,7 +277,10 @@ fn by_id(sys: &System) -> Vec<(u32, [f64; 9])> {
 
 #[test]
 fn bit_identical_on_one_and_two_threads() {
-    let rolling = RollingModel::Epsd { mu_r: 0.1, eta_r: 0.3 };
+    let rolling = RollingModel::Epsd {
+        mu_r: 0.1,
+        eta_r: 0.3,
+    };
     let a = falling_pile(1, rolling, 5);
     let b = falling_pile(2, rolling, 5);
     assert!(a.p.len() > 500);
@@ -278,7 +313,10 @@ fn history_survives_reordering() {
 fn rolling_resistance_decelerates_at_five_sevenths_mu_r_g() {
     for model in [
         RollingModel::ConstantTorque { mu_r: 0.1 },
-        RollingModel::Epsd { mu_r: 0.1, eta_r: 0.3 },
+        RollingModel::Epsd {
+            mu_r: 0.1,
+            eta_r: 0.3,
+        },
     ] {
         let (g, v0, mu_r) = (9.81, 0.2, 0.1);
         let l = law(0.9, 5e-4);
@@ -298,10 +336,17 @@ fn rolling_resistance_decelerates_at_five_sevenths_mu_r_g() {
         let (t2, v2) = (sys.time(), sys.p.vel[0].x);
         let decel = (v1 - v2) / (t2 - t1);
         let expect = 5.0 / 7.0 * mu_r * g;
-        assert!((decel / expect - 1.0).abs() < 0.02, "{model:?}: {decel} vs {expect}");
+        assert!(
+            (decel / expect - 1.0).abs() < 0.02,
+            "{model:?}: {decel} vs {expect}"
+        );
         // Once stopped it stays stopped (no chatter).
         sys.run(40_000);
-        assert!(sys.p.vel[0].x.abs() < 1e-4, "{model:?}: creeps at {}", sys.p.vel[0].x);
+        assert!(
+            sys.p.vel[0].x.abs() < 1e-4,
+            "{model:?}: creeps at {}",
+            sys.p.vel[0].x
+        );
     }
 }
 
@@ -311,9 +356,14 @@ fn adhesion_adds_pull_off_force() {
     let l = law(0.9, 5e-4);
     let m = mass(R);
     let g = 9.81;
-    let adhesion = Adhesion { surface_energy_j_m2: 0.05 };
+    let adhesion = Adhesion {
+        surface_energy_j_m2: 0.05,
+    };
     let f_adh = adhesion.pull_off_force(R);
-    assert!(f_adh > 2.0 * m * g, "test needs adhesion stronger than weight");
+    assert!(
+        f_adh > 2.0 * m * g,
+        "test needs adhesion stronger than weight"
+    );
     for (gravity, expect) in [(g, (m * g + f_adh) / l.kn), (-g, (f_adh - m * g) / l.kn)] {
         let mut p = Particles::default();
         // Start just touching: adhesion acts only in contact.
@@ -324,7 +374,10 @@ fn adhesion_adds_pull_off_force() {
         let mut sys = System::new(p, vec![floor], cfg).unwrap();
         sys.run(30_000);
         let overlap = R - sys.p.pos[0].y;
-        assert!((overlap / expect - 1.0).abs() < 1e-3, "g={gravity}: {overlap} vs {expect}");
+        assert!(
+            (overlap / expect - 1.0).abs() < 1e-3,
+            "g={gravity}: {overlap} vs {expect}"
+        );
     }
     // Without adhesion, hanging under the plane it falls off.
     let mut p = Particles::default();
@@ -368,7 +421,11 @@ fn half_plane_edge_is_a_corner() {
     let wall = Wall::half_plane_z([0.0, 0.0], [0.0, 1.0], 0.0);
     let mut sys = System::new(p, vec![wall], config(l, 1e-5, 0.0, 0.0)).unwrap();
     sys.run(300);
-    assert!(sys.p.vel[0].y < 0.0, "reflected by the edge: {}", sys.p.vel[0].y);
+    assert!(
+        sys.p.vel[0].y < 0.0,
+        "reflected by the edge: {}",
+        sys.p.vel[0].y
+    );
     // The same sphere beside the wall face slides past it untouched when moving along it.
     let mut p = Particles::default();
     p.push_sphere(Vec3::new(R + 1e-4, -0.01, 0.005), R, RHO);
@@ -389,10 +446,18 @@ fn bad_parameters_name_the_field() {
     assert!(err.to_string().starts_with("mu_p:"), "{err}");
     let mut cfg = config(l, 0.0, 0.4, 9.81);
     cfg.dt = 0.0;
-    assert!(System::new(p.clone(), vec![], cfg).err().unwrap().to_string().starts_with("dt_s:"));
+    assert!(System::new(p.clone(), vec![], cfg)
+        .err()
+        .unwrap()
+        .to_string()
+        .starts_with("dt_s:"));
     let e = ContactLaw::from_restitution(1.5, 5e-4, 1e-6).err().unwrap();
     assert!(e.to_string().starts_with("e:"), "{e}");
     let mut cfg = config(l, 1e-5, 0.4, 9.81);
     cfg.rolling = RollingModel::ConstantTorque { mu_r: -1.0 };
-    assert!(System::new(p, vec![], cfg).err().unwrap().to_string().starts_with("mu_r:"));
+    assert!(System::new(p, vec![], cfg)
+        .err()
+        .unwrap()
+        .to_string()
+        .starts_with("mu_r:"));
 }

@@ -5,7 +5,11 @@ mod cmd;
 use clap::{Parser, Subcommand};
 
 #[derive(Parser)]
-#[command(name = "hopper", version, about = "Calibrate a DEM model of a quasi-2D wedge hopper against measured velocity fields")]
+#[command(
+    name = "hopper",
+    version,
+    about = "Calibrate a DEM model of a quasi-2D wedge hopper against measured velocity fields"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -13,6 +17,11 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
+    /// Run one hopper case; writes DIR/result.json, DIR/profile.csv and DIR/massflow.csv.
+    Simulate(cmd::simulate::SimulateArgs),
+    /// Throughput of the benchmark case (particle-steps per second), one JSON line per
+    /// thread count.
+    Bench(cmd::bench::BenchArgs),
     /// Fit the paper's velocity-field model (eqs 4.1–4.3, two-stage) to a profile CSV.
     Fit(cmd::fit::FitArgs),
     /// Compare two profile CSVs on their common bins.
@@ -26,6 +35,8 @@ fn main() -> std::process::ExitCode {
         .init();
     let cli = Cli::parse();
     let result = match cli.command {
+        Command::Simulate(args) => cmd::simulate::run(args),
+        Command::Bench(args) => cmd::bench::run(args),
         Command::Fit(args) => cmd::fit::run(args),
         Command::Compare(args) => cmd::compare::run(args),
     };

@@ -1,3 +1,5 @@
 //! One module per subcommand.
+pub mod bench;
 pub mod compare;
 pub mod fit;
+pub mod simulate;

@@ -1,0 +1,359 @@
+//! One hopper run: load or make the settled bed, open the orifice, warm up, then measure ṁ
+//! and the binned field. The result is plain data in the paper's units.
+
+use std::path::PathBuf;
+use std::time::Instant;
+
+use dem::{Adhesion, ContactLaw, Domain, FluxPlane, Friction, Particles, RollingModel, System, SystemConfig, Vec3};
+use serde::{Deserialize, Serialize};
+
+use crate::bed::{make_bed, Bed};
+use crate::error::{Error, FailureKind, Result};
+use crate::geometry::{Geometry, WALL_FLOOR};
+use crate::measure::{
+    profile_csv, steady_stats, CartesianMaps, CartesianSampler, Layer, MassFlowMeter, PolarSampler, ProfileBin,
+    SteadyStats,
+};
+use crate::spec::{CaseSpec, Derived, RollingKind, SIMULATOR_VERSION};
+
+/// Gravity (m/s²).
+pub const G: f64 = 9.81;
+/// A run whose largest overlap exceeds this fraction of a diameter has blown up.
+pub const MAX_OVERLAP_OVER_D: f64 = 0.25;
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Phase {
+    Filling,
+    Warmup,
+    Measuring,
+}
+
+#[derive(Clone, Copy, Debug, Serialize)]
+pub struct Progress {
+    pub phase: Phase,
+    pub sim_time_s: f64,
+    /// Of the whole run: 0 at the start, 1 when done (filling counts as its first 20 %).
+    pub fraction: f64,
+}
+
+pub struct RunOptions<'a> {
+    pub threads: usize,
+    /// Where settled beds are kept and found (by bed key); none: settle in memory.
+    pub bed_dir: Option<PathBuf>,
+    pub progress: Option<&'a mut dyn FnMut(&Progress)>,
+}
+
+impl Default for RunOptions<'_> {
+    fn default() -> Self {
+        Self {
+            threads: 1,
+            bed_dir: None,
+            progress: None,
+        }
+    }
+}
+
+/// Free surface and re-entry at the top (the 16-cm-fill-under-16-cm-top failure).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Reentry {
+    /// Highest slow bead (|v| < 5 cm/s) seen inside the hopper during the measurement.
+    pub free_surface_max_cm: f64,
+    pub free_surface_mean_cm: f64,
+    /// Space left between that surface and the top, where recycled beads re-enter.
+    pub top_clearance_cm: f64,
+    /// The heap reaches the top or ṁ oscillates: the re-entering beads disturb the flow.
+    pub blocked: bool,
+}
+
+/// Everything a run measured.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct RunResult {
+    pub simulator_version: String,
+    pub spec: CaseSpec,
+    pub particles: usize,
+    pub fixed_particles: usize,
+    pub steps: u64,
+    pub dt_s: f64,
+    pub collision_time_s: f64,
+    pub kn_n_m: f64,
+    pub gamma_n_per_s: f64,
+    pub settled_height_cm: f64,
+    pub mass_flow_g_s: f64,
+    pub mass_flow_se_g_s: f64,
+    pub mass_flow: SteadyStats,
+    pub reentry: Reentry,
+    pub max_overlap_over_d: f64,
+    pub wall_time_s: f64,
+    pub particle_steps_per_s: f64,
+    pub stage_times: dem::StageTimes,
+    pub neighbor_rebuilds: u64,
+    /// r range (cm) the preset resolves faithfully; comparisons use only these bins.
+    pub resolved_r_cm: (f64, f64),
+    /// ṁ(t) from the opening of the orifice: (t_s, g/s).
+    pub mass_flow_series: Vec<(f64, f64)>,
+    pub warmup_s: f64,
+    /// Glass-wall layers (the camera's view) and the bulk between them.
+    pub profile: Vec<ProfileBin>,
+    pub profile_bulk: Vec<ProfileBin>,
+    pub maps: CartesianMaps,
+}
+
+impl RunResult {
+    pub fn profile_csv(&self) -> String {
+        profile_csv(&self.profile)
+    }
+
+    pub fn profile_bulk_csv(&self) -> String {
+        profile_csv(&self.profile_bulk)
+    }
+
+    pub fn massflow_csv(&self) -> String {
+        let mut s = String::from("t_s,mass_flow_g_s,window\n");
+        for (t, m) in &self.mass_flow_series {
+            let w = if *t >= self.warmup_s { "measure" } else { "warmup" };
+            s.push_str(&format!("{t:.4},{m:.3},{w}\n"));
+        }
+        s
+    }
+}
+
+/// The DEM system for `spec` with `particles`; `discharge` opens the floor and recycles.
+pub fn build_system(spec: &CaseSpec, particles: Particles, threads: usize, discharge: bool) -> Result<System> {
+    let d: Derived = spec.derived()?;
+    let g = Geometry::from_spec(spec);
+    let law = ContactLaw {
+        kn: d.kn,
+        kt: spec.kt_over_kn * d.kn,
+        gamma_n: d.gamma_n,
+        gamma_t: spec.gamma_t_over_gamma_n * d.gamma_n,
+    };
+    let rolling = if spec.mu_r > 0.0 {
+        match spec.rolling_model {
+            RollingKind::ConstantTorque => RollingModel::ConstantTorque { mu_r: spec.mu_r },
+            RollingKind::Epsd => RollingModel::Epsd {
+                mu_r: spec.mu_r,
+                eta_r: spec.eta_r,
+            },
+        }
+    } else {
+        RollingModel::None
+    };
+    let cfg = SystemConfig {
+        law,
+        friction: Friction {
+            particle: spec.mu_p,
+            fixed: spec.mu_w,
+        },
+        rolling,
+        adhesion: Adhesion {
+            surface_energy_j_m2: spec.surface_energy_j_m2,
+        },
+        gravity: Vec3::new(0.0, -G, 0.0),
+        dt: d.dt,
+        skin: spec.skin_over_d * spec.d_mean_mm * 1e-3,
+        domain: Domain {
+            periodic_z: (!g.front_back_walls).then_some((0.0, g.b)),
+            recycle_y: discharge.then_some((-g.exit_depth, g.height)),
+        },
+        threads,
+        sort_every: 20,
+        // The orifice: beads leaving the hopper between its edges (with a diameter's margin
+        // for the corner) count towards ṁ.
+        flux_plane: Some(FluxPlane {
+            y: 0.0,
+            x_min: -0.5 * g.d0 - d_mean_m(spec),
+            x_max: 0.5 * g.d0 + d_mean_m(spec),
+            bin_s: spec.massflow_bin_s,
+        }),
+    };
+    let walls = g.walls(spec.mu_w, spec.mu_g, spec.mu_p);
+    let mut sys = System::new(particles, walls, cfg)?;
+    if discharge {
+        sys.set_wall_enabled(WALL_FLOOR, false);
+    }
+    Ok(sys)
+}
+
+fn d_mean_m(spec: &CaseSpec) -> f64 {
+    spec.d_mean_mm * 1e-3
+}
+
+/// Loads the bed for `spec` from `bed_dir` or makes (and files) it.
+pub fn obtain_bed(spec: &CaseSpec, opts: &mut RunOptions<'_>) -> Result<Bed> {
+    let key = spec.bed_key();
+    let path = opts.bed_dir.as_ref().map(|d| d.join(format!("bed-{key}.json")));
+    if let Some(p) = &path {
+        if p.exists() {
+            let bed = Bed::load(p)?;
+            if bed.key == key {
+                return Ok(bed);
+            }
+        }
+    }
+    let mut cb = |t: f64, _ratio: f64| {
+        if let Some(f) = opts.progress.as_mut() {
+            f(&Progress {
+                phase: Phase::Filling,
+                sim_time_s: t,
+                fraction: 0.2 * (t / 0.5).min(0.99),
+            });
+        }
+    };
+    let bed = make_bed(spec, opts.threads, &mut cb)?;
+    if let (Some(p), Some(dir)) = (&path, &opts.bed_dir) {
+        std::fs::create_dir_all(dir).map_err(|e| Error::io(format!("creating {}", dir.display()), e))?;
+        bed.save(p)?;
+    }
+    Ok(bed)
+}
+
+/// Runs one case to its result.
+pub fn run_case(spec: &CaseSpec, mut opts: RunOptions<'_>) -> Result<RunResult> {
+    spec.validate()?;
+    let bed = obtain_bed(spec, &mut opts)?;
+    let d = spec.derived()?;
+    let g = Geometry::from_spec(spec);
+    let mut sys = build_system(spec, bed.to_particles(spec.rho_kg_m3), opts.threads, true)?;
+    let n_total = sys.p.len();
+    let warm_steps = (spec.warmup_s / d.dt).round() as u64;
+    let meas_steps = (spec.measure_s / d.dt).round() as u64;
+    let sample_every = ((spec.sample_interval_s / d.dt).round() as u64).max(1);
+    let total = warm_steps + meas_steps;
+    let nbatch = 10;
+    let d_mean = d_mean_m(spec);
+    let r_max = g.polar(g.half_width(g.height), g.height).0;
+    let mut polar = PolarSampler::new(&g, r_max, 0.002, 0.0005, 2f64.to_radians(), nbatch);
+    let mut cart = CartesianSampler::new(&g, 0.002);
+    let (mut surf_max, mut surf_sum, mut surf_n) = (0.0f64, 0.0f64, 0u64);
+    let started = Instant::now();
+    // Steps run in blocks that end at each sample of the measurement (and every ~1 % of the
+    // run for progress and checks), so the DEM loops stay inside the thread pool.
+    let check_every = (total / 100).max(1);
+    let mut step = 0u64;
+    while step < total {
+        let next_sample = if step < warm_steps {
+            warm_steps + sample_every
+        } else {
+            step + sample_every - (step - warm_steps) % sample_every
+        };
+        let next_check = (step / check_every + 1) * check_every;
+        let target = next_sample.min(next_check).min(total);
+        sys.run(target - step);
+        step = target;
+        let t = sys.time();
+        if step > warm_steps && (step - warm_steps) % sample_every == 0 {
+            let batch = (((step - warm_steps) as f64 / meas_steps as f64) * nbatch as f64) as usize;
+            polar.begin_frame(batch);
+            cart.begin_frame();
+            let mut surf: f64 = 0.0;
+            for i in 0..n_total {
+                if sys.p.is_fixed(i) {
+                    continue;
+                }
+                let x = sys.p.pos[i];
+                let v = sys.p.vel[i];
+                if x.y <= 0.0 || x.y > g.height + d_mean {
+                    continue;
+                }
+                if v.norm() < 0.05 {
+                    surf = surf.max(x.y + sys.p.radius[i]);
+                }
+                let (r, theta) = g.polar(x.x, x.y);
+                if theta > g.theta_w {
+                    continue;
+                }
+                let xf = x.x.abs();
+                let cxf = if x.x < 0.0 { -v.x } else { v.x };
+                let yy = x.y - g.y_apex();
+                let c_r = (cxf * xf + v.y * yy) / r;
+                let c_t = (cxf * yy - v.y * xf) / r;
+                let dia = 2.0 * sys.p.radius[i];
+                let wall_layer = x.z < d_mean || x.z > g.b - d_mean;
+                let layer = if wall_layer { Layer::Wall } else { Layer::Bulk };
+                polar.add(layer, batch, r, theta, c_r, c_t, dia);
+                if wall_layer {
+                    cart.add(x.x, x.y, v.x, v.y, dia);
+                }
+            }
+            surf_max = surf_max.max(surf);
+            surf_sum += surf;
+            surf_n += 1;
+        }
+        if sys.stats.non_finite {
+            return Err(Error::Failed {
+                kind: FailureKind::NonFinite,
+                detail: format!("non-finite position at t = {t:.4} s"),
+            });
+        }
+        if sys.stats.max_overlap_over_d > MAX_OVERLAP_OVER_D {
+            return Err(Error::Failed {
+                kind: FailureKind::BlownUpOverlap,
+                detail: format!(
+                    "overlap reached {:.3} d at t = {t:.4} s (limit {MAX_OVERLAP_OVER_D})",
+                    sys.stats.max_overlap_over_d
+                ),
+            });
+        }
+        if let Some(f) = opts.progress.as_mut() {
+            f(&Progress {
+                phase: if step <= warm_steps { Phase::Warmup } else { Phase::Measuring },
+                sim_time_s: t,
+                fraction: 0.2 + 0.8 * step as f64 / total as f64,
+            });
+        }
+    }
+    let mut meter = MassFlowMeter::new(spec.massflow_bin_s);
+    for (k, m) in sys.flux_kg().iter().enumerate() {
+        meter.add((k as f64 + 0.5) * spec.massflow_bin_s, *m);
+    }
+    let wall = started.elapsed().as_secs_f64();
+    let t_end = sys.time();
+    let series = meter.series(t_end);
+    let window: Vec<f64> = series.iter().filter(|(t, _)| *t >= spec.warmup_s).map(|(_, m)| *m).collect();
+    let stats = steady_stats(&window, spec.massflow_bin_s);
+    if window.iter().all(|m| *m <= 0.0) {
+        return Err(Error::Failed {
+            kind: FailureKind::NoFlow,
+            detail: "nothing left through the orifice during the measurement (clogged)".into(),
+        });
+    }
+    let mobile = bed.mobile;
+    let surface_mean = if surf_n > 0 { surf_sum / surf_n as f64 } else { 0.0 };
+    let clearance = g.height - surf_max;
+    let walls_in_layer = if g.front_back_walls { 2.0 } else { 2.0 };
+    let bulk_layers = ((g.b - 2.0 * d_mean) / d_mean).max(1.0);
+    let min_samples = 20;
+    Ok(RunResult {
+        simulator_version: SIMULATOR_VERSION.into(),
+        spec: spec.clone(),
+        particles: mobile,
+        fixed_particles: bed.fixed,
+        steps: sys.stats.steps,
+        dt_s: d.dt,
+        collision_time_s: d.tc,
+        kn_n_m: d.kn,
+        gamma_n_per_s: d.gamma_n,
+        settled_height_cm: bed.settled_height_cm,
+        mass_flow_g_s: stats.mean,
+        mass_flow_se_g_s: stats.se,
+        reentry: Reentry {
+            free_surface_max_cm: surf_max * 100.0,
+            free_surface_mean_cm: surface_mean * 100.0,
+            top_clearance_cm: clearance * 100.0,
+            blocked: clearance < d_mean || stats.oscillating,
+        },
+        mass_flow: stats,
+        max_overlap_over_d: sys.stats.max_overlap_over_d,
+        wall_time_s: wall,
+        particle_steps_per_s: mobile as f64 * sys.stats.steps as f64 / wall,
+        stage_times: sys.stats.times,
+        neighbor_rebuilds: sys.stats.rebuilds,
+        resolved_r_cm: spec.preset.resolved_r_cm(),
+        mass_flow_series: series,
+        warmup_s: spec.warmup_s,
+        profile: polar.profile(Layer::Wall, min_samples, walls_in_layer),
+        profile_bulk: polar.profile(Layer::Bulk, min_samples, bulk_layers),
+        maps: cart.maps(walls_in_layer),
+    })
+}

@@ -1,0 +1,427 @@
+//! The case spec: every parameter of a hopper run, in the paper's units (cm, mm, degrees,
+//! kg/m³, s), with presets, overrides and validation that names the offending field.
+
+use serde::{Deserialize, Serialize};
+use serde_json::{Map, Value};
+
+use crate::error::{Error, Result};
+
+/// Version of the simulator, part of every case id: bump it when a change alters results.
+pub const SIMULATOR_VERSION: &str = concat!("hopper-dem-", env!("CARGO_PKG_VERSION"), "+1");
+
+/// Preset names.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Preset {
+    Smoke,
+    Quick,
+    Standard,
+    Paper,
+}
+
+impl Preset {
+    pub const ALL: [Preset; 4] = [Preset::Smoke, Preset::Quick, Preset::Standard, Preset::Paper];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Preset::Smoke => "smoke",
+            Preset::Quick => "quick",
+            Preset::Standard => "standard",
+            Preset::Paper => "paper",
+        }
+    }
+
+    pub fn parse(s: &str) -> Result<Self> {
+        Self::ALL
+            .into_iter()
+            .find(|p| p.name() == s)
+            .ok_or_else(|| Error::invalid("preset", format!("unknown preset {s:?}; expected smoke, quick, standard or paper")))
+    }
+
+    /// The preset's full spec.
+    pub fn spec(self) -> CaseSpec {
+        let base = CaseSpec {
+            preset: self,
+            seed: 1,
+            mu_g: 0.15,
+            mu_p: 0.4,
+            mu_w: 0.4,
+            e: 0.9,
+            collision_time_s: Some(5e-4),
+            kn_n_m: None,
+            kt_over_kn: 2.0 / 7.0,
+            gamma_t_over_gamma_n: 0.5,
+            d_mean_mm: 1.86,
+            d_sd_mm: 0.17,
+            rho_kg_m3: 2470.0,
+            d0_cm: 2.5,
+            b_cm: 1.2,
+            theta_w_deg: 20.0,
+            height_cm: 8.0,
+            fill_height_cm: 7.5,
+            fill_fraction: 0.58,
+            dt_s: None,
+            warmup_s: 0.5,
+            measure_s: 1.0,
+            sample_interval_s: 0.002,
+            massflow_bin_s: 0.01,
+            exit_depth_cm: 0.75,
+            skin_over_d: 0.3,
+            mu_r: 0.0,
+            rolling_model: RollingKind::Epsd,
+            eta_r: 0.3,
+            surface_energy_j_m2: 0.0,
+            front_back_walls: true,
+            grit: None,
+            grit_d_mm: None,
+        };
+        match self {
+            Preset::Smoke => CaseSpec {
+                d0_cm: 1.5,
+                height_cm: 4.5,
+                fill_height_cm: 3.3,
+                warmup_s: 0.3,
+                measure_s: 0.6,
+                sample_interval_s: 0.004,
+                exit_depth_cm: 0.6,
+                ..base
+            },
+            Preset::Quick => base,
+            Preset::Standard => CaseSpec {
+                height_cm: 18.0,
+                fill_height_cm: 16.0,
+                ..base
+            },
+            Preset::Paper => CaseSpec {
+                height_cm: 38.5,
+                fill_height_cm: 36.5,
+                collision_time_s: Some(6e-5),
+                dt_s: Some(1.2e-6),
+                warmup_s: 1.0,
+                measure_s: 0.6,
+                ..base
+            },
+        }
+    }
+
+    /// The r range (cm) over which this preset's front-layer field matches a tall hopper's,
+    /// measured as described in the README (section "Presets and what they resolve"). The
+    /// ranking compares fields only there.
+    pub fn resolved_r_cm(self) -> (f64, f64) {
+        match self {
+            Preset::Smoke => (2.4, 5.0),
+            Preset::Quick => (3.9, 7.5),
+            Preset::Standard => (3.9, 11.0),
+            Preset::Paper => (3.9, 30.0),
+        }
+    }
+}
+
+/// How rolling resistance is modelled when `mu_r > 0`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum RollingKind {
+    ConstantTorque,
+    Epsd,
+}
+
+/// One hopper run. Keys use the paper's names; units are in the names where they are not
+/// the paper's dimensionless coefficients.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CaseSpec {
+    pub preset: Preset,
+    pub seed: u64,
+    /// Friction: particle–glass (front/back walls), particle–particle, particle–sidewall.
+    pub mu_g: f64,
+    pub mu_p: f64,
+    pub mu_w: f64,
+    /// Normal restitution coefficient.
+    pub e: f64,
+    /// Binary collision time of two mean particles; gives kn unless `kn_n_m` is set.
+    pub collision_time_s: Option<f64>,
+    pub kn_n_m: Option<f64>,
+    pub kt_over_kn: f64,
+    pub gamma_t_over_gamma_n: f64,
+    pub d_mean_mm: f64,
+    pub d_sd_mm: f64,
+    pub rho_kg_m3: f64,
+    /// Orifice width D0, gap between front and back walls B, half-angle θw.
+    pub d0_cm: f64,
+    pub b_cm: f64,
+    pub theta_w_deg: f64,
+    /// Height of the sidewalls above the orifice; recycled beads re-enter here.
+    pub height_cm: f64,
+    /// Target height of the settled bed above the orifice.
+    pub fill_height_cm: f64,
+    /// Solid fraction assumed to size the bed from `fill_height_cm`.
+    pub fill_fraction: f64,
+    /// Time step; 1/50 of the collision time when absent.
+    pub dt_s: Option<f64>,
+    pub warmup_s: f64,
+    pub measure_s: f64,
+    pub sample_interval_s: f64,
+    pub massflow_bin_s: f64,
+    /// How far below the orifice a bead falls before it is recycled to the top.
+    pub exit_depth_cm: f64,
+    pub skin_over_d: f64,
+    /// Rolling-friction coefficient μr (0: off), its model and the EPSD damping ratio.
+    pub mu_r: f64,
+    pub rolling_model: RollingKind,
+    pub eta_r: f64,
+    /// Cohesion: surface energy γ (J/m²) of a DMT-type adhesive pull (0: off).
+    pub surface_energy_j_m2: f64,
+    /// Glass front and back walls; `false` makes the hopper periodic in z.
+    pub front_back_walls: bool,
+    /// Sandpaper grit number of rough sidewalls (60, 80, 100); none: smooth.
+    pub grit: Option<u32>,
+    /// Grit particle diameter, overriding the FEPA P-grade size of `grit`.
+    pub grit_d_mm: Option<f64>,
+}
+
+/// Mean particle diameter (mm) of FEPA P-grade sandpaper, by grit number.
+pub fn grit_diameter_mm(grit: u32) -> Option<f64> {
+    match grit {
+        40 => Some(0.425),
+        60 => Some(0.269),
+        80 => Some(0.201),
+        100 => Some(0.162),
+        120 => Some(0.125),
+        _ => None,
+    }
+}
+
+impl CaseSpec {
+    /// Builds a spec from a preset and overrides (a JSON object, e.g. parsed from TOML or
+    /// `--set` pairs). Unknown keys and wrong types are errors that name the key.
+    pub fn from_overrides(preset: Preset, overrides: &Map<String, Value>) -> Result<Self> {
+        let preset = match overrides.get("preset") {
+            Some(Value::String(s)) => Preset::parse(s)?,
+            Some(other) => return Err(Error::invalid("preset", format!("must be a string, got {other}"))),
+            None => preset,
+        };
+        let mut base = match serde_json::to_value(preset.spec()) {
+            Ok(Value::Object(m)) => m,
+            _ => return Err(Error::invalid("preset", "cannot serialise preset")),
+        };
+        for (k, v) in overrides {
+            if !base.contains_key(k) {
+                return Err(Error::invalid_owned(k.clone(), "unknown parameter".into()));
+            }
+            base.insert(k.clone(), v.clone());
+        }
+        let spec: CaseSpec = serde_json::from_value(Value::Object(base.clone())).map_err(|e| {
+            // serde names the type, not the key: find which key fails on its own.
+            let key = base
+                .iter()
+                .find(|(k, _)| overrides.contains_key(*k) && check_one(preset, k, &base).is_err())
+                .map(|(k, _)| k.clone())
+                .unwrap_or_else(|| "spec".into());
+            Error::invalid_owned(key, e.to_string())
+        })?;
+        spec.validate()?;
+        Ok(spec)
+    }
+
+    /// Parses a TOML or JSON case file (by content), then applies `--set KEY=VALUE` pairs.
+    pub fn from_file_and_sets(
+        preset: Option<Preset>,
+        file_text: Option<&str>,
+        sets: &[(String, String)],
+    ) -> Result<Self> {
+        let mut over = Map::new();
+        if let Some(text) = file_text {
+            let t = text.trim_start();
+            let v: Value = if t.starts_with('{') {
+                serde_json::from_str(text).map_err(|e| Error::invalid("case file", format!("JSON: {e}")))?
+            } else {
+                let tv: toml::Value =
+                    toml::from_str(text).map_err(|e| Error::invalid("case file", format!("TOML: {e}")))?;
+                serde_json::to_value(tv).map_err(|e| Error::invalid("case file", e.to_string()))?
+            };
+            match v {
+                Value::Object(m) => over.extend(m),
+                _ => return Err(Error::invalid("case file", "must be a table of parameters")),
+            }
+        }
+        if let Some(p) = preset {
+            over.insert("preset".into(), Value::String(p.name().into()));
+        }
+        for (k, v) in sets {
+            over.insert(k.clone(), parse_value(v));
+        }
+        Self::from_overrides(preset.unwrap_or(Preset::Quick), &over)
+    }
+
+    /// Checks every range; the message names the field and the reason.
+    pub fn validate(&self) -> Result<()> {
+        let pos = |name: &'static str, v: f64| -> Result<()> {
+            if v > 0.0 && v.is_finite() {
+                Ok(())
+            } else {
+                Err(Error::invalid(name, format!("must be positive, got {v}")))
+            }
+        };
+        let nonneg = |name: &'static str, v: f64| -> Result<()> {
+            if v >= 0.0 && v.is_finite() {
+                Ok(())
+            } else {
+                Err(Error::invalid(name, format!("must be ≥ 0, got {v}")))
+            }
+        };
+        nonneg("mu_g", self.mu_g)?;
+        nonneg("mu_p", self.mu_p)?;
+        nonneg("mu_w", self.mu_w)?;
+        nonneg("mu_r", self.mu_r)?;
+        nonneg("eta_r", self.eta_r)?;
+        nonneg("surface_energy_j_m2", self.surface_energy_j_m2)?;
+        if !(self.e > 0.0 && self.e <= 1.0) {
+            return Err(Error::invalid("e", format!("restitution must be in (0, 1], got {}", self.e)));
+        }
+        match (self.collision_time_s, self.kn_n_m) {
+            (_, Some(kn)) => pos("kn_n_m", kn)?,
+            (Some(tc), None) => pos("collision_time_s", tc)?,
+            (None, None) => return Err(Error::invalid("kn_n_m", "give kn_n_m or collision_time_s")),
+        }
+        nonneg("kt_over_kn", self.kt_over_kn)?;
+        nonneg("gamma_t_over_gamma_n", self.gamma_t_over_gamma_n)?;
+        pos("d_mean_mm", self.d_mean_mm)?;
+        nonneg("d_sd_mm", self.d_sd_mm)?;
+        if self.d_mean_mm - 3.0 * self.d_sd_mm <= 0.0 {
+            return Err(Error::invalid("d_sd_mm", "mean − 3 sd must stay positive"));
+        }
+        pos("rho_kg_m3", self.rho_kg_m3)?;
+        pos("d0_cm", self.d0_cm)?;
+        pos("b_cm", self.b_cm)?;
+        if !(self.theta_w_deg > 0.0 && self.theta_w_deg < 60.0) {
+            return Err(Error::invalid("theta_w_deg", format!("must be in (0, 60), got {}", self.theta_w_deg)));
+        }
+        pos("height_cm", self.height_cm)?;
+        pos("fill_height_cm", self.fill_height_cm)?;
+        if self.fill_height_cm >= self.height_cm {
+            return Err(Error::invalid("fill_height_cm", format!("the bed ({} cm) must stay below the top ({} cm)", self.fill_height_cm, self.height_cm)));
+        }
+        if !(self.fill_fraction > 0.1 && self.fill_fraction < 0.75) {
+            return Err(Error::invalid("fill_fraction", format!("must be in (0.1, 0.75), got {}", self.fill_fraction)));
+        }
+        let d_max_cm = (self.d_mean_mm + 3.0 * self.d_sd_mm) / 10.0;
+        if self.front_back_walls && d_max_cm >= self.b_cm {
+            return Err(Error::invalid("b_cm", format!("the largest particle ({d_max_cm:.3} cm) does not fit between the walls ({} cm)", self.b_cm)));
+        }
+        if d_max_cm >= self.d0_cm {
+            return Err(Error::invalid("d0_cm", format!("the orifice ({} cm) is narrower than the largest particle ({d_max_cm:.3} cm)", self.d0_cm)));
+        }
+        let top_width = self.d0_cm + 2.0 * self.height_cm * self.theta_w_deg.to_radians().tan();
+        if self.d0_cm >= top_width {
+            return Err(Error::invalid("d0_cm", "the orifice is wider than the hopper"));
+        }
+        if let Some(dt) = self.dt_s {
+            pos("dt_s", dt)?;
+        }
+        pos("warmup_s", self.warmup_s)?;
+        pos("measure_s", self.measure_s)?;
+        pos("sample_interval_s", self.sample_interval_s)?;
+        pos("massflow_bin_s", self.massflow_bin_s)?;
+        if self.measure_s < 5.0 * self.massflow_bin_s {
+            return Err(Error::invalid("measure_s", "must cover at least 5 mass-flow bins"));
+        }
+        pos("exit_depth_cm", self.exit_depth_cm)?;
+        pos("skin_over_d", self.skin_over_d)?;
+        if let Some(g) = self.grit {
+            if self.grit_d_mm.is_none() && grit_diameter_mm(g).is_none() {
+                return Err(Error::invalid("grit", format!("unknown grit {g}; use 40, 60, 80, 100 or 120, or give grit_d_mm")));
+            }
+        }
+        if let Some(gd) = self.grit_d_mm {
+            pos("grit_d_mm", gd)?;
+            if gd > self.d_mean_mm {
+                return Err(Error::invalid("grit_d_mm", "grit larger than the beads is not sandpaper"));
+            }
+        }
+        let derived = self.derived()?;
+        if derived.dt > derived.tc / 10.0 {
+            return Err(Error::invalid(
+                "dt_s",
+                format!(
+                    "{:.3e} s exceeds 1/10 of the binary collision time ({:.3e} s)",
+                    derived.dt, derived.tc
+                ),
+            ));
+        }
+        Ok(())
+    }
+
+    /// The SI quantities a run needs, derived from the spec.
+    pub fn derived(&self) -> Result<Derived> {
+        let d = self.d_mean_mm * 1e-3;
+        let m = self.rho_kg_m3 * std::f64::consts::PI / 6.0 * d * d * d;
+        let m_eff = 0.5 * m;
+        let (kn, tc, gamma_n) = match (self.kn_n_m, self.collision_time_s) {
+            (Some(kn), _) => {
+                // Given kn: γn from e and the collision time it implies, solved together:
+                // ω0² = kn/m_eff, tc = √(π² + ln²e)/ω0, γn = −2 ln e / tc.
+                let w0 = (kn / m_eff).sqrt();
+                let l = self.e.ln();
+                let tc = (std::f64::consts::PI.powi(2) + l * l).sqrt() / w0;
+                (kn, tc, dem::damping_for_restitution(tc, self.e))
+            }
+            (None, Some(tc)) => (
+                dem::kn_for_collision_time(tc, self.e, m_eff),
+                tc,
+                dem::damping_for_restitution(tc, self.e),
+            ),
+            (None, None) => return Err(Error::invalid("kn_n_m", "give kn_n_m or collision_time_s")),
+        };
+        Ok(Derived {
+            kn,
+            tc,
+            gamma_n,
+            dt: self.dt_s.unwrap_or(tc / 50.0),
+            mean_mass: m,
+        })
+    }
+
+    /// The parameters that shape the settled bed (not the friction of the discharge): a bed
+    /// filed under this key serves every case that shares it.
+    pub fn bed_key(&self) -> String {
+        let v = serde_json::json!({
+            "v": SIMULATOR_VERSION,
+            "seed": self.seed,
+            "e": self.e, "tc": self.collision_time_s, "kn": self.kn_n_m,
+            "kt": self.kt_over_kn, "gt": self.gamma_t_over_gamma_n,
+            "d": self.d_mean_mm, "sd": self.d_sd_mm, "rho": self.rho_kg_m3,
+            "d0": self.d0_cm, "b": self.b_cm, "tw": self.theta_w_deg,
+            "h": self.height_cm, "fill": self.fill_height_cm, "phi": self.fill_fraction,
+            "dt": self.dt_s, "skin": self.skin_over_d, "fb": self.front_back_walls,
+            "grit": self.grit, "gd": self.grit_d_mm, "exit": self.exit_depth_cm,
+        });
+        crate::hash_hex(&v.to_string())[..16].to_string()
+    }
+}
+
+fn check_one(preset: Preset, key: &str, merged: &Map<String, Value>) -> std::result::Result<(), ()> {
+    let mut base = match serde_json::to_value(preset.spec()) {
+        Ok(Value::Object(m)) => m,
+        _ => return Err(()),
+    };
+    if let Some(v) = merged.get(key) {
+        base.insert(key.to_string(), v.clone());
+    }
+    serde_json::from_value::<CaseSpec>(Value::Object(base)).map(|_| ()).map_err(|_| ())
+}
+
+/// `--set` values: JSON when they parse as JSON (numbers, booleans, null), else strings.
+pub fn parse_value(s: &str) -> Value {
+    serde_json::from_str(s).unwrap_or_else(|_| Value::String(s.to_string()))
+}
+
+/// SI quantities derived from a spec.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct Derived {
+    pub kn: f64,
+    /// Binary collision time of two mean particles (s).
+    pub tc: f64,
+    pub gamma_n: f64,
+    pub dt: f64,
+    pub mean_mass: f64,
+}
