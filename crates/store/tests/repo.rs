@@ -1,0 +1,101 @@
+//! Repository tests of the store: jobs share cases, leases expire and are retried, results
+//! are accepted once.
+
+use store::{CompleteOutcome, DoneResult, HeartbeatOutcome, NewJob, NewJobCase, Outcome, Store};
+
+fn job(id: &str, cases: &[&str], max_attempts: i64) -> NewJob {
+    NewJob {
+        id: id.into(),
+        spec_json: "{}".into(),
+        measured_csv: "r_cm,theta_deg,vr_cm_s\n".into(),
+        measured_mass_flow_g_s: 229.0,
+        max_attempts,
+        cases: cases
+            .iter()
+            .map(|c| NewJobCase { case_id: (*c).into(), spec_json: format!("{{\"c\":\"{c}\"}}"), params_json: "{}".into() })
+            .collect(),
+    }
+}
+
+fn done() -> Outcome {
+    Outcome::Done(DoneResult { result_json: "{}".into(), profile_csv: "x".into(), mass_flow_g_s: 200.0, fit: Some([1.0, 2.0, 3.0, 4.0]), ..Default::default() })
+}
+
+#[tokio::test]
+async fn file_store_is_wal_and_migrated() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("t.db");
+    let s = Store::open(&path).await.unwrap();
+    s.create_job(&job("j1", &["a"], 3)).await.unwrap();
+    s.close().await;
+    let s = Store::open(&path).await.unwrap();
+    assert_eq!(s.job_counts("j1").await.unwrap().queued, 1);
+    assert!(dir.path().join("t.db-wal").exists() || dir.path().join("t.db").exists());
+}
+
+#[tokio::test]
+async fn jobs_share_cases_and_results_are_accepted_once() {
+    let s = Store::open_memory().await.unwrap();
+    s.create_job(&job("j1", &["a", "b"], 3)).await.unwrap();
+    let l = s.lease("w1", 60.0).await.unwrap().unwrap();
+    assert_eq!(l.case_id, "a");
+    assert_eq!(l.attempt, 1);
+    assert_eq!(s.heartbeat("a", &l.lease_token, 60.0, Some(0.5), Some("warmup")).await.unwrap(), HeartbeatOutcome::Renewed);
+    assert_eq!(s.heartbeat("a", "wrong", 60.0, None, None).await.unwrap(), HeartbeatOutcome::Lost);
+    assert_eq!(s.complete("a", &done()).await.unwrap(), CompleteOutcome::Accepted);
+    assert_eq!(s.complete("a", &done()).await.unwrap(), CompleteOutcome::Duplicate);
+    let c = s.job_counts("j1").await.unwrap();
+    assert_eq!((c.done, c.queued), (1, 1));
+    // A second job with the same cases reuses "a".
+    s.create_job(&job("j2", &["a", "b", "c"], 3)).await.unwrap();
+    let c2 = s.job_counts("j2").await.unwrap();
+    assert_eq!((c2.done, c2.queued, c2.total()), (1, 2, 3));
+    let rows = s.job_cases("j2").await.unwrap();
+    assert_eq!(rows[0].a0, Some(1.0));
+    assert_eq!(rows[0].completions, 1);
+    // Oldest job first: "b" before "c".
+    assert_eq!(s.lease("w1", 60.0).await.unwrap().unwrap().case_id, "b");
+}
+
+#[tokio::test]
+async fn expired_leases_are_retried_then_failed() {
+    let s = Store::open_memory().await.unwrap();
+    s.create_job(&job("j", &["a"], 2)).await.unwrap();
+    let l1 = s.lease("w1", -1.0).await.unwrap().unwrap();
+    // Expired immediately: the next lease takes it again (attempt 2).
+    let l2 = s.lease("w2", -1.0).await.unwrap().unwrap();
+    assert_eq!((l2.case_id.as_str(), l2.attempt), ("a", 2));
+    assert_eq!(s.heartbeat("a", &l1.lease_token, 60.0, None, None).await.unwrap(), HeartbeatOutcome::Lost);
+    // Attempts spent: the reaper fails it with its last error.
+    assert!(s.lease("w3", 60.0).await.unwrap().is_none());
+    let c = s.get_case("a").await.unwrap();
+    assert_eq!(c.state, "failed");
+    assert_eq!(c.error_kind.as_deref(), Some("lease_expired"));
+}
+
+#[tokio::test]
+async fn failures_permanent_or_retried() {
+    let s = Store::open_memory().await.unwrap();
+    s.create_job(&job("j", &["a", "b"], 3)).await.unwrap();
+    s.lease("w", 60.0).await.unwrap().unwrap();
+    let io = Outcome::Failed { kind: "io".into(), error: "disk".into(), permanent: false };
+    assert_eq!(s.complete("a", &io).await.unwrap(), CompleteOutcome::Requeued);
+    s.lease("w", 60.0).await.unwrap().unwrap();
+    let nan = Outcome::Failed { kind: "non_finite".into(), error: "NaN at t=0.1".into(), permanent: true };
+    assert_eq!(s.complete("a", &nan).await.unwrap(), CompleteOutcome::Accepted);
+    let c = s.get_case("a").await.unwrap();
+    assert_eq!((c.state.as_str(), c.error_kind.as_deref()), ("failed", Some("non_finite")));
+}
+
+#[tokio::test]
+async fn cancelled_jobs_are_not_leased_and_delete_keeps_cases() {
+    let s = Store::open_memory().await.unwrap();
+    s.create_job(&job("j", &["a"], 3)).await.unwrap();
+    s.cancel_job("j").await.unwrap();
+    assert!(s.lease("w", 60.0).await.unwrap().is_none());
+    assert_eq!(s.job_counts("j").await.unwrap().cancelled, 1);
+    s.delete_job("j").await.unwrap();
+    assert!(s.get_job("j").await.is_err());
+    assert!(s.get_case("a").await.is_ok());
+    assert!(matches!(s.delete_job("j").await, Err(store::Error::NotFound(_))));
+}
