@@ -185,7 +185,10 @@ impl CellGrid {
         for z in self.around(2, cz).into_iter().flatten() {
             for y in self.around(1, cy).into_iter().flatten() {
                 let row = (z * ny + y) * nx;
-                let (s, e) = (self.start[row + x_lo] as usize, self.start[row + x_hi + 1] as usize);
+                let (s, e) = (
+                    self.start[row + x_lo] as usize,
+                    self.start[row + x_hi + 1] as usize,
+                );
                 for &j in &self.order[s..e] {
                     f(j);
                 }

@@ -8,7 +8,9 @@ use serde::{Deserialize, Serialize};
 
 use crate::contact::{hooke_history, ContactInput};
 use crate::error::{invalid, Result};
-use crate::neighbor::{self, min_image, split_by, BuildParams, CellGrid, NeighborList, Periods, CHUNK};
+use crate::neighbor::{
+    self, min_image, split_by, BuildParams, CellGrid, NeighborList, Periods, CHUNK,
+};
 use crate::params::{Adhesion, ContactLaw, Friction, RollingModel};
 use crate::particles::{Particles, SPHERE_INERTIA_FACTOR};
 use crate::walls::Wall;
@@ -169,7 +171,10 @@ impl System {
         }
         if let Some((lo, hi)) = cfg.domain.recycle_y {
             if !(hi - lo >= 3.0 * (2.0 * max_r + cfg.skin)) {
-                return Err(invalid("height_cm", "the periodic height must exceed 3 neighbour cells"));
+                return Err(invalid(
+                    "height_cm",
+                    "the periodic height must exceed 3 neighbour cells",
+                ));
             }
         }
         let pool = rayon::ThreadPoolBuilder::new()
@@ -391,7 +396,11 @@ impl System {
         let periods = self.periods();
         let mut grid = CellGrid::build(&self.p.pos, h, periods);
         let sort_now = self.cfg.sort_every > 0
-            && (self.stats.rebuilds == 1 || self.stats.rebuilds % self.cfg.sort_every as u64 == 0);
+            && (self.stats.rebuilds == 1
+                || self
+                    .stats
+                    .rebuilds
+                    .is_multiple_of(self.cfg.sort_every as u64));
         let mut inv_perm: Option<Vec<u32>> = None;
         if sort_now {
             let perm = std::mem::take(&mut grid.order);
@@ -447,7 +456,8 @@ impl System {
         let has_roll_hist = !self.nl.roll.is_empty();
         let rolling_on = self.cfg.rolling.is_on();
         let npairs = self.nl.j.len();
-        self.roll_out.resize(if rolling_on { npairs } else { 0 }, Vec3::zeros());
+        self.roll_out
+            .resize(if rolling_on { npairs } else { 0 }, Vec3::zeros());
         let shear_parts = split_by(&mut self.nl.shear, &bounds);
         let buf_parts = split_by(&mut self.buf, &bounds);
         let active_parts = split_by(&mut self.active, &bounds);
@@ -524,7 +534,11 @@ impl System {
                             &cfg.adhesion,
                             cfg.dt,
                             &mut shear[local],
-                            if has_roll_hist { Some(&mut roll[local]) } else { None },
+                            if has_roll_hist {
+                                Some(&mut roll[local])
+                            } else {
+                                None
+                            },
                         );
                         buf[local] = PairOut {
                             f: out.force,
@@ -550,7 +564,8 @@ impl System {
         let g = cfg.gravity;
         let wall_roll_on = !self.wall_roll.is_empty();
         let pp = &mut self.p;
-        let (pos, radius, inv_mass, inv_inertia) = (&pp.pos, &pp.radius, &pp.inv_mass, &pp.inv_inertia);
+        let (pos, radius, inv_mass, inv_inertia) =
+            (&pp.pos, &pp.radius, &pp.inv_mass, &pp.inv_inertia);
         let wall_roll_parts = chunks_or_empty(&mut self.wall_roll, CHUNK * nw, nchunks);
         let wall_shear_parts = chunks_or_empty(&mut self.wall_shear, CHUNK * nw, nchunks);
         let wall_max: Vec<f64> = pp
@@ -594,7 +609,11 @@ impl System {
                         let xi = pos[i];
                         for (w, wall) in walls.iter().enumerate() {
                             let hs = &mut wshear[k * nw + w];
-                            let sep = if wall.enabled { wall.separation_within(&xi, ri) } else { None };
+                            let sep = if wall.enabled {
+                                wall.separation_within(&xi, ri)
+                            } else {
+                                None
+                            };
                             let Some((dist, nrm)) = sep else {
                                 if *hs != Vec3::zeros() {
                                     *hs = Vec3::zeros();
@@ -627,7 +646,11 @@ impl System {
                                 &cfg.adhesion,
                                 dt,
                                 hs,
-                                if wall_roll_on { Some(&mut wroll[k * nw + w]) } else { None },
+                                if wall_roll_on {
+                                    Some(&mut wroll[k * nw + w])
+                                } else {
+                                    None
+                                },
                             );
                             f += out.force;
                             t += -ri * out.n_cross_ft + out.m_roll;

@@ -53,8 +53,10 @@ impl Bed {
             reason: e.to_string(),
         })?;
         let tmp = path.with_extension("tmp");
-        std::fs::write(&tmp, text).map_err(|e| Error::io(format!("writing {}", tmp.display()), e))?;
-        std::fs::rename(&tmp, path).map_err(|e| Error::io(format!("renaming to {}", path.display()), e))
+        std::fs::write(&tmp, text)
+            .map_err(|e| Error::io(format!("writing {}", tmp.display()), e))?;
+        std::fs::rename(&tmp, path)
+            .map_err(|e| Error::io(format!("renaming to {}", path.display()), e))
     }
 
     pub fn load(path: &Path) -> Result<Self> {
@@ -120,7 +122,10 @@ fn draw_diameters(spec: &CaseSpec, g: &Geometry, rng: &mut rand_pcg::Pcg64) -> V
 /// Grit spheres centred on each sidewall face, on a jittered triangular lattice one grit
 /// diameter apart, from just below the orifice edge to the top.
 fn grit_positions(spec: &CaseSpec, g: &Geometry, rng: &mut rand_pcg::Pcg64) -> Vec<(Vec3, f64)> {
-    let Some(dg_mm) = spec.grit_d_mm.or_else(|| spec.grit.and_then(grit_diameter_mm)) else {
+    let Some(dg_mm) = spec
+        .grit_d_mm
+        .or_else(|| spec.grit.and_then(grit_diameter_mm))
+    else {
         return Vec::new();
     };
     let dg = dg_mm * 1e-3;
@@ -156,12 +161,7 @@ fn grit_positions(spec: &CaseSpec, g: &Geometry, rng: &mut rand_pcg::Pcg64) -> V
 
 /// Random sequential insertion, layer by layer from the floor up: each sphere is tried at up
 /// to 200 random positions in the current layer, and the layer moves up when none fits.
-fn insert(
-    diam: &[f64],
-    g: &Geometry,
-    margin: f64,
-    rng: &mut rand_pcg::Pcg64,
-) -> Vec<Vec3> {
+fn insert(diam: &[f64], g: &Geometry, margin: f64, rng: &mut rand_pcg::Pcg64) -> Vec<Vec3> {
     let d_max = diam.iter().cloned().fold(0.0, f64::max);
     let cell = d_max;
     let key = |p: &Vec3| {
@@ -222,7 +222,10 @@ fn insert(
                             for iy in ky - 1..=ky + 1 {
                                 for iz in kz - 1..=kz + 1 {
                                     if let Some(list) = hash.get(&(ix, iy, iz)) {
-                                        if list.iter().any(|&q| (img - placed[q]).norm() < r + radii[q]) {
+                                        if list
+                                            .iter()
+                                            .any(|&q| (img - placed[q]).norm() < r + radii[q])
+                                        {
                                             free = false;
                                         }
                                     }
@@ -304,7 +307,10 @@ pub fn make_bed(spec: &CaseSpec, threads: usize, progress: SettleProgress<'_>) -
         if sys.time() > max_time {
             return Err(Error::Failed {
                 kind: FailureKind::NotSettled,
-                detail: format!("kinetic energy {ke:.3e} J after {:.2} s (threshold {threshold:.3e} J)", sys.time()),
+                detail: format!(
+                    "kinetic energy {ke:.3e} J after {:.2} s (threshold {threshold:.3e} J)",
+                    sys.time()
+                ),
             });
         }
     }
@@ -316,7 +322,10 @@ pub fn make_bed(spec: &CaseSpec, threads: usize, progress: SettleProgress<'_>) -
     tops.sort_by(f64::total_cmp);
     // The free surface: the 99th percentile of the particle tops, robust to a lone bead
     // resting on the heap.
-    let settled = tops.get((tops.len() as f64 * 0.99) as usize).copied().unwrap_or(0.0);
+    let settled = tops
+        .get((tops.len() as f64 * 0.99) as usize)
+        .copied()
+        .unwrap_or(0.0);
     let particles = (0..sys.p.len())
         .map(|i| BedParticle {
             id: sys.p.id[i],

@@ -15,7 +15,10 @@ pub struct MassFlowMeter {
 
 impl MassFlowMeter {
     pub fn new(bin_s: f64) -> Self {
-        Self { bin_s, mass_kg: Vec::new() }
+        Self {
+            bin_s,
+            mass_kg: Vec::new(),
+        }
     }
 
     pub fn add(&mut self, t: f64, m: f64) {
@@ -90,7 +93,9 @@ pub fn steady_stats(values: &[f64], bin_s: f64) -> SteadyStats {
         let (a, b) = batch.split_at(half);
         let ma = a.iter().sum::<f64>() / a.len() as f64;
         let mb = b.iter().sum::<f64>() / b.len() as f64;
-        let var = |s: &[f64], m: f64| s.iter().map(|v| (v - m).powi(2)).sum::<f64>() / (s.len() - 1) as f64;
+        let var = |s: &[f64], m: f64| {
+            s.iter().map(|v| (v - m).powi(2)).sum::<f64>() / (s.len() - 1) as f64
+        };
         let se2 = var(a, ma) / a.len() as f64 + var(b, mb) / b.len() as f64;
         if se2 > 0.0 {
             (ma - mb).abs() / se2.sqrt()
@@ -204,7 +209,14 @@ pub struct ProfileBin {
 
 impl PolarSampler {
     /// Bins of `dr` (m) whose edges sit at `r_offset + k dr` and of `dtheta` (rad) from 0 to θw.
-    pub fn new(g: &Geometry, r_max: f64, dr: f64, r_offset: f64, dtheta: f64, nbatch: usize) -> Self {
+    pub fn new(
+        g: &Geometry,
+        r_max: f64,
+        dr: f64,
+        r_offset: f64,
+        dtheta: f64,
+        nbatch: usize,
+    ) -> Self {
         let nr = ((r_max - r_offset) / dr).ceil().max(1.0) as usize;
         let nt = (g.theta_w / dtheta).round().max(1.0) as usize;
         Self {
@@ -229,7 +241,17 @@ impl PolarSampler {
 
     /// Adds one particle at polar position (r, θ ≥ 0) with velocity components (c_r outward,
     /// c_θ away from the centreline) and diameter d.
-    pub fn add(&mut self, layer: Layer, batch: usize, r: f64, theta: f64, c_r: f64, c_t: f64, d: f64) {
+    #[allow(clippy::too_many_arguments)]
+    pub fn add(
+        &mut self,
+        layer: Layer,
+        batch: usize,
+        r: f64,
+        theta: f64,
+        c_r: f64,
+        c_t: f64,
+        d: f64,
+    ) {
         let fr = (r - self.r_offset) / self.dr;
         let ft = theta / self.dtheta;
         if fr < 0.0 || ft < 0.0 {
@@ -326,7 +348,13 @@ pub fn profile_csv(bins: &[ProfileBin]) -> String {
         "r_cm,theta_deg,vr_cm_s,vr_se_cm_s,vtheta_cm_s,vtheta_se_cm_s,ur_cm_s,utheta_cm_s,phi,samples\n",
     );
     for b in bins {
-        let se = |v: f64| if v.is_finite() { format!("{v:.4}") } else { String::new() };
+        let se = |v: f64| {
+            if v.is_finite() {
+                format!("{v:.4}")
+            } else {
+                String::new()
+            }
+        };
         s.push_str(&format!(
             "{},{},{:.4},{},{:.4},{},{:.4},{:.4},{:.4},{}\n",
             b.r_cm,

@@ -4,15 +4,18 @@
 use std::path::PathBuf;
 use std::time::Instant;
 
-use dem::{Adhesion, ContactLaw, Domain, FluxPlane, Friction, Particles, RollingModel, System, SystemConfig, Vec3};
+use dem::{
+    Adhesion, ContactLaw, Domain, FluxPlane, Friction, Particles, RollingModel, System,
+    SystemConfig, Vec3,
+};
 use serde::{Deserialize, Serialize};
 
 use crate::bed::{make_bed, Bed};
 use crate::error::{Error, FailureKind, Result};
 use crate::geometry::{Geometry, WALL_FLOOR};
 use crate::measure::{
-    profile_csv, steady_stats, CartesianMaps, CartesianSampler, Layer, MassFlowMeter, PolarSampler, ProfileBin,
-    SteadyStats,
+    profile_csv, steady_stats, CartesianMaps, CartesianSampler, Layer, MassFlowMeter, PolarSampler,
+    ProfileBin, SteadyStats,
 };
 use crate::spec::{CaseSpec, Derived, RollingKind, SIMULATOR_VERSION};
 
@@ -111,7 +114,11 @@ impl RunResult {
     pub fn massflow_csv(&self) -> String {
         let mut s = String::from("t_s,mass_flow_g_s,window\n");
         for (t, m) in &self.mass_flow_series {
-            let w = if *t >= self.warmup_s { "measure" } else { "warmup" };
+            let w = if *t >= self.warmup_s {
+                "measure"
+            } else {
+                "warmup"
+            };
             s.push_str(&format!("{t:.4},{m:.3},{w}\n"));
         }
         s
@@ -119,7 +126,12 @@ impl RunResult {
 }
 
 /// The DEM system for `spec` with `particles`; `discharge` opens the floor and recycles.
-pub fn build_system(spec: &CaseSpec, particles: Particles, threads: usize, discharge: bool) -> Result<System> {
+pub fn build_system(
+    spec: &CaseSpec,
+    particles: Particles,
+    threads: usize,
+    discharge: bool,
+) -> Result<System> {
     let d: Derived = spec.derived()?;
     let g = Geometry::from_spec(spec);
     let law = ContactLaw {
@@ -182,7 +194,10 @@ fn d_mean_m(spec: &CaseSpec) -> f64 {
 /// Loads the bed for `spec` from `bed_dir` or makes (and files) it.
 pub fn obtain_bed(spec: &CaseSpec, opts: &mut RunOptions<'_>) -> Result<Bed> {
     let key = spec.bed_key();
-    let path = opts.bed_dir.as_ref().map(|d| d.join(format!("bed-{key}.json")));
+    let path = opts
+        .bed_dir
+        .as_ref()
+        .map(|d| d.join(format!("bed-{key}.json")));
     if let Some(p) = &path {
         if p.exists() {
             let bed = Bed::load(p)?;
@@ -202,7 +217,8 @@ pub fn obtain_bed(spec: &CaseSpec, opts: &mut RunOptions<'_>) -> Result<Bed> {
     };
     let bed = make_bed(spec, opts.threads, &mut cb)?;
     if let (Some(p), Some(dir)) = (&path, &opts.bed_dir) {
-        std::fs::create_dir_all(dir).map_err(|e| Error::io(format!("creating {}", dir.display()), e))?;
+        std::fs::create_dir_all(dir)
+            .map_err(|e| Error::io(format!("creating {}", dir.display()), e))?;
         bed.save(p)?;
     }
     Ok(bed)
@@ -242,7 +258,7 @@ pub fn run_case(spec: &CaseSpec, mut opts: RunOptions<'_>) -> Result<RunResult> 
         sys.run(target - step);
         step = target;
         let t = sys.time();
-        if step > warm_steps && (step - warm_steps) % sample_every == 0 {
+        if step > warm_steps && (step - warm_steps).is_multiple_of(sample_every) {
             let batch = (((step - warm_steps) as f64 / meas_steps as f64) * nbatch as f64) as usize;
             polar.begin_frame(batch);
             cart.begin_frame();
@@ -297,7 +313,11 @@ pub fn run_case(spec: &CaseSpec, mut opts: RunOptions<'_>) -> Result<RunResult> 
         }
         if let Some(f) = opts.progress.as_mut() {
             f(&Progress {
-                phase: if step <= warm_steps { Phase::Warmup } else { Phase::Measuring },
+                phase: if step <= warm_steps {
+                    Phase::Warmup
+                } else {
+                    Phase::Measuring
+                },
                 sim_time_s: t,
                 fraction: 0.2 + 0.8 * step as f64 / total as f64,
             });
@@ -310,7 +330,11 @@ pub fn run_case(spec: &CaseSpec, mut opts: RunOptions<'_>) -> Result<RunResult> 
     let wall = started.elapsed().as_secs_f64();
     let t_end = sys.time();
     let series = meter.series(t_end);
-    let window: Vec<f64> = series.iter().filter(|(t, _)| *t >= spec.warmup_s).map(|(_, m)| *m).collect();
+    let window: Vec<f64> = series
+        .iter()
+        .filter(|(t, _)| *t >= spec.warmup_s)
+        .map(|(_, m)| *m)
+        .collect();
     let stats = steady_stats(&window, spec.massflow_bin_s);
     if window.iter().all(|m| *m <= 0.0) {
         return Err(Error::Failed {
@@ -319,9 +343,15 @@ pub fn run_case(spec: &CaseSpec, mut opts: RunOptions<'_>) -> Result<RunResult> 
         });
     }
     let mobile = bed.mobile;
-    let surface_mean = if surf_n > 0 { surf_sum / surf_n as f64 } else { 0.0 };
+    let surface_mean = if surf_n > 0 {
+        surf_sum / surf_n as f64
+    } else {
+        0.0
+    };
     let clearance = g.height - surf_max;
-    let walls_in_layer = if g.front_back_walls { 2.0 } else { 2.0 };
+    // The wall layer spans both glass walls (or, without them, the two layers one diameter
+    // inside the periodic boundaries).
+    let walls_in_layer = 2.0;
     let bulk_layers = ((g.b - 2.0 * d_mean) / d_mean).max(1.0);
     let min_samples = 20;
     Ok(RunResult {

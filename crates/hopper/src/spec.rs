@@ -20,7 +20,12 @@ pub enum Preset {
 }
 
 impl Preset {
-    pub const ALL: [Preset; 4] = [Preset::Smoke, Preset::Quick, Preset::Standard, Preset::Paper];
+    pub const ALL: [Preset; 4] = [
+        Preset::Smoke,
+        Preset::Quick,
+        Preset::Standard,
+        Preset::Paper,
+    ];
 
     pub fn name(self) -> &'static str {
         match self {
@@ -35,7 +40,12 @@ impl Preset {
         Self::ALL
             .into_iter()
             .find(|p| p.name() == s)
-            .ok_or_else(|| Error::invalid("preset", format!("unknown preset {s:?}; expected smoke, quick, standard or paper")))
+            .ok_or_else(|| {
+                Error::invalid(
+                    "preset",
+                    format!("unknown preset {s:?}; expected smoke, quick, standard or paper"),
+                )
+            })
     }
 
     /// The preset's full spec.
@@ -197,7 +207,12 @@ impl CaseSpec {
     pub fn from_overrides(preset: Preset, overrides: &Map<String, Value>) -> Result<Self> {
         let preset = match overrides.get("preset") {
             Some(Value::String(s)) => Preset::parse(s)?,
-            Some(other) => return Err(Error::invalid("preset", format!("must be a string, got {other}"))),
+            Some(other) => {
+                return Err(Error::invalid(
+                    "preset",
+                    format!("must be a string, got {other}"),
+                ))
+            }
             None => preset,
         };
         let mut base = match serde_json::to_value(preset.spec()) {
@@ -233,10 +248,11 @@ impl CaseSpec {
         if let Some(text) = file_text {
             let t = text.trim_start();
             let v: Value = if t.starts_with('{') {
-                serde_json::from_str(text).map_err(|e| Error::invalid("case file", format!("JSON: {e}")))?
+                serde_json::from_str(text)
+                    .map_err(|e| Error::invalid("case file", format!("JSON: {e}")))?
             } else {
-                let tv: toml::Value =
-                    toml::from_str(text).map_err(|e| Error::invalid("case file", format!("TOML: {e}")))?;
+                let tv: toml::Value = toml::from_str(text)
+                    .map_err(|e| Error::invalid("case file", format!("TOML: {e}")))?;
                 serde_json::to_value(tv).map_err(|e| Error::invalid("case file", e.to_string()))?
             };
             match v {
@@ -276,12 +292,17 @@ impl CaseSpec {
         nonneg("eta_r", self.eta_r)?;
         nonneg("surface_energy_j_m2", self.surface_energy_j_m2)?;
         if !(self.e > 0.0 && self.e <= 1.0) {
-            return Err(Error::invalid("e", format!("restitution must be in (0, 1], got {}", self.e)));
+            return Err(Error::invalid(
+                "e",
+                format!("restitution must be in (0, 1], got {}", self.e),
+            ));
         }
         match (self.collision_time_s, self.kn_n_m) {
             (_, Some(kn)) => pos("kn_n_m", kn)?,
             (Some(tc), None) => pos("collision_time_s", tc)?,
-            (None, None) => return Err(Error::invalid("kn_n_m", "give kn_n_m or collision_time_s")),
+            (None, None) => {
+                return Err(Error::invalid("kn_n_m", "give kn_n_m or collision_time_s"))
+            }
         }
         nonneg("kt_over_kn", self.kt_over_kn)?;
         nonneg("gamma_t_over_gamma_n", self.gamma_t_over_gamma_n)?;
@@ -294,26 +315,49 @@ impl CaseSpec {
         pos("d0_cm", self.d0_cm)?;
         pos("b_cm", self.b_cm)?;
         if !(self.theta_w_deg > 0.0 && self.theta_w_deg < 60.0) {
-            return Err(Error::invalid("theta_w_deg", format!("must be in (0, 60), got {}", self.theta_w_deg)));
+            return Err(Error::invalid(
+                "theta_w_deg",
+                format!("must be in (0, 60), got {}", self.theta_w_deg),
+            ));
         }
         pos("height_cm", self.height_cm)?;
         pos("fill_height_cm", self.fill_height_cm)?;
         if self.fill_height_cm >= self.height_cm {
-            return Err(Error::invalid("fill_height_cm", format!("the bed ({} cm) must stay below the top ({} cm)", self.fill_height_cm, self.height_cm)));
+            return Err(Error::invalid(
+                "fill_height_cm",
+                format!(
+                    "the bed ({} cm) must stay below the top ({} cm)",
+                    self.fill_height_cm, self.height_cm
+                ),
+            ));
         }
         if !(self.fill_fraction > 0.1 && self.fill_fraction < 0.75) {
-            return Err(Error::invalid("fill_fraction", format!("must be in (0.1, 0.75), got {}", self.fill_fraction)));
+            return Err(Error::invalid(
+                "fill_fraction",
+                format!("must be in (0.1, 0.75), got {}", self.fill_fraction),
+            ));
         }
         let d_max_cm = (self.d_mean_mm + 3.0 * self.d_sd_mm) / 10.0;
         if self.front_back_walls && d_max_cm >= self.b_cm {
             return Err(Error::invalid("b_cm", format!("the largest particle ({d_max_cm:.3} cm) does not fit between the walls ({} cm)", self.b_cm)));
         }
         if d_max_cm >= self.d0_cm {
-            return Err(Error::invalid("d0_cm", format!("the orifice ({} cm) is narrower than the largest particle ({d_max_cm:.3} cm)", self.d0_cm)));
+            return Err(Error::invalid(
+                "d0_cm",
+                format!(
+                    "the orifice ({} cm) is narrower than the largest particle ({d_max_cm:.3} cm)",
+                    self.d0_cm
+                ),
+            ));
         }
-        let top_width = self.d0_cm + 2.0 * self.height_cm * self.theta_w_deg.to_radians().tan();
-        if self.d0_cm >= top_width {
-            return Err(Error::invalid("d0_cm", "the orifice is wider than the hopper"));
+        // The wedge widens by 2 H tan θw over its height; an orifice wider than that is wider
+        // than the hopper above it (the paper's apparatus: 0–5 cm under a 38.5 cm wedge).
+        let widening = 2.0 * self.height_cm * self.theta_w_deg.to_radians().tan();
+        if self.d0_cm >= widening {
+            return Err(Error::invalid(
+                "d0_cm",
+                format!("the orifice ({} cm) is wider than the hopper's widening over its height ({widening:.2} cm)", self.d0_cm),
+            ));
         }
         if let Some(dt) = self.dt_s {
             pos("dt_s", dt)?;
@@ -323,19 +367,28 @@ impl CaseSpec {
         pos("sample_interval_s", self.sample_interval_s)?;
         pos("massflow_bin_s", self.massflow_bin_s)?;
         if self.measure_s < 5.0 * self.massflow_bin_s {
-            return Err(Error::invalid("measure_s", "must cover at least 5 mass-flow bins"));
+            return Err(Error::invalid(
+                "measure_s",
+                "must cover at least 5 mass-flow bins",
+            ));
         }
         pos("exit_depth_cm", self.exit_depth_cm)?;
         pos("skin_over_d", self.skin_over_d)?;
         if let Some(g) = self.grit {
             if self.grit_d_mm.is_none() && grit_diameter_mm(g).is_none() {
-                return Err(Error::invalid("grit", format!("unknown grit {g}; use 40, 60, 80, 100 or 120, or give grit_d_mm")));
+                return Err(Error::invalid(
+                    "grit",
+                    format!("unknown grit {g}; use 40, 60, 80, 100 or 120, or give grit_d_mm"),
+                ));
             }
         }
         if let Some(gd) = self.grit_d_mm {
             pos("grit_d_mm", gd)?;
             if gd > self.d_mean_mm {
-                return Err(Error::invalid("grit_d_mm", "grit larger than the beads is not sandpaper"));
+                return Err(Error::invalid(
+                    "grit_d_mm",
+                    "grit larger than the beads is not sandpaper",
+                ));
             }
         }
         let derived = self.derived()?;
@@ -370,7 +423,9 @@ impl CaseSpec {
                 tc,
                 dem::damping_for_restitution(tc, self.e),
             ),
-            (None, None) => return Err(Error::invalid("kn_n_m", "give kn_n_m or collision_time_s")),
+            (None, None) => {
+                return Err(Error::invalid("kn_n_m", "give kn_n_m or collision_time_s"))
+            }
         };
         Ok(Derived {
             kn,
@@ -399,7 +454,11 @@ impl CaseSpec {
     }
 }
 
-fn check_one(preset: Preset, key: &str, merged: &Map<String, Value>) -> std::result::Result<(), ()> {
+fn check_one(
+    preset: Preset,
+    key: &str,
+    merged: &Map<String, Value>,
+) -> std::result::Result<(), ()> {
     let mut base = match serde_json::to_value(preset.spec()) {
         Ok(Value::Object(m)) => m,
         _ => return Err(()),
@@ -407,7 +466,9 @@ fn check_one(preset: Preset, key: &str, merged: &Map<String, Value>) -> std::res
     if let Some(v) = merged.get(key) {
         base.insert(key.to_string(), v.clone());
     }
-    serde_json::from_value::<CaseSpec>(Value::Object(base)).map(|_| ()).map_err(|_| ())
+    serde_json::from_value::<CaseSpec>(Value::Object(base))
+        .map(|_| ())
+        .map_err(|_| ())
 }
 
 /// `--set` values: JSON when they parse as JSON (numbers, booleans, null), else strings.

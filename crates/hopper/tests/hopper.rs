@@ -1,0 +1,221 @@
+//! The hopper on the DEM: spec validation, beds, and discharges of the `smoke` preset checked
+//! against the paper's trends (section 4.5: ṁ falls as μg rises; without glass walls the
+//! flow is faster).
+#![allow(clippy::unwrap_used)]
+
+use std::path::PathBuf;
+
+use hopper::bed::Bed;
+use hopper::{CaseSpec, Preset, RunOptions, RunResult};
+use serde_json::{json, Map, Value};
+
+/// Beds shared by the tests of this file (settled once per bed key).
+fn bed_dir() -> PathBuf {
+    let d = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("beds");
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn spec(over: Value) -> CaseSpec {
+    let m: Map<String, Value> = over.as_object().unwrap().clone();
+    CaseSpec::from_overrides(Preset::Smoke, &m).unwrap()
+}
+
+fn run(s: &CaseSpec, threads: usize) -> RunResult {
+    hopper::run_case(
+        s,
+        RunOptions {
+            threads,
+            bed_dir: Some(bed_dir()),
+            progress: None,
+        },
+    )
+    .unwrap()
+}
+
+fn err_of(over: Value) -> String {
+    let m: Map<String, Value> = over.as_object().unwrap().clone();
+    CaseSpec::from_overrides(Preset::Smoke, &m)
+        .unwrap_err()
+        .to_string()
+}
+
+#[test]
+fn bad_specs_name_the_field() {
+    for (over, field) in [
+        (json!({"mu_p": -0.1}), "mu_p:"),
+        (json!({"mu_g": "lots"}), "mu_g:"),
+        (json!({"rho_kg_m3": 0.0}), "rho_kg_m3:"),
+        (json!({"dt_s": 1e-4}), "dt_s:"),
+        (json!({"d0_cm": 0.1}), "d0_cm:"),
+        (json!({"b_cm": 0.2}), "b_cm:"),
+        (json!({"fill_height_cm": 9.0}), "fill_height_cm:"),
+        (json!({"theta_w_deg": 95.0}), "theta_w_deg:"),
+        (json!({"no_such_key": 1}), "no_such_key:"),
+        (json!({"grit": 7}), "grit:"),
+        (json!({"e": 1.5}), "e:"),
+        (json!({"preset": "huge"}), "preset:"),
+    ] {
+        let e = err_of(over.clone());
+        assert!(e.starts_with(field), "{over}: {e}");
+    }
+    // A dt above a tenth of the collision time says so.
+    let e = err_of(json!({"dt_s": 1e-4}));
+    assert!(e.contains("1/10 of the binary collision time"), "{e}");
+}
+
+#[test]
+fn presets_follow_the_issue() {
+    let q = Preset::Quick.spec();
+    let d = q.derived().unwrap();
+    // Collision time 5e-4 s, dt = 1e-5 s (1/50), kn ≈ 164.5 N/m for two mean GS1.5 beads.
+    assert_eq!(d.dt, 1e-5);
+    assert!((d.kn - 164.5).abs() < 0.5, "kn = {}", d.kn);
+    assert_eq!((q.mu_g, q.mu_p, q.mu_w), (0.15, 0.4, 0.4));
+    let p = Preset::Paper.spec();
+    assert_eq!(p.derived().unwrap().dt, 1.2e-6);
+    assert_eq!(p.height_cm, 38.5);
+    for preset in Preset::ALL {
+        let s = preset.spec();
+        s.validate().unwrap();
+        let (lo, hi) = preset.resolved_r_cm();
+        assert!(lo < hi);
+    }
+}
+
+#[test]
+fn smoke_fill_is_small_and_the_bed_round_trips() {
+    let s = Preset::Smoke.spec();
+    let p = hopper::bed::fresh_fill(&s).unwrap();
+    assert!(p.len() <= 2000 && p.len() > 1000, "{} particles", p.len());
+    // Non-overlapping insertion.
+    for i in 0..p.len() {
+        for j in i + 1..p.len() {
+            let d = (p.pos[i] - p.pos[j]).norm();
+            assert!(
+                d >= p.radius[i] + p.radius[j] - 1e-12,
+                "{i} and {j} overlap"
+            );
+        }
+    }
+    let mut o = RunOptions {
+        threads: 2,
+        bed_dir: Some(bed_dir()),
+        progress: None,
+    };
+    let bed = hopper::run::obtain_bed(&s, &mut o).unwrap();
+    assert_eq!(bed.key, s.bed_key());
+    // Settled: the bed sits near the target fill height.
+    assert!(
+        (bed.settled_height_cm - s.fill_height_cm).abs() < 0.5,
+        "{}",
+        bed.settled_height_cm
+    );
+    let tmp = tempfile::tempdir().unwrap();
+    let path = tmp.path().join("bed.json");
+    bed.save(&path).unwrap();
+    assert_eq!(Bed::load(&path).unwrap(), bed);
+    std::fs::write(&path, "{\"format\": 1}").unwrap();
+    let e = Bed::load(&path).unwrap_err().to_string();
+    assert!(e.contains("bed.json"), "{e}");
+}
+
+#[test]
+fn smoke_discharge_is_steady_and_slows_with_glass_friction() {
+    let lo = run(&spec(json!({"mu_g": 0.10})), 2);
+    let hi = run(&spec(json!({"mu_g": 0.30})), 2);
+    for r in [&lo, &hi] {
+        assert!(r.mass_flow.steady, "unsteady: {:?}", r.mass_flow);
+        assert!(!r.reentry.blocked, "{:?}", r.reentry);
+        assert!(
+            r.mass_flow_se_g_s < 0.03 * r.mass_flow_g_s,
+            "{:?}",
+            r.mass_flow
+        );
+        assert!(r.max_overlap_over_d < 0.1);
+        assert!(!r.profile.is_empty() && !r.profile_bulk.is_empty());
+    }
+    // The paper's strongest effect: ṁ falls as μg rises.
+    assert!(
+        hi.mass_flow_g_s < lo.mass_flow_g_s - 3.0 * (lo.mass_flow_se_g_s + hi.mass_flow_se_g_s),
+        "ṁ(μg=0.1) = {} ± {}, ṁ(μg=0.3) = {} ± {}",
+        lo.mass_flow_g_s,
+        lo.mass_flow_se_g_s,
+        hi.mass_flow_g_s,
+        hi.mass_flow_se_g_s
+    );
+    // v_r is largest on the centreline and falls towards the wall (eq 4.1 with F > 0), and
+    // the profile CSV is in the reference format.
+    let r_mid = lo.profile.iter().map(|b| b.r_cm).fold(0.0, f64::max) * 0.6;
+    let row: Vec<_> = lo
+        .profile
+        .iter()
+        .filter(|b| (b.r_cm - r_mid).abs() < 0.1)
+        .collect();
+    assert!(row.len() >= 5);
+    assert!(row.first().unwrap().vr_cm_s > row.last().unwrap().vr_cm_s);
+    let csv = lo.profile_csv();
+    assert!(csv.starts_with("r_cm,theta_deg,vr_cm_s,vr_se_cm_s,vtheta_cm_s,vtheta_se_cm_s"));
+    assert_eq!(csv.lines().count(), lo.profile.len() + 1);
+}
+
+#[test]
+fn same_case_same_numbers_on_one_and_two_threads() {
+    let s = spec(json!({"warmup_s": 0.05, "measure_s": 0.06}));
+    let a = run(&s, 1);
+    let b = run(&s, 2);
+    assert_eq!(a.mass_flow_g_s.to_bits(), b.mass_flow_g_s.to_bits());
+    assert_eq!(a.mass_flow_series, b.mass_flow_series);
+    assert_eq!(a.profile, b.profile);
+    assert_eq!(
+        a.max_overlap_over_d.to_bits(),
+        b.max_overlap_over_d.to_bits()
+    );
+}
+
+/// Without front and back walls the glass friction is gone and the flow is faster (the
+/// paper: 306 against 229 g/s).
+#[test]
+fn no_glass_walls_flow_faster() {
+    let short = json!({"warmup_s": 0.2, "measure_s": 0.3});
+    let mut with = short.clone();
+    with["mu_g"] = json!(0.3);
+    let mut without = short.clone();
+    without["front_back_walls"] = json!(false);
+    let a = run(&spec(with), 2);
+    let b = run(&spec(without), 2);
+    assert!(
+        b.mass_flow_g_s > 1.1 * a.mass_flow_g_s,
+        "{} vs {}",
+        b.mass_flow_g_s,
+        a.mass_flow_g_s
+    );
+}
+
+/// Rough sidewalls: a layer of fixed grit on each sidewall slows the beads beside it.
+#[test]
+fn grit_sidewalls_slow_the_wall_layer() {
+    let short = json!({"warmup_s": 0.2, "measure_s": 0.3});
+    let mut rough = short.clone();
+    rough["grit"] = json!(60);
+    let smooth = run(&spec(short.clone()), 2);
+    let r = run(&spec(rough), 2);
+    assert!(r.fixed_particles > 1000, "{} grit", r.fixed_particles);
+    assert_eq!(smooth.fixed_particles, 0);
+    // Near-wall bins (θ = 19°): slower against grit.
+    let near = |res: &RunResult| {
+        let v: Vec<f64> = res
+            .profile
+            .iter()
+            .filter(|b| b.theta_deg > 18.0)
+            .map(|b| b.vr_cm_s)
+            .collect();
+        v.iter().sum::<f64>() / v.len() as f64
+    };
+    assert!(
+        near(&r) < near(&smooth),
+        "{} vs {}",
+        near(&r),
+        near(&smooth)
+    );
+}
