@@ -368,6 +368,26 @@ pub struct Objectives {
     pub field_error: Option<String>,
 }
 
+/// Reads a DEM run's profile CSV as a [`Profile`], keeping only the columns of the measured
+/// format (r, θ, v_r, v_θ and their standard errors): a model's extra columns (solid fraction,
+/// fluctuations, sample counts) take no part in the fit or the comparison.
+pub fn model_profile(csv: &str, theta_w_deg: f64) -> Result<Profile, profile::ProfileError> {
+    const KEEP: [&str; 6] = ["r_cm", "theta_deg", "vr_cm_s", "vr_se_cm_s", "vtheta_cm_s", "vtheta_se_cm_s"];
+    let mut lines = csv.lines();
+    let header: Vec<&str> = lines.next().unwrap_or("").split(',').map(str::trim).collect();
+    let keep: Vec<usize> = (0..header.len()).filter(|i| KEEP.contains(&header[*i])).collect();
+    let mut out = String::with_capacity(csv.len());
+    let pick = |fields: &[&str]| keep.iter().map(|i| fields.get(*i).copied().unwrap_or("")).collect::<Vec<_>>().join(",");
+    out.push_str(&pick(&header));
+    out.push('\n');
+    for l in lines.filter(|l| !l.trim().is_empty()) {
+        let f: Vec<&str> = l.split(',').collect();
+        out.push_str(&pick(&f));
+        out.push('\n');
+    }
+    Profile::from_csv_str(&out, theta_w_deg)
+}
+
 /// The r range that takes part in a comparison.
 pub fn r_range(preset: Preset, opts: &RankingOptions) -> (f64, f64) {
     let (lo, hi) = preset.resolved_r_cm();
@@ -393,7 +413,7 @@ pub fn evaluate(
         r_range_cm: range,
         ..Default::default()
     };
-    let model = match Profile::from_csv_str(model_profile_csv, measured.theta_w_deg) {
+    let model = match model_profile(model_profile_csv, measured.theta_w_deg) {
         Ok(p) => p,
         Err(e) => {
             o.field_error = Some(format!("model profile: {e}"));
@@ -661,5 +681,85 @@ mod tests {
         assert!(o.within_tolerance);
         assert!(o.vr_rmse_cm_s.expect("rmse") < 1e-9, "{o:?}");
         assert!(o.n_bins.expect("bins") > 0);
+    }
+}
+
+/// What workers and the API say to each other (`/v1/worker/...`).
+pub mod wire {
+    use serde::{Deserialize, Serialize};
+    use serde_json::Value;
+
+    #[derive(Clone, Debug, Serialize, Deserialize)]
+    #[serde(deny_unknown_fields)]
+    pub struct LeaseRequest {
+        /// A name for the worker (host:pid), shown on the case while it runs.
+        pub worker: String,
+    }
+
+    #[derive(Clone, Debug, Serialize, Deserialize)]
+    pub struct LeaseResponse {
+        pub case_id: String,
+        pub lease_token: String,
+        /// The complete case spec (`hopper::CaseSpec`).
+        pub spec: Value,
+        pub attempt: i64,
+        /// The lease lasts this long unless renewed; heartbeat every `heartbeat_secs`.
+        pub lease_secs: f64,
+        pub heartbeat_secs: f64,
+    }
+
+    #[derive(Clone, Debug, Serialize, Deserialize)]
+    #[serde(deny_unknown_fields)]
+    pub struct HeartbeatRequest {
+        pub lease_token: String,
+        #[serde(default)]
+        pub progress: Option<f64>,
+        #[serde(default)]
+        pub phase: Option<String>,
+    }
+
+    #[derive(Clone, Debug, Serialize, Deserialize)]
+    pub struct HeartbeatResponse {
+        /// `renewed`, `lost` (the lease is gone) or `cancelled` (no live job wants the case).
+        pub status: String,
+    }
+
+    #[derive(Clone, Copy, Debug, Serialize, Deserialize, PartialEq)]
+    pub struct Fit {
+        pub a0: f64,
+        pub a1: f64,
+        pub b0: f64,
+        pub b1: f64,
+    }
+
+    #[derive(Clone, Debug, Serialize, Deserialize)]
+    #[serde(deny_unknown_fields)]
+    pub struct ResultRequest {
+        pub lease_token: String,
+        /// `done` or `failed`.
+        pub outcome: String,
+        /// The run's `hopper::RunResult` (done).
+        #[serde(default)]
+        pub result: Option<Value>,
+        #[serde(default)]
+        pub profile_csv: Option<String>,
+        #[serde(default)]
+        pub fit: Option<Fit>,
+        #[serde(default)]
+        pub fit_error: Option<String>,
+        /// Failed: a stable key (`non_finite`, `blown_up_overlap`, `no_flow`, `io`, …).
+        #[serde(default)]
+        pub error_kind: Option<String>,
+        #[serde(default)]
+        pub error: Option<String>,
+        /// Failed: retrying would fail the same way.
+        #[serde(default)]
+        pub permanent: bool,
+    }
+
+    #[derive(Clone, Debug, Serialize, Deserialize)]
+    pub struct ResultResponse {
+        /// `accepted`, `requeued` or `duplicate`.
+        pub status: String,
     }
 }

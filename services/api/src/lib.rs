@@ -1,1 +1,156 @@
-//! placeholder
+//! The calibration service's HTTP API (axum, under `/v1`) and its scheduler: jobs fan out to
+//! cases in the store, workers lease them over HTTP, results are ranked against the measured
+//! data as they arrive. Only this crate knows HTTP; the scheduler's state lives in the store.
+
+mod error;
+mod routes;
+pub mod scheduler;
+
+use std::net::SocketAddr;
+use std::path::PathBuf;
+use std::sync::atomic::AtomicU64;
+use std::sync::Arc;
+
+use anyhow::Context;
+use tokio::sync::watch;
+
+pub use error::ApiError;
+pub use routes::{router, ROUTES};
+pub use scheduler::{job_view, ranking_of, submit, JobView};
+
+/// Settings of the API.
+#[derive(Clone, Debug)]
+pub struct Config {
+    /// A lease not renewed within this many seconds expires and the case is queued again.
+    pub lease_secs: f64,
+    /// Largest grid a job may expand to.
+    pub max_cases: usize,
+    /// Largest request body on user routes (bytes).
+    pub body_limit: usize,
+    /// Largest request body on worker routes (results carry the whole run).
+    pub result_body_limit: usize,
+    /// Bearer token for user routes (none: open).
+    pub user_token: Option<String>,
+    /// Bearer token for worker routes (the user token is accepted there too).
+    pub worker_token: Option<String>,
+}
+
+impl Default for Config {
+    fn default() -> Self {
+        Self {
+            lease_secs: 30.0,
+            max_cases: calib::DEFAULT_MAX_CASES,
+            body_limit: 4 << 20,
+            result_body_limit: 64 << 20,
+            user_token: None,
+            worker_token: None,
+        }
+    }
+}
+
+/// Counters for `/metrics`.
+#[derive(Debug, Default)]
+pub struct Metrics {
+    pub http_requests: AtomicU64,
+    pub jobs_created: AtomicU64,
+    pub leases: AtomicU64,
+    pub heartbeats: AtomicU64,
+    pub results_accepted: AtomicU64,
+    pub results_duplicate: AtomicU64,
+    pub results_requeued: AtomicU64,
+    pub bad_requests: AtomicU64,
+}
+
+pub struct AppState {
+    pub store: store::Store,
+    pub config: Config,
+    pub metrics: Metrics,
+}
+
+pub type SharedState = Arc<AppState>;
+
+/// How to start local worker processes next to the API.
+#[derive(Clone, Debug)]
+pub struct Launcher {
+    /// How many worker processes.
+    pub workers: usize,
+    /// Threads per case.
+    pub threads: usize,
+    /// The program and the arguments before `--api URL` (default: this executable, `worker`).
+    pub program: PathBuf,
+    pub args: Vec<String>,
+    /// Bed cache shared by the local workers.
+    pub bed_dir: PathBuf,
+}
+
+impl Launcher {
+    /// `workers` copies of this executable's `worker` subcommand.
+    pub fn current_exe(workers: usize, threads: usize, bed_dir: PathBuf) -> anyhow::Result<Self> {
+        Ok(Self {
+            workers,
+            threads,
+            program: std::env::current_exe().context("locating this executable")?,
+            args: vec!["worker".into()],
+            bed_dir,
+        })
+    }
+}
+
+/// A running API server.
+pub struct Server {
+    pub addr: SocketAddr,
+    pub state: SharedState,
+    stop: watch::Sender<bool>,
+    tasks: Vec<tokio::task::JoinHandle<()>>,
+}
+
+impl Server {
+    pub fn url(&self) -> String {
+        format!("http://{}", self.addr)
+    }
+
+    /// Stops accepting requests, stops the local workers and closes the database.
+    pub async fn shutdown(self) {
+        let _ = self.stop.send(true);
+        for t in self.tasks {
+            let _ = t.await;
+        }
+        self.state.store.close().await;
+    }
+}
+
+/// Opens the store at `db`, binds `bind` (port 0: any free port), serves the API and, with a
+/// launcher, starts and supervises local worker processes.
+pub async fn start(db: &std::path::Path, bind: SocketAddr, config: Config, launcher: Option<Launcher>) -> anyhow::Result<Server> {
+    let store = store::Store::open(db).await.with_context(|| format!("opening {}", db.display()))?;
+    let state = Arc::new(AppState { store, config, metrics: Metrics::default() });
+    let listener = tokio::net::TcpListener::bind(bind).await.with_context(|| format!("binding {bind}"))?;
+    let addr = listener.local_addr()?;
+    let (stop, stop_rx) = watch::channel(false);
+    let app = router(state.clone());
+    let mut rx = stop_rx.clone();
+    let http = tokio::spawn(async move {
+        let res = axum::serve(listener, app)
+            .with_graceful_shutdown(async move {
+                let _ = rx.wait_for(|s| *s).await;
+            })
+            .await;
+        if let Err(e) = res {
+            tracing::error!("server: {e}");
+        }
+    });
+    let mut tasks = vec![http];
+    tasks.push(tokio::spawn(scheduler::housekeeping(state.clone(), stop_rx.clone())));
+    if let Some(l) = launcher {
+        if l.workers > 0 {
+            tasks.push(tokio::spawn(scheduler::launch_local_workers(
+                l,
+                format!("http://{addr}"),
+                state.config.worker_token.clone().or(state.config.user_token.clone()),
+                stop_rx.clone(),
+            )));
+        }
+    }
+    tracing::info!(%addr, "listening");
+    Ok(Server { addr, state, stop, tasks })
+}

@@ -26,6 +26,18 @@ enum Command {
     Fit(cmd::fit::FitArgs),
     /// Compare two profile CSVs on their common bins.
     Compare(cmd::compare::CompareArgs),
+    /// The main job: run a calibration grid with local workers and print the ranking.
+    Calibrate(cmd::calibrate::CalibrateArgs),
+    /// Start the calibration API with its local worker processes.
+    Serve(cmd::serve::ServeArgs),
+    /// Lease cases from an API, run them, post the results.
+    Worker(cmd::worker::WorkerArgs),
+    /// Submit a job (JSON file) to an API.
+    Submit(cmd::submit::SubmitArgs),
+    /// Show a job's state, counts, progress and ETA.
+    Status(cmd::status::StatusArgs),
+    /// Show a job's ranking.
+    Ranking(cmd::ranking::RankingArgs),
 }
 
 fn main() -> std::process::ExitCode {
@@ -39,6 +51,12 @@ fn main() -> std::process::ExitCode {
         Command::Bench(args) => cmd::bench::run(args),
         Command::Fit(args) => cmd::fit::run(args),
         Command::Compare(args) => cmd::compare::run(args),
+        Command::Calibrate(args) => cmd::calibrate::run(args),
+        Command::Serve(args) => cmd::serve::run(args),
+        Command::Worker(args) => cmd::worker::run(args),
+        Command::Submit(args) => cmd::submit::run(args),
+        Command::Status(args) => cmd::status::run(args),
+        Command::Ranking(args) => cmd::ranking::run(args),
     };
     match result {
         Ok(code) => code,

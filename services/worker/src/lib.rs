@@ -1,1 +1,235 @@
-//! placeholder
+//! The calibration worker: lease a case from the API over HTTP, run the DEM core on it while a
+//! heartbeat thread renews the lease, fit the paper's field model to the profile, post the
+//! result, ask for the next. Survives the API going away: it waits and retries.
+
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use anyhow::Context;
+use calib::wire::{Fit, HeartbeatRequest, HeartbeatResponse, LeaseRequest, LeaseResponse, ResultRequest, ResultResponse};
+use hopper::{CaseSpec, RunOptions};
+use reqwest::blocking::Client;
+use reqwest::StatusCode;
+
+#[derive(clap::Args, Clone, Debug)]
+pub struct WorkerArgs {
+    /// Base URL of the API, e.g. http://127.0.0.1:8080.
+    #[arg(long)]
+    pub api: String,
+    /// Threads per case.
+    #[arg(long, default_value_t = 1)]
+    pub threads: usize,
+    /// Bearer token for the worker routes.
+    #[arg(long, env = "HOPPER_WORKER_TOKEN", hide_env_values = true)]
+    pub token: Option<String>,
+    /// Where settled beds are cached (shared by the workers of one machine).
+    #[arg(long)]
+    pub bed_dir: Option<PathBuf>,
+    /// Name shown on the cases this worker runs (default host-pid).
+    #[arg(long)]
+    pub name: Option<String>,
+    /// Exit when the queue is empty instead of waiting for work.
+    #[arg(long)]
+    pub exit_when_idle: bool,
+    /// Exit after this many cases.
+    #[arg(long)]
+    pub max_cases: Option<usize>,
+    /// Seconds between lease requests while the queue is empty or the API is unreachable.
+    #[arg(long, default_value_t = 1.0)]
+    pub poll_secs: f64,
+}
+
+struct Api {
+    client: Client,
+    base: String,
+    token: Option<String>,
+}
+
+impl Api {
+    fn post<B: serde::Serialize>(&self, path: &str, body: &B) -> reqwest::Result<reqwest::blocking::Response> {
+        let mut r = self.client.post(format!("{}{path}", self.base)).json(body);
+        if let Some(t) = &self.token {
+            r = r.bearer_auth(t);
+        }
+        r.send()
+    }
+}
+
+/// Runs the worker loop until it is told to stop (idle exit or case cap).
+pub fn run(args: WorkerArgs) -> anyhow::Result<()> {
+    let name = args.name.clone().unwrap_or_else(|| {
+        let host = std::env::var("HOSTNAME").unwrap_or_else(|_| "worker".into());
+        format!("{host}-{}", std::process::id())
+    });
+    let api = Api {
+        client: Client::builder().timeout(Duration::from_secs(60)).build().context("HTTP client")?,
+        base: args.api.trim_end_matches('/').to_string(),
+        token: args.token.clone(),
+    };
+    let mut done = 0usize;
+    loop {
+        if args.max_cases.is_some_and(|m| done >= m) {
+            return Ok(());
+        }
+        let lease = match api.post("/v1/worker/lease", &LeaseRequest { worker: name.clone() }) {
+            Ok(r) if r.status() == StatusCode::NO_CONTENT => None,
+            Ok(r) if r.status().is_success() => Some(r.json::<LeaseResponse>().context("lease response")?),
+            Ok(r) if r.status() == StatusCode::UNAUTHORIZED || r.status() == StatusCode::FORBIDDEN => {
+                anyhow::bail!("the API refused this worker's token ({})", r.status())
+            }
+            Ok(r) => {
+                tracing::warn!("lease: HTTP {}", r.status());
+                None
+            }
+            Err(e) => {
+                tracing::warn!("lease: API unreachable: {e}");
+                std::thread::sleep(Duration::from_secs_f64(args.poll_secs));
+                continue;
+            }
+        };
+        match lease {
+            None => {
+                if args.exit_when_idle {
+                    return Ok(());
+                }
+                std::thread::sleep(Duration::from_secs_f64(args.poll_secs));
+            }
+            Some(l) => {
+                run_one(&api, &args, l);
+                done += 1;
+            }
+        }
+    }
+}
+
+fn run_one(api: &Api, args: &WorkerArgs, lease: LeaseResponse) {
+    let case_id = lease.case_id.clone();
+    tracing::info!(case = %case_id, attempt = lease.attempt, "running");
+    let progress = Arc::new(Mutex::new((0.0f64, String::from("filling"))));
+    let finished = Arc::new(AtomicBool::new(false));
+    let hb = {
+        let progress = progress.clone();
+        let finished = finished.clone();
+        let client = api.client.clone();
+        let url = format!("{}/v1/worker/cases/{case_id}/heartbeat", api.base);
+        let token = api.token.clone();
+        let lease_token = lease.lease_token.clone();
+        let every = Duration::from_secs_f64(lease.heartbeat_secs.max(0.05));
+        std::thread::spawn(move || {
+            let mut last = Instant::now();
+            while !finished.load(Ordering::Relaxed) {
+                std::thread::sleep(Duration::from_millis(50));
+                if last.elapsed() < every {
+                    continue;
+                }
+                last = Instant::now();
+                let (p, phase) = progress.lock().map(|g| g.clone()).unwrap_or((0.0, String::new()));
+                let body = HeartbeatRequest { lease_token: lease_token.clone(), progress: Some(p), phase: Some(phase) };
+                let mut r = client.post(&url).json(&body);
+                if let Some(t) = &token {
+                    r = r.bearer_auth(t);
+                }
+                match r.send().and_then(|r| r.json::<HeartbeatResponse>()) {
+                    Ok(h) if h.status != "renewed" => tracing::warn!("heartbeat: {}", h.status),
+                    Ok(_) => {}
+                    Err(e) => tracing::warn!("heartbeat failed: {e}"),
+                }
+            }
+        })
+    };
+    let body = execute(args, &lease, &progress);
+    finished.store(true, Ordering::Relaxed);
+    let _ = hb.join();
+    post_result(api, &case_id, &body);
+}
+
+fn failed(lease: &LeaseResponse, kind: &str, error: String, permanent: bool) -> ResultRequest {
+    ResultRequest {
+        lease_token: lease.lease_token.clone(),
+        outcome: "failed".into(),
+        result: None,
+        profile_csv: None,
+        fit: None,
+        fit_error: None,
+        error_kind: Some(kind.into()),
+        error: Some(error),
+        permanent,
+    }
+}
+
+/// Runs the case and builds the result to post.
+fn execute(args: &WorkerArgs, lease: &LeaseResponse, progress: &Arc<Mutex<(f64, String)>>) -> ResultRequest {
+    let spec: CaseSpec = match serde_json::from_value(lease.spec.clone()) {
+        Ok(s) => s,
+        Err(e) => return failed(lease, "invalid_spec", format!("case spec: {e}"), true),
+    };
+    let mut cb = |p: &hopper::Progress| {
+        if let Ok(mut g) = progress.lock() {
+            let phase = serde_json::to_value(p.phase).ok().and_then(|v| v.as_str().map(String::from)).unwrap_or_default();
+            *g = (p.fraction, phase);
+        }
+    };
+    let opts = RunOptions { threads: args.threads.max(1), bed_dir: args.bed_dir.clone(), progress: Some(&mut cb) };
+    let result = match hopper::run_case(&spec, opts) {
+        Ok(r) => r,
+        Err(hopper::Error::Failed { kind, detail }) => return failed(lease, &kind.to_string(), detail, true),
+        Err(e @ hopper::Error::Invalid { .. }) => return failed(lease, "invalid_spec", e.to_string(), true),
+        Err(e @ hopper::Error::Dem(_)) => return failed(lease, "dem", e.to_string(), true),
+        Err(e) => return failed(lease, "io", e.to_string(), false),
+    };
+    if !result.mass_flow_g_s.is_finite() {
+        return failed(lease, "non_finite", format!("mass flow rate is {}", result.mass_flow_g_s), true);
+    }
+    let csv = result.profile_csv();
+    let (fit, fit_error) = match calib::model_profile(&csv, spec.theta_w_deg) {
+        Ok(p) => match profile::fit::fit_two_stage(&p, &profile::FitOptions::default()) {
+            Ok(f) => (Some(Fit { a0: f.a0, a1: f.a1, b0: f.b0, b1: f.b1 }), None),
+            Err(e) => (None, Some(format!("fit: {e}"))),
+        },
+        Err(e) => (None, Some(format!("profile: {e}"))),
+    };
+    let value = match serde_json::to_value(&result) {
+        Ok(v) => v,
+        Err(e) => return failed(lease, "serialize", e.to_string(), true),
+    };
+    ResultRequest {
+        lease_token: lease.lease_token.clone(),
+        outcome: "done".into(),
+        result: Some(value),
+        profile_csv: Some(csv),
+        fit,
+        fit_error,
+        error_kind: None,
+        error: None,
+        permanent: false,
+    }
+}
+
+/// Posts a result, retrying while the API is unreachable or failing (up to an hour).
+fn post_result(api: &Api, case_id: &str, body: &ResultRequest) {
+    let started = Instant::now();
+    let mut wait = 0.5f64;
+    loop {
+        match api.post(&format!("/v1/worker/cases/{case_id}/result"), body) {
+            Ok(r) if r.status().is_success() => {
+                let status = r.json::<ResultResponse>().map(|r| r.status).unwrap_or_default();
+                tracing::info!(case = %case_id, %status, "result posted");
+                return;
+            }
+            Ok(r) if r.status().is_client_error() => {
+                tracing::error!(case = %case_id, "result refused: HTTP {}: {}", r.status(), r.text().unwrap_or_default());
+                return;
+            }
+            Ok(r) => tracing::warn!(case = %case_id, "result: HTTP {}; retrying", r.status()),
+            Err(e) => tracing::warn!(case = %case_id, "result: {e}; retrying"),
+        }
+        if started.elapsed() > Duration::from_secs(3600) {
+            tracing::error!(case = %case_id, "giving up posting the result");
+            return;
+        }
+        std::thread::sleep(Duration::from_secs_f64(wait));
+        wait = (wait * 2.0).min(5.0);
+    }
+}

@@ -1,5 +1,11 @@
 //! One module per subcommand.
 pub mod bench;
+pub mod calibrate;
 pub mod compare;
 pub mod fit;
+pub mod ranking;
+pub mod serve;
 pub mod simulate;
+pub mod status;
+pub mod submit;
+pub mod worker;

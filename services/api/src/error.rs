@@ -1,0 +1,95 @@
+//! `ApiError`: every failure of a handler as a status and a JSON body naming the field and the
+//! reason. 5xx hide their internals.
+
+use axum::http::StatusCode;
+use axum::response::{IntoResponse, Response};
+use axum::Json;
+use serde_json::json;
+
+#[derive(Debug)]
+pub struct ApiError {
+    pub status: StatusCode,
+    pub error: &'static str,
+    pub field: Option<String>,
+    pub reason: String,
+}
+
+impl ApiError {
+    pub fn new(status: StatusCode, error: &'static str, field: Option<String>, reason: impl Into<String>) -> Self {
+        Self { status, error, field, reason: reason.into() }
+    }
+    pub fn invalid(field: impl Into<String>, reason: impl Into<String>) -> Self {
+        Self::new(StatusCode::UNPROCESSABLE_ENTITY, "invalid_request", Some(field.into()), reason)
+    }
+    pub fn malformed(reason: impl Into<String>) -> Self {
+        Self::new(StatusCode::BAD_REQUEST, "malformed_json", Some("body".into()), reason)
+    }
+    pub fn not_found(what: impl Into<String>) -> Self {
+        Self::new(StatusCode::NOT_FOUND, "not_found", None, what)
+    }
+    pub fn too_large(limit: usize) -> Self {
+        Self::new(
+            StatusCode::PAYLOAD_TOO_LARGE,
+            "body_too_large",
+            Some("body".into()),
+            format!("request body exceeds the limit of {limit} bytes"),
+        )
+    }
+    pub fn internal(e: impl std::fmt::Display) -> Self {
+        tracing::error!("internal error: {e}");
+        Self::new(StatusCode::INTERNAL_SERVER_ERROR, "internal", None, "internal server error")
+    }
+}
+
+impl From<store::Error> for ApiError {
+    fn from(e: store::Error) -> Self {
+        match e {
+            store::Error::NotFound(what) => ApiError::not_found(what),
+            store::Error::Conflict(what) => ApiError::new(StatusCode::CONFLICT, "conflict", None, what),
+            other => ApiError::internal(other),
+        }
+    }
+}
+
+impl From<calib::Invalid> for ApiError {
+    fn from(e: calib::Invalid) -> Self {
+        ApiError::invalid(e.field, e.reason)
+    }
+}
+
+impl IntoResponse for ApiError {
+    fn into_response(self) -> Response {
+        let body = json!({"error": self.error, "field": self.field, "reason": self.reason});
+        (self.status, Json(body)).into_response()
+    }
+}
+
+/// Parses a JSON body; errors name the field (a dotted path) and the reason.
+pub fn parse_json<T: serde::de::DeserializeOwned>(body: &[u8]) -> Result<T, ApiError> {
+    let de = &mut serde_json::Deserializer::from_slice(body);
+    match serde_path_to_error::deserialize::<_, T>(de) {
+        Ok(v) => Ok(v),
+        Err(e) => {
+            let inner = e.inner();
+            match inner.classify() {
+                serde_json::error::Category::Syntax | serde_json::error::Category::Eof | serde_json::error::Category::Io => {
+                    Err(ApiError::malformed(format!("malformed JSON: {inner}")))
+                }
+                serde_json::error::Category::Data => {
+                    let mut path = e.path().to_string();
+                    let msg = inner.to_string();
+                    // serde names an unknown field in the message, not the path.
+                    if let Some(rest) = msg.strip_prefix("unknown field `") {
+                        if let Some(name) = rest.split('`').next() {
+                            path = if path == "." { name.to_string() } else { format!("{path}.{name}") };
+                        }
+                    }
+                    if path == "." {
+                        path = "body".into();
+                    }
+                    Err(ApiError::invalid(path, msg))
+                }
+            }
+        }
+    }
+}

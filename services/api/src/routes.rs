@@ -1,0 +1,365 @@
+//! The routes under `/v1`, `/healthz` and `/metrics`, bearer-token checks and body limits.
+//! `ROUTES` lists every route; a test holds it, the router and `openapi.yaml` together.
+
+use std::sync::atomic::Ordering;
+
+use axum::body::Bytes;
+use axum::extract::rejection::BytesRejection;
+use axum::extract::{Path, Query, Request, State};
+use axum::http::{header, HeaderMap, StatusCode};
+use axum::middleware::{self, Next};
+use axum::response::{IntoResponse, Response};
+use axum::routing::{get, post};
+use axum::{Json, Router};
+use calib::wire::{HeartbeatRequest, HeartbeatResponse, LeaseRequest, LeaseResponse, ResultRequest, ResultResponse};
+use calib::JobRequest;
+use serde::Deserialize;
+use serde_json::{json, Value};
+use store::{CompleteOutcome, DoneResult, HeartbeatOutcome, Outcome};
+use tower_http::limit::RequestBodyLimitLayer;
+use tower_http::trace::TraceLayer;
+
+use crate::error::parse_json;
+use crate::scheduler::{self, job_view, view_of};
+use crate::{ApiError, SharedState};
+
+/// Every route: (method, path) in OpenAPI's path syntax.
+pub const ROUTES: &[(&str, &str)] = &[
+    ("get", "/healthz"),
+    ("get", "/metrics"),
+    ("get", "/v1/datasets"),
+    ("post", "/v1/jobs"),
+    ("get", "/v1/jobs"),
+    ("get", "/v1/jobs/{id}"),
+    ("delete", "/v1/jobs/{id}"),
+    ("post", "/v1/jobs/{id}/cancel"),
+    ("get", "/v1/jobs/{id}/cases"),
+    ("get", "/v1/jobs/{id}/ranking"),
+    ("get", "/v1/cases/{id}"),
+    ("get", "/v1/cases/{id}/profile"),
+    ("post", "/v1/worker/lease"),
+    ("post", "/v1/worker/cases/{id}/heartbeat"),
+    ("post", "/v1/worker/cases/{id}/result"),
+];
+
+pub fn router(state: SharedState) -> Router {
+    let cfg = state.config.clone();
+    let user = Router::new()
+        .route("/v1/datasets", get(datasets))
+        .route("/v1/jobs", post(create_job).get(list_jobs))
+        .route("/v1/jobs/{id}", get(get_job).delete(delete_job))
+        .route("/v1/jobs/{id}/cancel", post(cancel_job))
+        .route("/v1/jobs/{id}/cases", get(job_cases))
+        .route("/v1/jobs/{id}/ranking", get(ranking))
+        .route("/v1/cases/{id}", get(get_case))
+        .route("/v1/cases/{id}/profile", get(case_profile))
+        .layer(axum::extract::DefaultBodyLimit::max(cfg.body_limit))
+        .layer(RequestBodyLimitLayer::new(cfg.body_limit))
+        .route_layer(middleware::from_fn_with_state(state.clone(), auth_user));
+    let worker = Router::new()
+        .route("/v1/worker/lease", post(lease))
+        .route("/v1/worker/cases/{id}/heartbeat", post(heartbeat))
+        .route("/v1/worker/cases/{id}/result", post(post_result))
+        .layer(axum::extract::DefaultBodyLimit::max(cfg.result_body_limit))
+        .layer(RequestBodyLimitLayer::new(cfg.result_body_limit))
+        .route_layer(middleware::from_fn_with_state(state.clone(), auth_worker));
+    Router::new()
+        .route("/healthz", get(healthz))
+        .route("/metrics", get(metrics))
+        .merge(user)
+        .merge(worker)
+        .fallback(no_route)
+        .method_not_allowed_fallback(no_method)
+        .layer(middleware::map_response(json_errors))
+        .layer(middleware::from_fn_with_state(state.clone(), count_requests))
+        .layer(TraceLayer::new_for_http())
+        .with_state(state)
+}
+
+async fn count_requests(State(s): State<SharedState>, req: Request, next: Next) -> Response {
+    s.metrics.http_requests.fetch_add(1, Ordering::Relaxed);
+    let resp = next.run(req).await;
+    if resp.status().is_client_error() {
+        s.metrics.bad_requests.fetch_add(1, Ordering::Relaxed);
+    }
+    resp
+}
+
+/// tower-http answers an oversized body with plain text: make it JSON like every other error.
+async fn json_errors(resp: Response) -> Response {
+    let is_json = resp
+        .headers()
+        .get(header::CONTENT_TYPE)
+        .and_then(|v| v.to_str().ok())
+        .is_some_and(|v| v.starts_with("application/json"));
+    if resp.status() == StatusCode::PAYLOAD_TOO_LARGE && !is_json {
+        return ApiError::new(StatusCode::PAYLOAD_TOO_LARGE, "body_too_large", Some("body".into()), "request body exceeds the configured limit")
+            .into_response();
+    }
+    resp
+}
+
+async fn no_route() -> ApiError {
+    ApiError::new(StatusCode::NOT_FOUND, "no_route", None, "no such route")
+}
+
+async fn no_method() -> ApiError {
+    ApiError::new(StatusCode::METHOD_NOT_ALLOWED, "method_not_allowed", None, "method not allowed on this route")
+}
+
+fn bearer(headers: &HeaderMap) -> Option<&str> {
+    headers.get(header::AUTHORIZATION)?.to_str().ok()?.strip_prefix("Bearer ").map(str::trim)
+}
+
+fn check_token(headers: &HeaderMap, accepted: &[&Option<String>]) -> Result<(), ApiError> {
+    let required: Vec<&String> = accepted.iter().filter_map(|t| t.as_ref()).collect();
+    if required.is_empty() {
+        return Ok(());
+    }
+    match bearer(headers) {
+        None => Err(ApiError::new(StatusCode::UNAUTHORIZED, "unauthorized", Some("authorization".into()), "a bearer token is required")),
+        Some(t) if required.iter().any(|r| r.as_str() == t) => Ok(()),
+        Some(_) => Err(ApiError::new(StatusCode::FORBIDDEN, "forbidden", Some("authorization".into()), "this token may not use this route")),
+    }
+}
+
+async fn auth_user(State(s): State<SharedState>, req: Request, next: Next) -> Response {
+    // With only a worker token configured, user routes still refuse worker tokens.
+    let user = &s.config.user_token;
+    if user.is_none() && s.config.worker_token.is_some() && bearer(req.headers()) == s.config.worker_token.as_deref() {
+        return ApiError::new(StatusCode::FORBIDDEN, "forbidden", Some("authorization".into()), "a worker token may not use this route").into_response();
+    }
+    match check_token(req.headers(), &[user]) {
+        Ok(()) => next.run(req).await,
+        Err(e) => e.into_response(),
+    }
+}
+
+async fn auth_worker(State(s): State<SharedState>, req: Request, next: Next) -> Response {
+    let (w, u) = (&s.config.worker_token, &s.config.user_token);
+    let accepted: Vec<&Option<String>> = if w.is_some() { vec![w, u] } else { vec![u] };
+    match check_token(req.headers(), &accepted) {
+        Ok(()) => next.run(req).await,
+        Err(e) => e.into_response(),
+    }
+}
+
+fn body_of(body: Result<Bytes, BytesRejection>, limit: usize) -> Result<Bytes, ApiError> {
+    body.map_err(|e| {
+        if e.status() == StatusCode::PAYLOAD_TOO_LARGE {
+            ApiError::too_large(limit)
+        } else {
+            ApiError::malformed(e.body_text())
+        }
+    })
+}
+
+async fn healthz(State(s): State<SharedState>) -> Result<Json<Value>, ApiError> {
+    s.store.job_total().await?;
+    Ok(Json(json!({"status": "ok", "simulator_version": hopper::SIMULATOR_VERSION})))
+}
+
+async fn metrics(State(s): State<SharedState>) -> Result<Response, ApiError> {
+    let m = &s.metrics;
+    let mut out = String::new();
+    out.push_str("# HELP hopper_cases Cases in the store by state.\n# TYPE hopper_cases gauge\n");
+    let totals = s.store.case_state_totals().await?;
+    for st in ["queued", "running", "done", "failed"] {
+        let n = totals.iter().find(|(k, _)| k == st).map_or(0, |(_, n)| *n);
+        out.push_str(&format!("hopper_cases{{state=\"{st}\"}} {n}\n"));
+    }
+    out.push_str(&format!("# HELP hopper_jobs Jobs in the store.\n# TYPE hopper_jobs gauge\nhopper_jobs {}\n", s.store.job_total().await?));
+    let counters = [
+        ("hopper_http_requests_total", "HTTP requests served.", &m.http_requests),
+        ("hopper_http_client_errors_total", "Requests answered with a 4xx.", &m.bad_requests),
+        ("hopper_jobs_created_total", "Jobs created.", &m.jobs_created),
+        ("hopper_leases_total", "Leases granted.", &m.leases),
+        ("hopper_heartbeats_total", "Heartbeats received.", &m.heartbeats),
+        ("hopper_results_accepted_total", "Results accepted.", &m.results_accepted),
+        ("hopper_results_duplicate_total", "Results ignored because the case had one.", &m.results_duplicate),
+        ("hopper_results_requeued_total", "Retryable failures sent back to the queue.", &m.results_requeued),
+    ];
+    for (name, help, v) in counters {
+        out.push_str(&format!("# HELP {name} {help}\n# TYPE {name} counter\n{name} {}\n", v.load(Ordering::Relaxed)));
+    }
+    Ok(([(header::CONTENT_TYPE, "text/plain; version=0.0.4")], out).into_response())
+}
+
+async fn datasets() -> Json<Value> {
+    let list: Vec<Value> = calib::datasets()
+        .into_iter()
+        .map(|d| json!({"id": d.id, "mass_flow_g_s": d.mass_flow_g_s, "provenance": d.provenance}))
+        .collect();
+    Json(json!({"datasets": list}))
+}
+
+async fn create_job(State(s): State<SharedState>, body: Result<Bytes, BytesRejection>) -> Result<Response, ApiError> {
+    let body = body_of(body, s.config.body_limit)?;
+    let req: JobRequest = parse_json(&body)?;
+    let sub = scheduler::submit(&s, &req).await?;
+    Ok((StatusCode::CREATED, Json(sub)).into_response())
+}
+
+#[derive(Deserialize)]
+struct ListQuery {
+    limit: Option<i64>,
+}
+
+async fn list_jobs(State(s): State<SharedState>, Query(q): Query<ListQuery>) -> Result<Json<Value>, ApiError> {
+    let mut jobs = Vec::new();
+    for j in s.store.list_jobs(q.limit.unwrap_or(100).clamp(1, 1000)).await? {
+        let rows = s.store.job_cases(&j.id).await?;
+        jobs.push(view_of(&j, &rows));
+    }
+    Ok(Json(json!({"jobs": jobs})))
+}
+
+async fn get_job(State(s): State<SharedState>, Path(id): Path<String>) -> Result<Json<scheduler::JobView>, ApiError> {
+    Ok(Json(job_view(&s, &id).await?))
+}
+
+async fn cancel_job(State(s): State<SharedState>, Path(id): Path<String>) -> Result<Json<scheduler::JobView>, ApiError> {
+    s.store.cancel_job(&id).await?;
+    Ok(Json(job_view(&s, &id).await?))
+}
+
+async fn delete_job(State(s): State<SharedState>, Path(id): Path<String>) -> Result<StatusCode, ApiError> {
+    s.store.delete_job(&id).await?;
+    Ok(StatusCode::NO_CONTENT)
+}
+
+async fn job_cases(State(s): State<SharedState>, Path(id): Path<String>) -> Result<Json<Value>, ApiError> {
+    s.store.get_job(&id).await?;
+    let rows = s.store.job_cases(&id).await?;
+    let cases: Vec<Value> = rows
+        .iter()
+        .map(|r| {
+            json!({
+                "case_id": r.case_id, "ord": r.ord,
+                "params": serde_json::from_str::<Value>(&r.params_json).unwrap_or(Value::Null),
+                "state": r.state, "attempts": r.attempts, "max_attempts": r.max_attempts,
+                "progress": r.progress, "phase": r.phase, "worker": r.worker,
+                "started_at": r.started_at, "finished_at": r.finished_at, "completions": r.completions,
+                "mass_flow_g_s": r.mass_flow_g_s, "mass_flow_se_g_s": r.mass_flow_se_g_s, "wall_time_s": r.wall_time_s,
+                "a0": r.a0, "a1": r.a1, "b0": r.b0, "b1": r.b1, "fit_error": r.fit_error,
+                "objectives": r.objectives_json.as_deref().and_then(|t| serde_json::from_str::<Value>(t).ok()),
+                "error_kind": r.error_kind, "error": r.error,
+            })
+        })
+        .collect();
+    Ok(Json(json!({"job_id": id, "cases": cases})))
+}
+
+async fn ranking(State(s): State<SharedState>, Path(id): Path<String>) -> Result<Json<calib::Ranking>, ApiError> {
+    Ok(Json(scheduler::ranking_of(&s, &id).await?))
+}
+
+async fn get_case(State(s): State<SharedState>, Path(id): Path<String>) -> Result<Json<Value>, ApiError> {
+    let c = s.store.get_case(&id).await?;
+    Ok(Json(json!({
+        "case_id": c.id, "state": c.state, "attempts": c.attempts, "max_attempts": c.max_attempts,
+        "completions": c.completions,
+        "spec": serde_json::from_str::<Value>(&c.spec_json).unwrap_or(Value::Null),
+        "mass_flow_g_s": c.mass_flow_g_s, "a0": c.a0, "a1": c.a1, "b0": c.b0, "b1": c.b1, "fit_error": c.fit_error,
+        "error_kind": c.error_kind, "error": c.error,
+        "result": c.result_json.as_deref().and_then(|t| serde_json::from_str::<Value>(t).ok()),
+    })))
+}
+
+async fn case_profile(State(s): State<SharedState>, Path(id): Path<String>) -> Result<Response, ApiError> {
+    let c = s.store.get_case(&id).await?;
+    match c.profile_csv {
+        Some(csv) => Ok(([(header::CONTENT_TYPE, "text/csv; charset=utf-8")], csv).into_response()),
+        None => Err(ApiError::not_found(format!("case {id} has no profile yet (state {})", c.state))),
+    }
+}
+
+async fn lease(State(s): State<SharedState>, body: Result<Bytes, BytesRejection>) -> Result<Response, ApiError> {
+    let body = body_of(body, s.config.result_body_limit)?;
+    let req: LeaseRequest = parse_json(&body)?;
+    let lease_secs = s.config.lease_secs;
+    match s.store.lease(&req.worker, lease_secs).await? {
+        None => Ok(StatusCode::NO_CONTENT.into_response()),
+        Some(l) => {
+            s.metrics.leases.fetch_add(1, Ordering::Relaxed);
+            tracing::info!(case = %l.case_id, worker = %req.worker, attempt = l.attempt, "leased");
+            let spec: Value = serde_json::from_str(&l.spec_json).map_err(ApiError::internal)?;
+            Ok(Json(LeaseResponse {
+                case_id: l.case_id,
+                lease_token: l.lease_token,
+                spec,
+                attempt: l.attempt,
+                lease_secs,
+                heartbeat_secs: (lease_secs / 3.0).max(0.1),
+            })
+            .into_response())
+        }
+    }
+}
+
+async fn heartbeat(
+    State(s): State<SharedState>,
+    Path(id): Path<String>,
+    body: Result<Bytes, BytesRejection>,
+) -> Result<Json<HeartbeatResponse>, ApiError> {
+    let body = body_of(body, s.config.result_body_limit)?;
+    let req: HeartbeatRequest = parse_json(&body)?;
+    s.metrics.heartbeats.fetch_add(1, Ordering::Relaxed);
+    let out = s.store.heartbeat(&id, &req.lease_token, s.config.lease_secs, req.progress, req.phase.as_deref()).await?;
+    let status = match out {
+        HeartbeatOutcome::Renewed => "renewed",
+        HeartbeatOutcome::Lost => "lost",
+        HeartbeatOutcome::Cancelled => "cancelled",
+    };
+    Ok(Json(HeartbeatResponse { status: status.into() }))
+}
+
+async fn post_result(
+    State(s): State<SharedState>,
+    Path(id): Path<String>,
+    body: Result<Bytes, BytesRejection>,
+) -> Result<Json<ResultResponse>, ApiError> {
+    let body = body_of(body, s.config.result_body_limit)?;
+    let req: ResultRequest = parse_json(&body)?;
+    let outcome = match req.outcome.as_str() {
+        "done" => {
+            let result = req.result.ok_or_else(|| ApiError::invalid("result", "required when outcome is done"))?;
+            let csv = req.profile_csv.ok_or_else(|| ApiError::invalid("profile_csv", "required when outcome is done"))?;
+            let num = |k: &str| result.get(k).and_then(Value::as_f64);
+            let mdot = num("mass_flow_g_s").ok_or_else(|| ApiError::invalid("result.mass_flow_g_s", "missing or not a number"))?;
+            Outcome::Done(DoneResult {
+                result_json: result.to_string(),
+                profile_csv: csv,
+                mass_flow_g_s: mdot,
+                mass_flow_se_g_s: num("mass_flow_se_g_s").unwrap_or(f64::NAN),
+                wall_time_s: num("wall_time_s").unwrap_or(f64::NAN),
+                fit: req.fit.map(|f| [f.a0, f.a1, f.b0, f.b1]),
+                fit_error: req.fit_error,
+            })
+        }
+        "failed" => Outcome::Failed {
+            kind: req.error_kind.unwrap_or_else(|| "error".into()),
+            error: req.error.unwrap_or_default(),
+            permanent: req.permanent,
+        },
+        other => return Err(ApiError::invalid("outcome", format!("must be done or failed, got {other:?}"))),
+    };
+    let out = s.store.complete(&id, &outcome).await?;
+    let status = match out {
+        CompleteOutcome::Accepted => {
+            s.metrics.results_accepted.fetch_add(1, Ordering::Relaxed);
+            scheduler::case_finished(&s, &id).await?;
+            "accepted"
+        }
+        CompleteOutcome::Requeued => {
+            s.metrics.results_requeued.fetch_add(1, Ordering::Relaxed);
+            "requeued"
+        }
+        CompleteOutcome::Duplicate => {
+            s.metrics.results_duplicate.fetch_add(1, Ordering::Relaxed);
+            "duplicate"
+        }
+    };
+    tracing::info!(case = %id, status, "result");
+    Ok(Json(ResultResponse { status: status.into() }))
+}

@@ -1,0 +1,333 @@
+//! The scheduler: jobs → cases in the store, objectives and rankings as results arrive,
+//! expired leases back to the queue, and the local worker launcher. Every decision is a row in
+//! the store, so a restarted API picks up where it stopped.
+
+use std::time::Duration;
+
+use calib::{JobRequest, Objectives, RankInput, Ranking};
+use hopper::Preset;
+use serde::Serialize;
+use serde_json::{Map, Value};
+use store::{Counts, JobCaseRow, JobRow, NewJob, NewJobCase, ObjectiveCols};
+use tokio::sync::watch;
+
+use crate::{ApiError, Launcher, SharedState};
+
+/// A job as the API shows it.
+#[derive(Clone, Debug, Serialize)]
+pub struct JobView {
+    pub id: String,
+    pub name: Option<String>,
+    pub state: String,
+    pub created_at: f64,
+    pub finished_at: Option<f64>,
+    pub counts: Counts,
+    pub total: i64,
+    /// Fraction of the job's work done, 0…1 (running cases count by their progress).
+    pub progress: f64,
+    /// Seconds to go, from the mean wall time of the finished cases and the workers busy now.
+    pub eta_s: Option<f64>,
+    pub preset: String,
+    pub request: Value,
+}
+
+/// The state of a job from its counts.
+pub fn job_state(job: &JobRow, c: &Counts) -> &'static str {
+    if job.cancelled {
+        "cancelled"
+    } else if c.finished() {
+        if c.failed > 0 {
+            "failed"
+        } else {
+            "done"
+        }
+    } else if c.running > 0 || c.done + c.failed > 0 {
+        "running"
+    } else {
+        "queued"
+    }
+}
+
+fn request_of(job: &JobRow) -> Result<JobRequest, ApiError> {
+    serde_json::from_str(&job.spec_json).map_err(ApiError::internal)
+}
+
+fn preset_of(req: &JobRequest) -> Preset {
+    req.preset.as_deref().and_then(|p| Preset::parse(p).ok()).unwrap_or(Preset::Quick)
+}
+
+pub async fn job_view(state: &SharedState, id: &str) -> Result<JobView, ApiError> {
+    let job = state.store.get_job(id).await?;
+    let rows = state.store.job_cases(id).await?;
+    Ok(view_of(&job, &rows))
+}
+
+pub fn view_of(job: &JobRow, rows: &[JobCaseRow]) -> JobView {
+    let mut c = Counts::default();
+    let mut work = 0.0;
+    let mut walls = Vec::new();
+    for r in rows {
+        match r.state.as_str() {
+            "queued" => c.queued += 1,
+            "running" => {
+                c.running += 1;
+                work += r.progress.unwrap_or(0.0).clamp(0.0, 1.0);
+            }
+            "done" => {
+                c.done += 1;
+                work += 1.0;
+                if let Some(w) = r.wall_time_s {
+                    walls.push(w);
+                }
+            }
+            "failed" => {
+                c.failed += 1;
+                work += 1.0;
+            }
+            _ => c.cancelled += 1,
+        }
+    }
+    let total = c.total();
+    let st = job_state(job, &c);
+    let eta_s = if st == "running" || st == "queued" {
+        (!walls.is_empty()).then(|| {
+            let mean = walls.iter().sum::<f64>() / walls.len() as f64;
+            let remaining = (total - c.cancelled) as f64 - work;
+            remaining.max(0.0) * mean / (c.running.max(1) as f64)
+        })
+    } else {
+        Some(0.0)
+    };
+    let req: Value = serde_json::from_str(&job.spec_json).unwrap_or(Value::Null);
+    JobView {
+        id: job.id.clone(),
+        name: req.get("name").and_then(|v| v.as_str()).map(String::from),
+        state: st.into(),
+        created_at: job.created_at,
+        finished_at: job.finished_at,
+        counts: c,
+        total,
+        progress: if total > 0 { work / total as f64 } else { 1.0 },
+        eta_s,
+        preset: req.get("preset").and_then(|v| v.as_str()).unwrap_or("quick").into(),
+        request: req,
+    }
+}
+
+/// What `POST /v1/jobs` answers.
+#[derive(Clone, Debug, Serialize)]
+pub struct Submitted {
+    pub id: String,
+    pub cases: usize,
+    /// Cases that were already stored (run, running or queued by another job).
+    pub reused: usize,
+    #[serde(flatten)]
+    pub job: JobView,
+}
+
+/// Validates and stores a job; cases already stored are reused.
+pub async fn submit(state: &SharedState, req: &JobRequest) -> Result<Submitted, ApiError> {
+    let plan = calib::plan(req, state.config.max_cases)?;
+    let mut reused = 0;
+    for c in &plan.cases {
+        if state.store.get_case(&c.id).await.is_ok() {
+            reused += 1;
+        }
+    }
+    let id = store::random_token();
+    let new = NewJob {
+        id: id.clone(),
+        spec_json: serde_json::to_string(&plan.request).map_err(ApiError::internal)?,
+        measured_csv: plan.measured_csv.clone(),
+        measured_mass_flow_g_s: plan.measured_mass_flow_g_s,
+        max_attempts: plan.max_attempts as i64,
+        cases: plan
+            .cases
+            .iter()
+            .map(|c| NewJobCase {
+                case_id: c.id.clone(),
+                spec_json: serde_json::to_string(&c.spec).unwrap_or_default(),
+                params_json: Value::Object(c.params.clone()).to_string(),
+            })
+            .collect(),
+    };
+    state.store.create_job(&new).await?;
+    state.metrics.jobs_created.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    tracing::info!(job = %id, cases = plan.cases.len(), reused, "job created");
+    refresh_job(state, &id).await?;
+    let job = job_view(state, &id).await?;
+    Ok(Submitted { id, cases: plan.cases.len(), reused, job })
+}
+
+/// Computes the objectives of the job's finished cases that lack them and, when the last case
+/// has finished, stores the ranking.
+pub async fn refresh_job(state: &SharedState, job_id: &str) -> Result<(), ApiError> {
+    let job = state.store.get_job(job_id).await?;
+    let req = request_of(&job)?;
+    let preset = preset_of(&req);
+    let rows = state.store.job_cases(job_id).await?;
+    let pending: Vec<&JobCaseRow> = rows.iter().filter(|r| r.state == "done" && r.objectives_json.is_none()).collect();
+    if !pending.is_empty() {
+        let theta_w = rows
+            .first()
+            .and_then(|r| serde_json::from_str::<hopper::CaseSpec>(&r.spec_json).ok())
+            .map_or(20.0, |s| s.theta_w_deg);
+        let measured = profile::Profile::from_csv_str(&job.measured_csv, theta_w).map_err(ApiError::internal)?;
+        for r in pending {
+            let case = state.store.get_case(&r.case_id).await?;
+            let o = calib::evaluate(
+                &measured,
+                job.measured_mass_flow_g_s,
+                case.profile_csv.as_deref().unwrap_or(""),
+                case.mass_flow_g_s.unwrap_or(f64::NAN),
+                preset,
+                &req.ranking,
+            );
+            state.store.set_objectives(job_id, &r.case_id, &objective_cols(&o)).await?;
+        }
+    }
+    let view = job_view(state, job_id).await?;
+    if (view.state == "done" || view.state == "failed") && job.ranking_json.is_none() {
+        let ranking = ranking_of(state, job_id).await?;
+        let text = serde_json::to_string(&ranking).map_err(ApiError::internal)?;
+        state.store.set_ranking(job_id, &text).await?;
+        tracing::info!(job = %job_id, state = %view.state, "job finished, ranking stored");
+    }
+    Ok(())
+}
+
+fn objective_cols(o: &Objectives) -> ObjectiveCols {
+    ObjectiveCols {
+        mass_flow_rel_err: o.mass_flow_rel_err.is_finite().then_some(o.mass_flow_rel_err),
+        within_tolerance: Some(o.within_tolerance),
+        vr_rmse_cm_s: o.vr_rmse_cm_s,
+        vr_rel_rmse: o.vr_rel_rmse,
+        chi2_per_dof: o.chi2_per_dof,
+        n_bins: o.n_bins.map(|n| n as i64),
+        r_min_cm: Some(o.r_range_cm.0),
+        r_max_cm: Some(o.r_range_cm.1),
+        score: o.score,
+        objectives_json: serde_json::to_string(o).ok(),
+    }
+}
+
+/// The ranking of a job: the stored one when it has finished, else computed now (partial).
+pub async fn ranking_of(state: &SharedState, job_id: &str) -> Result<Ranking, ApiError> {
+    let job = state.store.get_job(job_id).await?;
+    if let Some(text) = &job.ranking_json {
+        if let Ok(r) = serde_json::from_str::<Ranking>(text) {
+            return Ok(r);
+        }
+    }
+    let req = request_of(&job)?;
+    let rows = state.store.job_cases(job_id).await?;
+    let view = view_of(&job, &rows);
+    let complete = view.state == "done" || view.state == "failed";
+    let inputs = rows.iter().map(rank_input).collect();
+    Ok(calib::rank(inputs, preset_of(&req), job.measured_mass_flow_g_s, &req.ranking, complete))
+}
+
+fn rank_input(r: &JobCaseRow) -> RankInput {
+    let spec: Value = serde_json::from_str(&r.spec_json).unwrap_or(Value::Null);
+    let f = |k: &str| spec.get(k).and_then(|v| v.as_f64()).unwrap_or(f64::NAN);
+    RankInput {
+        case_id: r.case_id.clone(),
+        ord: r.ord,
+        params: serde_json::from_str::<Map<String, Value>>(&r.params_json).unwrap_or_default(),
+        state: r.state.clone(),
+        mu_g: f("mu_g"),
+        mu_p: f("mu_p"),
+        mu_w: f("mu_w"),
+        mass_flow_g_s: r.mass_flow_g_s,
+        a0: r.a0,
+        a1: r.a1,
+        b0: r.b0,
+        b1: r.b1,
+        fit_error: r.fit_error.clone(),
+        objectives: r.objectives_json.as_deref().and_then(|s| serde_json::from_str(s).ok()),
+        error_kind: r.error_kind.clone(),
+        error: r.error.clone(),
+    }
+}
+
+/// After a case finished: refresh every job that holds it.
+pub async fn case_finished(state: &SharedState, case_id: &str) -> Result<(), ApiError> {
+    for job in state.store.jobs_of_case(case_id).await? {
+        refresh_job(state, &job).await?;
+    }
+    Ok(())
+}
+
+/// Expires leases and finishes jobs whose last case failed by expiry, every few seconds.
+pub async fn housekeeping(state: SharedState, mut stop: watch::Receiver<bool>) {
+    let every = Duration::from_secs_f64((state.config.lease_secs / 3.0).clamp(0.2, 5.0));
+    loop {
+        tokio::select! {
+            _ = stop.wait_for(|s| *s) => return,
+            _ = tokio::time::sleep(every) => {}
+        }
+        if let Err(e) = tick(&state).await {
+            tracing::warn!("housekeeping: {e:?}");
+        }
+    }
+}
+
+async fn tick(state: &SharedState) -> Result<(), ApiError> {
+    state.store.reap(store::now()).await?;
+    for job in state.store.list_jobs(1000).await? {
+        if job.ranking_json.is_none() && !job.cancelled {
+            refresh_job(state, &job.id).await?;
+        }
+    }
+    Ok(())
+}
+
+/// Starts `launcher.workers` worker processes against `api` and restarts any that exits, until
+/// `stop`.
+pub async fn launch_local_workers(launcher: Launcher, api: String, token: Option<String>, mut stop: watch::Receiver<bool>) {
+    let spawn = |slot: usize| -> Option<tokio::process::Child> {
+        let mut cmd = tokio::process::Command::new(&launcher.program);
+        cmd.args(&launcher.args)
+            .arg("--api")
+            .arg(&api)
+            .arg("--threads")
+            .arg(launcher.threads.to_string())
+            .arg("--bed-dir")
+            .arg(&launcher.bed_dir)
+            .arg("--name")
+            .arg(format!("local-{slot}"))
+            .stdin(std::process::Stdio::null())
+            .stdout(std::process::Stdio::null())
+            .kill_on_drop(true);
+        if let Some(t) = &token {
+            cmd.env("HOPPER_WORKER_TOKEN", t);
+        }
+        match cmd.spawn() {
+            Ok(c) => Some(c),
+            Err(e) => {
+                tracing::error!("starting worker {}: {e}", launcher.program.display());
+                None
+            }
+        }
+    };
+    let mut children: Vec<Option<tokio::process::Child>> = (0..launcher.workers).map(spawn).collect();
+    loop {
+        tokio::select! {
+            _ = stop.wait_for(|s| *s) => break,
+            _ = tokio::time::sleep(Duration::from_secs(1)) => {}
+        }
+        for (slot, c) in children.iter_mut().enumerate() {
+            let dead = match c {
+                Some(ch) => !matches!(ch.try_wait(), Ok(None)),
+                None => true,
+            };
+            if dead {
+                tracing::warn!(slot, "worker exited; restarting");
+                *c = spawn(slot);
+            }
+        }
+    }
+    for mut ch in children.into_iter().flatten() {
+        let _ = ch.kill().await;
+    }
+}
