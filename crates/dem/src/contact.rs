@@ -57,20 +57,13 @@ pub(crate) struct ContactOutput {
     pub m_roll: Vec3,
 }
 
-/// Rotates a history vector into the current tangent plane, keeping its length (LAMMPS
-/// rescales the same way), so that a contact that turns does not lose or gain stored force.
+/// Projects a history vector onto the current tangent plane, so that a contact that turns
+/// keeps only the tangential part of its stored displacement (as LAMMPS `gran/hooke/history`
+/// does, without rescaling the length).
 #[inline(always)]
 fn rotate_into_plane(h: &mut Vec3, n: &Vec3) {
-    let mag2 = h.norm_squared();
-    if mag2 > 0.0 {
-        let hn = h.dot(n);
-        let mut p = *h - hn * n;
-        let pm2 = p.norm_squared();
-        if pm2 > 0.0 {
-            p *= (mag2 / pm2).sqrt();
-        }
-        *h = p;
-    }
+    let hn = h.dot(n);
+    *h -= hn * n;
 }
 
 /// Eq 3.1 for one contact in overlap, updating its tangential (and rolling) history.
@@ -100,10 +93,11 @@ pub(crate) fn hooke_history(
     *shear += vt * dt;
     let damp_t = c.m_eff * law.gamma_t;
     let mut ft = -law.kt * *shear - damp_t * vt;
-    let ft_mag = ft.norm();
+    let ft2 = ft.norm_squared();
     let ft_max = c.mu * fn_mag;
-    if ft_mag > ft_max {
+    if ft2 > ft_max * ft_max {
         // Coulomb cap: scale the force to μ|Fn| and the spring to match, as LAMMPS does.
+        let ft_mag = ft2.sqrt();
         if ft_mag > 0.0 {
             ft *= ft_max / ft_mag;
         }

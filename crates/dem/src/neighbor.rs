@@ -227,7 +227,10 @@ impl OldHistory {
                 }
             }
         }
-        entries.sort_unstable_by_key(|e| (e.0, e.1));
+        // Without reordering the rows come out sorted already (each row's j ascend).
+        if !entries.is_sorted_by_key(|e| (e.0, e.1)) {
+            entries.sort_unstable_by_key(|e| (e.0, e.1));
+        }
         let mut offsets = vec![0u32; n + 1];
         for e in &entries {
             offsets[e.0 as usize + 1] += 1;
