@@ -30,7 +30,10 @@ pub struct Invalid {
 
 impl Invalid {
     pub fn new(field: impl Into<String>, reason: impl Into<String>) -> Self {
-        Self { field: field.into(), reason: reason.into() }
+        Self {
+            field: field.into(),
+            reason: reason.into(),
+        }
     }
 }
 
@@ -119,7 +122,13 @@ pub struct RankingOptions {
 
 impl Default for RankingOptions {
     fn default() -> Self {
-        Self { mass_flow_tolerance: 0.05, metric: Metric::Rmse, r_min_cm: None, r_max_cm: None, field_tolerance: 0.05 }
+        Self {
+            mass_flow_tolerance: 0.05,
+            metric: Metric::Rmse,
+            r_min_cm: None,
+            r_max_cm: None,
+            field_tolerance: 0.05,
+        }
     }
 }
 
@@ -191,13 +200,18 @@ fn positive(field: &str, v: f64) -> Result<()> {
     if v.is_finite() && v > 0.0 {
         Ok(())
     } else {
-        Err(Invalid::new(field, format!("must be a positive number, got {v}")))
+        Err(Invalid::new(
+            field,
+            format!("must be a positive number, got {v}"),
+        ))
     }
 }
 
 fn hopper_invalid(prefix: &str, e: hopper::Error) -> Invalid {
     match e {
-        hopper::Error::Invalid { field, reason } => Invalid::new(format!("{prefix}{field}"), reason),
+        hopper::Error::Invalid { field, reason } => {
+            Invalid::new(format!("{prefix}{field}"), reason)
+        }
         other => Invalid::new(prefix.trim_end_matches('.'), other.to_string()),
     }
 }
@@ -205,20 +219,29 @@ fn hopper_invalid(prefix: &str, e: hopper::Error) -> Invalid {
 /// Validates a request and expands its grid. `max_cases` caps the grid.
 pub fn plan(req: &JobRequest, max_cases: usize) -> Result<JobPlan> {
     let mut req = req.clone();
-    let preset_name = req.preset.clone().unwrap_or_else(|| DEFAULT_PRESET.to_string());
+    let preset_name = req
+        .preset
+        .clone()
+        .unwrap_or_else(|| DEFAULT_PRESET.to_string());
     let preset = Preset::parse(&preset_name).map_err(|e| hopper_invalid("", e))?;
     req.preset = Some(preset_name);
     let seed = req.seed.unwrap_or(1);
     req.seed = Some(seed);
     let max_attempts = req.max_attempts.unwrap_or(DEFAULT_MAX_ATTEMPTS);
     if !(1..=20).contains(&max_attempts) {
-        return Err(Invalid::new("max_attempts", format!("must be in 1..=20, got {max_attempts}")));
+        return Err(Invalid::new(
+            "max_attempts",
+            format!("must be in 1..=20, got {max_attempts}"),
+        ));
     }
     req.max_attempts = Some(max_attempts);
 
     // Ranking options.
     let r = &req.ranking;
-    if !(r.mass_flow_tolerance.is_finite() && r.mass_flow_tolerance > 0.0 && r.mass_flow_tolerance < 1.0) {
+    if !(r.mass_flow_tolerance.is_finite()
+        && r.mass_flow_tolerance > 0.0
+        && r.mass_flow_tolerance < 1.0)
+    {
         return Err(Invalid::new(
             "ranking.mass_flow_tolerance",
             format!("must be in (0, 1), got {}", r.mass_flow_tolerance),
@@ -233,7 +256,10 @@ pub fn plan(req: &JobRequest, max_cases: usize) -> Result<JobPlan> {
     }
     if let (Some(lo), Some(hi)) = (r.r_min_cm, r.r_max_cm) {
         if lo >= hi {
-            return Err(Invalid::new("ranking.r_max_cm", format!("must exceed r_min_cm ({lo}), got {hi}")));
+            return Err(Invalid::new(
+                "ranking.r_max_cm",
+                format!("must exceed r_min_cm ({lo}), got {hi}"),
+            ));
         }
     }
 
@@ -244,14 +270,21 @@ pub fn plan(req: &JobRequest, max_cases: usize) -> Result<JobPlan> {
     };
     for (k, v) in &req.overrides {
         if k == "preset" {
-            return Err(Invalid::new("overrides.preset", "give the preset at the top level"));
+            return Err(Invalid::new(
+                "overrides.preset",
+                "give the preset at the top level",
+            ));
         }
         base.insert(k.clone(), v.clone());
     }
     base.insert("seed".into(), Value::from(seed));
     let base_spec = CaseSpec::from_overrides(preset, &base).map_err(|e| {
         let Invalid { field, reason } = hopper_invalid("", e);
-        let prefix = if req.system_has(&field) { "system." } else { "overrides." };
+        let prefix = if req.system_has(&field) {
+            "system."
+        } else {
+            "overrides."
+        };
         Invalid::new(format!("{prefix}{field}"), reason)
     })?;
 
@@ -263,14 +296,20 @@ pub fn plan(req: &JobRequest, max_cases: usize) -> Result<JobPlan> {
     let mut n: usize = 1;
     for (k, vals) in &grid {
         if vals.is_empty() {
-            return Err(Invalid::new(format!("grid.{k}"), "needs at least one value"));
+            return Err(Invalid::new(
+                format!("grid.{k}"),
+                "needs at least one value",
+            ));
         }
         if k == "preset" {
             return Err(Invalid::new(format!("grid.{k}"), "cannot be a grid axis"));
         }
         n = n.saturating_mul(vals.len());
         if n > max_cases {
-            return Err(Invalid::new("grid", format!("expands to more than the limit of {max_cases} cases")));
+            return Err(Invalid::new(
+                "grid",
+                format!("expands to more than the limit of {max_cases} cases"),
+            ));
         }
     }
     req.grid = Some(grid.clone());
@@ -297,14 +336,22 @@ pub fn plan(req: &JobRequest, max_cases: usize) -> Result<JobPlan> {
         let spec = CaseSpec::from_overrides(preset, &over).map_err(|e| {
             let Invalid { field, reason } = hopper_invalid("", e);
             if params.contains_key(&field) {
-                Invalid::new(format!("grid.{field}"), format!("{reason} (value {})", params[&field]))
+                Invalid::new(
+                    format!("grid.{field}"),
+                    format!("{reason} (value {})", params[&field]),
+                )
             } else {
                 Invalid::new(format!("grid.{field}"), reason)
             }
         })?;
         let id = case_id(&spec);
         if !seen.insert(id.clone()) {
-            return Err(Invalid::new("grid", format!("two grid points give the same case ({params:?}); remove the duplicate value")));
+            return Err(Invalid::new(
+                "grid",
+                format!(
+                    "two grid points give the same case ({params:?}); remove the duplicate value"
+                ),
+            ));
         }
         cases.push(CasePlan { id, spec, params });
     }
@@ -313,21 +360,33 @@ pub fn plan(req: &JobRequest, max_cases: usize) -> Result<JobPlan> {
     let m = req.measured.clone();
     let (csv, mdot) = match (&m.dataset, &m.profile_csv) {
         (Some(_), Some(_)) => {
-            return Err(Invalid::new("measured", "give either dataset or profile_csv, not both"))
+            return Err(Invalid::new(
+                "measured",
+                "give either dataset or profile_csv, not both",
+            ))
         }
         (None, Some(csv)) => {
-            let mdot = m
-                .mass_flow_g_s
-                .ok_or_else(|| Invalid::new("measured.mass_flow_g_s", "required with an inline profile_csv"))?;
+            let mdot = m.mass_flow_g_s.ok_or_else(|| {
+                Invalid::new(
+                    "measured.mass_flow_g_s",
+                    "required with an inline profile_csv",
+                )
+            })?;
             (csv.clone(), mdot)
         }
         (ds, None) => {
             let id = ds.clone().unwrap_or_else(|| DEFAULT_DATASET.to_string());
             let d = datasets().into_iter().find(|d| d.id == id).ok_or_else(|| {
-                Invalid::new("measured.dataset", format!("unknown dataset {id:?}; bundled: {DEFAULT_DATASET}"))
+                Invalid::new(
+                    "measured.dataset",
+                    format!("unknown dataset {id:?}; bundled: {DEFAULT_DATASET}"),
+                )
             })?;
             req.measured.dataset = Some(id);
-            (d.csv.to_string(), m.mass_flow_g_s.unwrap_or(d.mass_flow_g_s))
+            (
+                d.csv.to_string(),
+                m.mass_flow_g_s.unwrap_or(d.mass_flow_g_s),
+            )
         }
     };
     positive("measured.mass_flow_g_s", mdot)?;
@@ -335,7 +394,14 @@ pub fn plan(req: &JobRequest, max_cases: usize) -> Result<JobPlan> {
     Profile::from_csv_str(&csv, base_spec.theta_w_deg)
         .map_err(|e| Invalid::new("measured.profile_csv", e.to_string()))?;
 
-    Ok(JobPlan { request: req, preset, cases, measured_csv: csv, measured_mass_flow_g_s: mdot, max_attempts })
+    Ok(JobPlan {
+        request: req,
+        preset,
+        cases,
+        measured_csv: csv,
+        measured_mass_flow_g_s: mdot,
+        max_attempts,
+    })
 }
 
 impl JobRequest {
@@ -372,12 +438,31 @@ pub struct Objectives {
 /// format (r, θ, v_r, v_θ and their standard errors): a model's extra columns (solid fraction,
 /// fluctuations, sample counts) take no part in the fit or the comparison.
 pub fn model_profile(csv: &str, theta_w_deg: f64) -> Result<Profile, profile::ProfileError> {
-    const KEEP: [&str; 6] = ["r_cm", "theta_deg", "vr_cm_s", "vr_se_cm_s", "vtheta_cm_s", "vtheta_se_cm_s"];
+    const KEEP: [&str; 6] = [
+        "r_cm",
+        "theta_deg",
+        "vr_cm_s",
+        "vr_se_cm_s",
+        "vtheta_cm_s",
+        "vtheta_se_cm_s",
+    ];
     let mut lines = csv.lines();
-    let header: Vec<&str> = lines.next().unwrap_or("").split(',').map(str::trim).collect();
-    let keep: Vec<usize> = (0..header.len()).filter(|i| KEEP.contains(&header[*i])).collect();
+    let header: Vec<&str> = lines
+        .next()
+        .unwrap_or("")
+        .split(',')
+        .map(str::trim)
+        .collect();
+    let keep: Vec<usize> = (0..header.len())
+        .filter(|i| KEEP.contains(&header[*i]))
+        .collect();
     let mut out = String::with_capacity(csv.len());
-    let pick = |fields: &[&str]| keep.iter().map(|i| fields.get(*i).copied().unwrap_or("")).collect::<Vec<_>>().join(",");
+    let pick = |fields: &[&str]| {
+        keep.iter()
+            .map(|i| fields.get(*i).copied().unwrap_or(""))
+            .collect::<Vec<_>>()
+            .join(",")
+    };
     out.push_str(&pick(&header));
     out.push('\n');
     for l in lines.filter(|l| !l.trim().is_empty()) {
@@ -391,7 +476,10 @@ pub fn model_profile(csv: &str, theta_w_deg: f64) -> Result<Profile, profile::Pr
 /// The r range that takes part in a comparison.
 pub fn r_range(preset: Preset, opts: &RankingOptions) -> (f64, f64) {
     let (lo, hi) = preset.resolved_r_cm();
-    (opts.r_min_cm.map_or(lo, |v| v.max(lo)), opts.r_max_cm.map_or(hi, |v| v.min(hi)))
+    (
+        opts.r_min_cm.map_or(lo, |v| v.max(lo)),
+        opts.r_max_cm.map_or(hi, |v| v.min(hi)),
+    )
 }
 
 /// Compares one case's result with the measured data.
@@ -420,17 +508,23 @@ pub fn evaluate(
             return o;
         }
     };
-    let copts = CompareOptions { r_min_cm: Some(range.0), r_max_cm: Some(range.1), skip_fits: true, ..Default::default() };
+    let copts = CompareOptions {
+        r_min_cm: Some(range.0),
+        r_max_cm: Some(range.1),
+        skip_fits: true,
+        ..Default::default()
+    };
     match compare(measured, &model, &copts) {
         Ok(c) => {
-            let mean_vr: f64 =
-                c.bins.iter().map(|b| b.vr_measured_cm_s.abs()).sum::<f64>() / c.bins.len().max(1) as f64;
+            let mean_vr: f64 = c.bins.iter().map(|b| b.vr_measured_cm_s.abs()).sum::<f64>()
+                / c.bins.len().max(1) as f64;
             let rel_rmse = (mean_vr > 0.0).then(|| c.vr_rmse_cm_s / mean_vr);
             o.n_bins = Some(c.n_bins);
             o.vr_rmse_cm_s = Some(c.vr_rmse_cm_s);
             o.vr_rel_rmse = rel_rmse;
             o.chi2_per_dof = c.chi2_per_dof;
-            o.score = rel_rmse.map(|f| rel.abs() / opts.mass_flow_tolerance + f / opts.field_tolerance);
+            o.score =
+                rel_rmse.map(|f| rel.abs() / opts.mass_flow_tolerance + f / opts.field_tolerance);
         }
         Err(e) => o.field_error = Some(e.to_string()),
     }
@@ -524,7 +618,9 @@ pub fn rank(
         let o = i.objectives.as_ref();
         let has = o.is_some() && i.state == "done";
         let within = o.is_some_and(|o| o.within_tolerance);
-        let m = o.and_then(|o| metric_value(o, opts.metric)).unwrap_or(f64::INFINITY);
+        let m = o
+            .and_then(|o| metric_value(o, opts.metric))
+            .unwrap_or(f64::INFINITY);
         let s = o.and_then(|o| o.score).unwrap_or(f64::INFINITY);
         let dm = o.map_or(f64::INFINITY, |o| o.mass_flow_rel_err.abs());
         (!has, !within, m, s, dm, i.ord)
@@ -632,13 +728,34 @@ mod tests {
             (serde_json::json!({"grid": {"mu_g": []}}), "grid.mu_g"),
             (serde_json::json!({"preset": "huge"}), "preset"),
             (serde_json::json!({"overrides": {"e": 2.0}}), "overrides.e"),
-            (serde_json::json!({"system": {"d0_cm": -1.0}}), "system.d0_cm"),
-            (serde_json::json!({"measured": {"profile_csv": "a,b\n1,2\n", "mass_flow_g_s": 1}}), "measured.profile_csv"),
-            (serde_json::json!({"measured": {"profile_csv": "r_cm,theta_deg,vr_cm_s\n"}}), "measured.mass_flow_g_s"),
-            (serde_json::json!({"measured": {"dataset": "x"}}), "measured.dataset"),
-            (serde_json::json!({"measured": {"mass_flow_g_s": -3}}), "measured.mass_flow_g_s"),
-            (serde_json::json!({"ranking": {"mass_flow_tolerance": 2}}), "ranking.mass_flow_tolerance"),
-            (serde_json::json!({"grid": {"mu_g": [0.1, 0.2, 0.3], "mu_p": [0.1, 0.2, 0.3], "mu_w": [0.1, 0.2, 0.3, 0.4]}}), "grid"),
+            (
+                serde_json::json!({"system": {"d0_cm": -1.0}}),
+                "system.d0_cm",
+            ),
+            (
+                serde_json::json!({"measured": {"profile_csv": "a,b\n1,2\n", "mass_flow_g_s": 1}}),
+                "measured.profile_csv",
+            ),
+            (
+                serde_json::json!({"measured": {"profile_csv": "r_cm,theta_deg,vr_cm_s\n"}}),
+                "measured.mass_flow_g_s",
+            ),
+            (
+                serde_json::json!({"measured": {"dataset": "x"}}),
+                "measured.dataset",
+            ),
+            (
+                serde_json::json!({"measured": {"mass_flow_g_s": -3}}),
+                "measured.mass_flow_g_s",
+            ),
+            (
+                serde_json::json!({"ranking": {"mass_flow_tolerance": 2}}),
+                "ranking.mass_flow_tolerance",
+            ),
+            (
+                serde_json::json!({"grid": {"mu_g": [0.1, 0.2, 0.3], "mu_p": [0.1, 0.2, 0.3], "mu_w": [0.1, 0.2, 0.3, 0.4]}}),
+                "grid",
+            ),
         ];
         for (v, field) in cases {
             let e = plan(&req(v.clone()), 30).expect_err(&v.to_string());
@@ -661,23 +778,51 @@ mod tests {
             }),
             ..Default::default()
         };
-        let failed = RankInput { case_id: "f".into(), state: "failed".into(), ..Default::default() };
+        let failed = RankInput {
+            case_id: "f".into(),
+            state: "failed".into(),
+            ..Default::default()
+        };
         let r = rank(
-            vec![mk("far", 300.0, 0.1), failed, mk("near-bad", 230.0, 3.0), mk("near-good", 225.0, 1.0)],
+            vec![
+                mk("far", 300.0, 0.1),
+                failed,
+                mk("near-bad", 230.0, 3.0),
+                mk("near-good", 225.0, 1.0),
+            ],
             Preset::Smoke,
             229.0,
             &RankingOptions::default(),
             true,
         );
-        let order: Vec<_> = r.entries.iter().map(|e| (e.case_id.as_str(), e.rank)).collect();
-        assert_eq!(order, vec![("near-good", Some(1)), ("near-bad", Some(2)), ("far", Some(3)), ("f", None)]);
+        let order: Vec<_> = r
+            .entries
+            .iter()
+            .map(|e| (e.case_id.as_str(), e.rank))
+            .collect();
+        assert_eq!(
+            order,
+            vec![
+                ("near-good", Some(1)),
+                ("near-bad", Some(2)),
+                ("far", Some(3)),
+                ("f", None)
+            ]
+        );
         assert_eq!(r.r_range_cm, Preset::Smoke.resolved_r_cm());
     }
 
     #[test]
     fn evaluate_measured_against_itself() {
         let m = profile::datasets::gs15_d25_smooth().expect("dataset");
-        let o = evaluate(&m, 229.0, profile::datasets::GS15_D25_SMOOTH, 229.0, Preset::Quick, &RankingOptions::default());
+        let o = evaluate(
+            &m,
+            229.0,
+            profile::datasets::GS15_D25_SMOOTH,
+            229.0,
+            Preset::Quick,
+            &RankingOptions::default(),
+        );
         assert!(o.within_tolerance);
         assert!(o.vr_rmse_cm_s.expect("rmse") < 1e-9, "{o:?}");
         assert!(o.n_bins.expect("bins") > 0);

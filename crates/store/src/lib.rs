@@ -32,7 +32,10 @@ pub type Result<T, E = Error> = std::result::Result<T, E>;
 
 /// Now, in seconds since the epoch.
 pub fn now() -> f64 {
-    SystemTime::now().duration_since(UNIX_EPOCH).map(|d| d.as_secs_f64()).unwrap_or(0.0)
+    SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .map(|d| d.as_secs_f64())
+        .unwrap_or(0.0)
 }
 
 /// A random 128-bit hex token (job ids, lease tokens).
@@ -262,7 +265,10 @@ impl Store {
     }
 
     async fn connect(opts: SqliteConnectOptions, max: u32) -> Result<Self> {
-        let pool = SqlitePoolOptions::new().max_connections(max).connect_with(opts).await?;
+        let pool = SqlitePoolOptions::new()
+            .max_connections(max)
+            .connect_with(opts)
+            .await?;
         MIGRATOR.run(&pool).await?;
         Ok(Self { pool })
     }
@@ -322,10 +328,12 @@ impl Store {
 
     /// Jobs, newest first.
     pub async fn list_jobs(&self, limit: i64) -> Result<Vec<JobRow>> {
-        Ok(sqlx::query_as::<_, JobRow>("SELECT * FROM jobs ORDER BY created_at DESC, id LIMIT ?")
-            .bind(limit)
-            .fetch_all(&self.pool)
-            .await?)
+        Ok(
+            sqlx::query_as::<_, JobRow>("SELECT * FROM jobs ORDER BY created_at DESC, id LIMIT ?")
+                .bind(limit)
+                .fetch_all(&self.pool)
+                .await?,
+        )
     }
 
     pub async fn job_counts(&self, id: &str) -> Result<Counts> {
@@ -351,10 +359,12 @@ impl Store {
 
     /// The cases of a job in grid order.
     pub async fn job_cases(&self, id: &str) -> Result<Vec<JobCaseRow>> {
-        Ok(sqlx::query_as::<_, JobCaseRow>(&format!("{JOB_CASE_SELECT} WHERE jc.job_id = ? ORDER BY jc.ord"))
-            .bind(id)
-            .fetch_all(&self.pool)
-            .await?)
+        Ok(sqlx::query_as::<_, JobCaseRow>(&format!(
+            "{JOB_CASE_SELECT} WHERE jc.job_id = ? ORDER BY jc.ord"
+        ))
+        .bind(id)
+        .fetch_all(&self.pool)
+        .await?)
     }
 
     pub async fn get_case(&self, id: &str) -> Result<CaseRow> {
@@ -371,11 +381,13 @@ impl Store {
     /// Marks a job cancelled; its unfinished cases are no longer leased unless another job
     /// shares them.
     pub async fn cancel_job(&self, id: &str) -> Result<()> {
-        let r = sqlx::query("UPDATE jobs SET cancelled = 1, finished_at = COALESCE(finished_at, ?) WHERE id = ?")
-            .bind(now())
-            .bind(id)
-            .execute(&self.pool)
-            .await?;
+        let r = sqlx::query(
+            "UPDATE jobs SET cancelled = 1, finished_at = COALESCE(finished_at, ?) WHERE id = ?",
+        )
+        .bind(now())
+        .bind(id)
+        .execute(&self.pool)
+        .await?;
         if r.rows_affected() == 0 {
             return Err(Error::NotFound(format!("job {id}")));
         }
@@ -385,7 +397,10 @@ impl Store {
     /// Deletes a job and its links; the cases stay (other jobs may share them, and a finished
     /// case is a cache).
     pub async fn delete_job(&self, id: &str) -> Result<()> {
-        let r = sqlx::query("DELETE FROM jobs WHERE id = ?").bind(id).execute(&self.pool).await?;
+        let r = sqlx::query("DELETE FROM jobs WHERE id = ?")
+            .bind(id)
+            .execute(&self.pool)
+            .await?;
         if r.rows_affected() == 0 {
             return Err(Error::NotFound(format!("job {id}")));
         }
@@ -475,11 +490,17 @@ impl Store {
         if r.rows_affected() == 0 {
             return Ok(HeartbeatOutcome::Lost);
         }
-        let live: i64 = sqlx::query_scalar(&format!("SELECT COUNT(*) FROM cases WHERE id = ? AND {LIVE_CASE}"))
-            .bind(case_id)
-            .fetch_one(&self.pool)
-            .await?;
-        Ok(if live > 0 { HeartbeatOutcome::Renewed } else { HeartbeatOutcome::Cancelled })
+        let live: i64 = sqlx::query_scalar(&format!(
+            "SELECT COUNT(*) FROM cases WHERE id = ? AND {LIVE_CASE}"
+        ))
+        .bind(case_id)
+        .fetch_one(&self.pool)
+        .await?;
+        Ok(if live > 0 {
+            HeartbeatOutcome::Renewed
+        } else {
+            HeartbeatOutcome::Cancelled
+        })
     }
 
     /// Records a worker's outcome. A result is accepted once: a case that is already done (or
@@ -527,7 +548,11 @@ impl Store {
                 .await?;
                 CompleteOutcome::Accepted
             }
-            Outcome::Failed { kind, error, permanent } => {
+            Outcome::Failed {
+                kind,
+                error,
+                permanent,
+            } => {
                 if *permanent || attempts >= max_attempts {
                     sqlx::query(
                         "UPDATE cases SET state = 'failed', finished_at = ?, lease_token = NULL, \
@@ -560,13 +585,20 @@ impl Store {
 
     /// Ids of the jobs that hold a case.
     pub async fn jobs_of_case(&self, case_id: &str) -> Result<Vec<String>> {
-        Ok(sqlx::query_scalar("SELECT job_id FROM job_cases WHERE case_id = ? ORDER BY job_id")
-            .bind(case_id)
-            .fetch_all(&self.pool)
-            .await?)
+        Ok(
+            sqlx::query_scalar("SELECT job_id FROM job_cases WHERE case_id = ? ORDER BY job_id")
+                .bind(case_id)
+                .fetch_all(&self.pool)
+                .await?,
+        )
     }
 
-    pub async fn set_objectives(&self, job_id: &str, case_id: &str, o: &ObjectiveCols) -> Result<()> {
+    pub async fn set_objectives(
+        &self,
+        job_id: &str,
+        case_id: &str,
+        o: &ObjectiveCols,
+    ) -> Result<()> {
         sqlx::query(
             "UPDATE job_cases SET mass_flow_rel_err = ?, within_tolerance = ?, vr_rmse_cm_s = ?, vr_rel_rmse = ?, \
              chi2_per_dof = ?, n_bins = ?, r_min_cm = ?, r_max_cm = ?, score = ?, objectives_json = ? \
@@ -591,32 +623,42 @@ impl Store {
 
     /// Stores the final ranking of a finished job.
     pub async fn set_ranking(&self, job_id: &str, ranking_json: &str) -> Result<()> {
-        sqlx::query("UPDATE jobs SET ranking_json = ?, finished_at = COALESCE(finished_at, ?) WHERE id = ?")
-            .bind(ranking_json)
-            .bind(now())
-            .bind(job_id)
-            .execute(&self.pool)
-            .await?;
+        sqlx::query(
+            "UPDATE jobs SET ranking_json = ?, finished_at = COALESCE(finished_at, ?) WHERE id = ?",
+        )
+        .bind(ranking_json)
+        .bind(now())
+        .bind(job_id)
+        .execute(&self.pool)
+        .await?;
         Ok(())
     }
 
     /// Cases per stored state, over all jobs (metrics).
     pub async fn case_state_totals(&self) -> Result<Vec<(String, i64)>> {
-        Ok(sqlx::query_as("SELECT state, COUNT(*) FROM cases GROUP BY state ORDER BY state")
-            .fetch_all(&self.pool)
-            .await?)
+        Ok(
+            sqlx::query_as("SELECT state, COUNT(*) FROM cases GROUP BY state ORDER BY state")
+                .fetch_all(&self.pool)
+                .await?,
+        )
     }
 
     pub async fn job_total(&self) -> Result<i64> {
-        Ok(sqlx::query_scalar("SELECT COUNT(*) FROM jobs").fetch_one(&self.pool).await?)
+        Ok(sqlx::query_scalar("SELECT COUNT(*) FROM jobs")
+            .fetch_one(&self.pool)
+            .await?)
     }
 
     /// A digest of every row (tests: "nothing stored changed").
     pub async fn fingerprint(&self) -> Result<String> {
         let jobs: Vec<(String, i64, Option<String>)> =
-            sqlx::query_as("SELECT id, cancelled, ranking_json FROM jobs ORDER BY id").fetch_all(&self.pool).await?;
+            sqlx::query_as("SELECT id, cancelled, ranking_json FROM jobs ORDER BY id")
+                .fetch_all(&self.pool)
+                .await?;
         let cases: Vec<(String, String, i64)> =
-            sqlx::query_as("SELECT id, state, attempts FROM cases ORDER BY id").fetch_all(&self.pool).await?;
+            sqlx::query_as("SELECT id, state, attempts FROM cases ORDER BY id")
+                .fetch_all(&self.pool)
+                .await?;
         let links: Vec<(String, String)> =
             sqlx::query_as("SELECT job_id, case_id FROM job_cases ORDER BY job_id, case_id")
                 .fetch_all(&self.pool)

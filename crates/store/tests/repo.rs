@@ -12,13 +12,23 @@ fn job(id: &str, cases: &[&str], max_attempts: i64) -> NewJob {
         max_attempts,
         cases: cases
             .iter()
-            .map(|c| NewJobCase { case_id: (*c).into(), spec_json: format!("{{\"c\":\"{c}\"}}"), params_json: "{}".into() })
+            .map(|c| NewJobCase {
+                case_id: (*c).into(),
+                spec_json: format!("{{\"c\":\"{c}\"}}"),
+                params_json: "{}".into(),
+            })
             .collect(),
     }
 }
 
 fn done() -> Outcome {
-    Outcome::Done(DoneResult { result_json: "{}".into(), profile_csv: "x".into(), mass_flow_g_s: 200.0, fit: Some([1.0, 2.0, 3.0, 4.0]), ..Default::default() })
+    Outcome::Done(DoneResult {
+        result_json: "{}".into(),
+        profile_csv: "x".into(),
+        mass_flow_g_s: 200.0,
+        fit: Some([1.0, 2.0, 3.0, 4.0]),
+        ..Default::default()
+    })
 }
 
 #[tokio::test]
@@ -40,10 +50,24 @@ async fn jobs_share_cases_and_results_are_accepted_once() {
     let l = s.lease("w1", 60.0).await.unwrap().unwrap();
     assert_eq!(l.case_id, "a");
     assert_eq!(l.attempt, 1);
-    assert_eq!(s.heartbeat("a", &l.lease_token, 60.0, Some(0.5), Some("warmup")).await.unwrap(), HeartbeatOutcome::Renewed);
-    assert_eq!(s.heartbeat("a", "wrong", 60.0, None, None).await.unwrap(), HeartbeatOutcome::Lost);
-    assert_eq!(s.complete("a", &done()).await.unwrap(), CompleteOutcome::Accepted);
-    assert_eq!(s.complete("a", &done()).await.unwrap(), CompleteOutcome::Duplicate);
+    assert_eq!(
+        s.heartbeat("a", &l.lease_token, 60.0, Some(0.5), Some("warmup"))
+            .await
+            .unwrap(),
+        HeartbeatOutcome::Renewed
+    );
+    assert_eq!(
+        s.heartbeat("a", "wrong", 60.0, None, None).await.unwrap(),
+        HeartbeatOutcome::Lost
+    );
+    assert_eq!(
+        s.complete("a", &done()).await.unwrap(),
+        CompleteOutcome::Accepted
+    );
+    assert_eq!(
+        s.complete("a", &done()).await.unwrap(),
+        CompleteOutcome::Duplicate
+    );
     let c = s.job_counts("j1").await.unwrap();
     assert_eq!((c.done, c.queued), (1, 1));
     // A second job with the same cases reuses "a".
@@ -65,7 +89,12 @@ async fn expired_leases_are_retried_then_failed() {
     // Expired immediately: the next lease takes it again (attempt 2).
     let l2 = s.lease("w2", -1.0).await.unwrap().unwrap();
     assert_eq!((l2.case_id.as_str(), l2.attempt), ("a", 2));
-    assert_eq!(s.heartbeat("a", &l1.lease_token, 60.0, None, None).await.unwrap(), HeartbeatOutcome::Lost);
+    assert_eq!(
+        s.heartbeat("a", &l1.lease_token, 60.0, None, None)
+            .await
+            .unwrap(),
+        HeartbeatOutcome::Lost
+    );
     // Attempts spent: the reaper fails it with its last error.
     assert!(s.lease("w3", 60.0).await.unwrap().is_none());
     let c = s.get_case("a").await.unwrap();
@@ -78,13 +107,30 @@ async fn failures_permanent_or_retried() {
     let s = Store::open_memory().await.unwrap();
     s.create_job(&job("j", &["a", "b"], 3)).await.unwrap();
     s.lease("w", 60.0).await.unwrap().unwrap();
-    let io = Outcome::Failed { kind: "io".into(), error: "disk".into(), permanent: false };
-    assert_eq!(s.complete("a", &io).await.unwrap(), CompleteOutcome::Requeued);
+    let io = Outcome::Failed {
+        kind: "io".into(),
+        error: "disk".into(),
+        permanent: false,
+    };
+    assert_eq!(
+        s.complete("a", &io).await.unwrap(),
+        CompleteOutcome::Requeued
+    );
     s.lease("w", 60.0).await.unwrap().unwrap();
-    let nan = Outcome::Failed { kind: "non_finite".into(), error: "NaN at t=0.1".into(), permanent: true };
-    assert_eq!(s.complete("a", &nan).await.unwrap(), CompleteOutcome::Accepted);
+    let nan = Outcome::Failed {
+        kind: "non_finite".into(),
+        error: "NaN at t=0.1".into(),
+        permanent: true,
+    };
+    assert_eq!(
+        s.complete("a", &nan).await.unwrap(),
+        CompleteOutcome::Accepted
+    );
     let c = s.get_case("a").await.unwrap();
-    assert_eq!((c.state.as_str(), c.error_kind.as_deref()), ("failed", Some("non_finite")));
+    assert_eq!(
+        (c.state.as_str(), c.error_kind.as_deref()),
+        ("failed", Some("non_finite"))
+    );
 }
 
 #[tokio::test]
@@ -97,5 +143,8 @@ async fn cancelled_jobs_are_not_leased_and_delete_keeps_cases() {
     s.delete_job("j").await.unwrap();
     assert!(s.get_job("j").await.is_err());
     assert!(s.get_case("a").await.is_ok());
-    assert!(matches!(s.delete_job("j").await, Err(store::Error::NotFound(_))));
+    assert!(matches!(
+        s.delete_job("j").await,
+        Err(store::Error::NotFound(_))
+    ));
 }

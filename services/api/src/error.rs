@@ -15,14 +15,34 @@ pub struct ApiError {
 }
 
 impl ApiError {
-    pub fn new(status: StatusCode, error: &'static str, field: Option<String>, reason: impl Into<String>) -> Self {
-        Self { status, error, field, reason: reason.into() }
+    pub fn new(
+        status: StatusCode,
+        error: &'static str,
+        field: Option<String>,
+        reason: impl Into<String>,
+    ) -> Self {
+        Self {
+            status,
+            error,
+            field,
+            reason: reason.into(),
+        }
     }
     pub fn invalid(field: impl Into<String>, reason: impl Into<String>) -> Self {
-        Self::new(StatusCode::UNPROCESSABLE_ENTITY, "invalid_request", Some(field.into()), reason)
+        Self::new(
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "invalid_request",
+            Some(field.into()),
+            reason,
+        )
     }
     pub fn malformed(reason: impl Into<String>) -> Self {
-        Self::new(StatusCode::BAD_REQUEST, "malformed_json", Some("body".into()), reason)
+        Self::new(
+            StatusCode::BAD_REQUEST,
+            "malformed_json",
+            Some("body".into()),
+            reason,
+        )
     }
     pub fn not_found(what: impl Into<String>) -> Self {
         Self::new(StatusCode::NOT_FOUND, "not_found", None, what)
@@ -37,7 +57,12 @@ impl ApiError {
     }
     pub fn internal(e: impl std::fmt::Display) -> Self {
         tracing::error!("internal error: {e}");
-        Self::new(StatusCode::INTERNAL_SERVER_ERROR, "internal", None, "internal server error")
+        Self::new(
+            StatusCode::INTERNAL_SERVER_ERROR,
+            "internal",
+            None,
+            "internal server error",
+        )
     }
 }
 
@@ -45,7 +70,9 @@ impl From<store::Error> for ApiError {
     fn from(e: store::Error) -> Self {
         match e {
             store::Error::NotFound(what) => ApiError::not_found(what),
-            store::Error::Conflict(what) => ApiError::new(StatusCode::CONFLICT, "conflict", None, what),
+            store::Error::Conflict(what) => {
+                ApiError::new(StatusCode::CONFLICT, "conflict", None, what)
+            }
             other => ApiError::internal(other),
         }
     }
@@ -66,24 +93,34 @@ impl IntoResponse for ApiError {
 
 /// Parses a JSON body; errors name the field (a dotted path) and the reason.
 pub fn parse_json<T: serde::de::DeserializeOwned>(body: &[u8]) -> Result<T, ApiError> {
+    let first = body.iter().find(|b| !b.is_ascii_whitespace());
+    if first.is_some_and(|b| {
+        *b == b'['
+            || b.is_ascii_digit()
+            || *b == b'"'
+            || *b == b't'
+            || *b == b'f'
+            || *b == b'n'
+            || *b == b'-'
+    }) {
+        if serde_json::from_slice::<serde::de::IgnoredAny>(body).is_ok() {
+            return Err(ApiError::invalid("body", "must be a JSON object"));
+        }
+    }
     let de = &mut serde_json::Deserializer::from_slice(body);
     match serde_path_to_error::deserialize::<_, T>(de) {
         Ok(v) => Ok(v),
         Err(e) => {
             let inner = e.inner();
             match inner.classify() {
-                serde_json::error::Category::Syntax | serde_json::error::Category::Eof | serde_json::error::Category::Io => {
+                serde_json::error::Category::Syntax
+                | serde_json::error::Category::Eof
+                | serde_json::error::Category::Io => {
                     Err(ApiError::malformed(format!("malformed JSON: {inner}")))
                 }
                 serde_json::error::Category::Data => {
                     let mut path = e.path().to_string();
                     let msg = inner.to_string();
-                    // serde names an unknown field in the message, not the path.
-                    if let Some(rest) = msg.strip_prefix("unknown field `") {
-                        if let Some(name) = rest.split('`').next() {
-                            path = if path == "." { name.to_string() } else { format!("{path}.{name}") };
-                        }
-                    }
                     if path == "." {
                         path = "body".into();
                     }

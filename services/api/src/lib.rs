@@ -121,10 +121,23 @@ impl Server {
 
 /// Opens the store at `db`, binds `bind` (port 0: any free port), serves the API and, with a
 /// launcher, starts and supervises local worker processes.
-pub async fn start(db: &std::path::Path, bind: SocketAddr, config: Config, launcher: Option<Launcher>) -> anyhow::Result<Server> {
-    let store = store::Store::open(db).await.with_context(|| format!("opening {}", db.display()))?;
-    let state = Arc::new(AppState { store, config, metrics: Metrics::default() });
-    let listener = tokio::net::TcpListener::bind(bind).await.with_context(|| format!("binding {bind}"))?;
+pub async fn start(
+    db: &std::path::Path,
+    bind: SocketAddr,
+    config: Config,
+    launcher: Option<Launcher>,
+) -> anyhow::Result<Server> {
+    let store = store::Store::open(db)
+        .await
+        .with_context(|| format!("opening {}", db.display()))?;
+    let state = Arc::new(AppState {
+        store,
+        config,
+        metrics: Metrics::default(),
+    });
+    let listener = tokio::net::TcpListener::bind(bind)
+        .await
+        .with_context(|| format!("binding {bind}"))?;
     let addr = listener.local_addr()?;
     let (stop, stop_rx) = watch::channel(false);
     let app = router(state.clone());
@@ -140,17 +153,29 @@ pub async fn start(db: &std::path::Path, bind: SocketAddr, config: Config, launc
         }
     });
     let mut tasks = vec![http];
-    tasks.push(tokio::spawn(scheduler::housekeeping(state.clone(), stop_rx.clone())));
+    tasks.push(tokio::spawn(scheduler::housekeeping(
+        state.clone(),
+        stop_rx.clone(),
+    )));
     if let Some(l) = launcher {
         if l.workers > 0 {
             tasks.push(tokio::spawn(scheduler::launch_local_workers(
                 l,
                 format!("http://{addr}"),
-                state.config.worker_token.clone().or(state.config.user_token.clone()),
+                state
+                    .config
+                    .worker_token
+                    .clone()
+                    .or(state.config.user_token.clone()),
                 stop_rx.clone(),
             )));
         }
     }
     tracing::info!(%addr, "listening");
-    Ok(Server { addr, state, stop, tasks })
+    Ok(Server {
+        addr,
+        state,
+        stop,
+        tasks,
+    })
 }

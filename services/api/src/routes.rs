@@ -11,7 +11,9 @@ use axum::middleware::{self, Next};
 use axum::response::{IntoResponse, Response};
 use axum::routing::{get, post};
 use axum::{Json, Router};
-use calib::wire::{HeartbeatRequest, HeartbeatResponse, LeaseRequest, LeaseResponse, ResultRequest, ResultResponse};
+use calib::wire::{
+    HeartbeatRequest, HeartbeatResponse, LeaseRequest, LeaseResponse, ResultRequest, ResultResponse,
+};
 use calib::JobRequest;
 use serde::Deserialize;
 use serde_json::{json, Value};
@@ -71,7 +73,10 @@ pub fn router(state: SharedState) -> Router {
         .fallback(no_route)
         .method_not_allowed_fallback(no_method)
         .layer(middleware::map_response(json_errors))
-        .layer(middleware::from_fn_with_state(state.clone(), count_requests))
+        .layer(middleware::from_fn_with_state(
+            state.clone(),
+            count_requests,
+        ))
         .layer(TraceLayer::new_for_http())
         .with_state(state)
 }
@@ -93,8 +98,13 @@ async fn json_errors(resp: Response) -> Response {
         .and_then(|v| v.to_str().ok())
         .is_some_and(|v| v.starts_with("application/json"));
     if resp.status() == StatusCode::PAYLOAD_TOO_LARGE && !is_json {
-        return ApiError::new(StatusCode::PAYLOAD_TOO_LARGE, "body_too_large", Some("body".into()), "request body exceeds the configured limit")
-            .into_response();
+        return ApiError::new(
+            StatusCode::PAYLOAD_TOO_LARGE,
+            "body_too_large",
+            Some("body".into()),
+            "request body exceeds the configured limit",
+        )
+        .into_response();
     }
     resp
 }
@@ -104,11 +114,21 @@ async fn no_route() -> ApiError {
 }
 
 async fn no_method() -> ApiError {
-    ApiError::new(StatusCode::METHOD_NOT_ALLOWED, "method_not_allowed", None, "method not allowed on this route")
+    ApiError::new(
+        StatusCode::METHOD_NOT_ALLOWED,
+        "method_not_allowed",
+        None,
+        "method not allowed on this route",
+    )
 }
 
 fn bearer(headers: &HeaderMap) -> Option<&str> {
-    headers.get(header::AUTHORIZATION)?.to_str().ok()?.strip_prefix("Bearer ").map(str::trim)
+    headers
+        .get(header::AUTHORIZATION)?
+        .to_str()
+        .ok()?
+        .strip_prefix("Bearer ")
+        .map(str::trim)
 }
 
 fn check_token(headers: &HeaderMap, accepted: &[&Option<String>]) -> Result<(), ApiError> {
@@ -117,17 +137,36 @@ fn check_token(headers: &HeaderMap, accepted: &[&Option<String>]) -> Result<(), 
         return Ok(());
     }
     match bearer(headers) {
-        None => Err(ApiError::new(StatusCode::UNAUTHORIZED, "unauthorized", Some("authorization".into()), "a bearer token is required")),
+        None => Err(ApiError::new(
+            StatusCode::UNAUTHORIZED,
+            "unauthorized",
+            Some("authorization".into()),
+            "a bearer token is required",
+        )),
         Some(t) if required.iter().any(|r| r.as_str() == t) => Ok(()),
-        Some(_) => Err(ApiError::new(StatusCode::FORBIDDEN, "forbidden", Some("authorization".into()), "this token may not use this route")),
+        Some(_) => Err(ApiError::new(
+            StatusCode::FORBIDDEN,
+            "forbidden",
+            Some("authorization".into()),
+            "this token may not use this route",
+        )),
     }
 }
 
 async fn auth_user(State(s): State<SharedState>, req: Request, next: Next) -> Response {
     // With only a worker token configured, user routes still refuse worker tokens.
     let user = &s.config.user_token;
-    if user.is_none() && s.config.worker_token.is_some() && bearer(req.headers()) == s.config.worker_token.as_deref() {
-        return ApiError::new(StatusCode::FORBIDDEN, "forbidden", Some("authorization".into()), "a worker token may not use this route").into_response();
+    if user.is_none()
+        && s.config.worker_token.is_some()
+        && bearer(req.headers()) == s.config.worker_token.as_deref()
+    {
+        return ApiError::new(
+            StatusCode::FORBIDDEN,
+            "forbidden",
+            Some("authorization".into()),
+            "a worker token may not use this route",
+        )
+        .into_response();
     }
     match check_token(req.headers(), &[user]) {
         Ok(()) => next.run(req).await,
@@ -156,7 +195,9 @@ fn body_of(body: Result<Bytes, BytesRejection>, limit: usize) -> Result<Bytes, A
 
 async fn healthz(State(s): State<SharedState>) -> Result<Json<Value>, ApiError> {
     s.store.job_total().await?;
-    Ok(Json(json!({"status": "ok", "simulator_version": hopper::SIMULATOR_VERSION})))
+    Ok(Json(
+        json!({"status": "ok", "simulator_version": hopper::SIMULATOR_VERSION}),
+    ))
 }
 
 async fn metrics(State(s): State<SharedState>) -> Result<Response, ApiError> {
@@ -168,19 +209,53 @@ async fn metrics(State(s): State<SharedState>) -> Result<Response, ApiError> {
         let n = totals.iter().find(|(k, _)| k == st).map_or(0, |(_, n)| *n);
         out.push_str(&format!("hopper_cases{{state=\"{st}\"}} {n}\n"));
     }
-    out.push_str(&format!("# HELP hopper_jobs Jobs in the store.\n# TYPE hopper_jobs gauge\nhopper_jobs {}\n", s.store.job_total().await?));
+    out.push_str(&format!(
+        "# HELP hopper_jobs Jobs in the store.\n# TYPE hopper_jobs gauge\nhopper_jobs {}\n",
+        s.store.job_total().await?
+    ));
     let counters = [
-        ("hopper_http_requests_total", "HTTP requests served.", &m.http_requests),
-        ("hopper_http_client_errors_total", "Requests answered with a 4xx.", &m.bad_requests),
-        ("hopper_jobs_created_total", "Jobs created.", &m.jobs_created),
+        (
+            "hopper_http_requests_total",
+            "HTTP requests served.",
+            &m.http_requests,
+        ),
+        (
+            "hopper_http_client_errors_total",
+            "Requests answered with a 4xx.",
+            &m.bad_requests,
+        ),
+        (
+            "hopper_jobs_created_total",
+            "Jobs created.",
+            &m.jobs_created,
+        ),
         ("hopper_leases_total", "Leases granted.", &m.leases),
-        ("hopper_heartbeats_total", "Heartbeats received.", &m.heartbeats),
-        ("hopper_results_accepted_total", "Results accepted.", &m.results_accepted),
-        ("hopper_results_duplicate_total", "Results ignored because the case had one.", &m.results_duplicate),
-        ("hopper_results_requeued_total", "Retryable failures sent back to the queue.", &m.results_requeued),
+        (
+            "hopper_heartbeats_total",
+            "Heartbeats received.",
+            &m.heartbeats,
+        ),
+        (
+            "hopper_results_accepted_total",
+            "Results accepted.",
+            &m.results_accepted,
+        ),
+        (
+            "hopper_results_duplicate_total",
+            "Results ignored because the case had one.",
+            &m.results_duplicate,
+        ),
+        (
+            "hopper_results_requeued_total",
+            "Retryable failures sent back to the queue.",
+            &m.results_requeued,
+        ),
     ];
     for (name, help, v) in counters {
-        out.push_str(&format!("# HELP {name} {help}\n# TYPE {name} counter\n{name} {}\n", v.load(Ordering::Relaxed)));
+        out.push_str(&format!(
+            "# HELP {name} {help}\n# TYPE {name} counter\n{name} {}\n",
+            v.load(Ordering::Relaxed)
+        ));
     }
     Ok(([(header::CONTENT_TYPE, "text/plain; version=0.0.4")], out).into_response())
 }
@@ -193,7 +268,10 @@ async fn datasets() -> Json<Value> {
     Json(json!({"datasets": list}))
 }
 
-async fn create_job(State(s): State<SharedState>, body: Result<Bytes, BytesRejection>) -> Result<Response, ApiError> {
+async fn create_job(
+    State(s): State<SharedState>,
+    body: Result<Bytes, BytesRejection>,
+) -> Result<Response, ApiError> {
     let body = body_of(body, s.config.body_limit)?;
     let req: JobRequest = parse_json(&body)?;
     let sub = scheduler::submit(&s, &req).await?;
@@ -205,30 +283,49 @@ struct ListQuery {
     limit: Option<i64>,
 }
 
-async fn list_jobs(State(s): State<SharedState>, Query(q): Query<ListQuery>) -> Result<Json<Value>, ApiError> {
+async fn list_jobs(
+    State(s): State<SharedState>,
+    Query(q): Query<ListQuery>,
+) -> Result<Json<Value>, ApiError> {
     let mut jobs = Vec::new();
-    for j in s.store.list_jobs(q.limit.unwrap_or(100).clamp(1, 1000)).await? {
+    for j in s
+        .store
+        .list_jobs(q.limit.unwrap_or(100).clamp(1, 1000))
+        .await?
+    {
         let rows = s.store.job_cases(&j.id).await?;
         jobs.push(view_of(&j, &rows));
     }
     Ok(Json(json!({"jobs": jobs})))
 }
 
-async fn get_job(State(s): State<SharedState>, Path(id): Path<String>) -> Result<Json<scheduler::JobView>, ApiError> {
+async fn get_job(
+    State(s): State<SharedState>,
+    Path(id): Path<String>,
+) -> Result<Json<scheduler::JobView>, ApiError> {
     Ok(Json(job_view(&s, &id).await?))
 }
 
-async fn cancel_job(State(s): State<SharedState>, Path(id): Path<String>) -> Result<Json<scheduler::JobView>, ApiError> {
+async fn cancel_job(
+    State(s): State<SharedState>,
+    Path(id): Path<String>,
+) -> Result<Json<scheduler::JobView>, ApiError> {
     s.store.cancel_job(&id).await?;
     Ok(Json(job_view(&s, &id).await?))
 }
 
-async fn delete_job(State(s): State<SharedState>, Path(id): Path<String>) -> Result<StatusCode, ApiError> {
+async fn delete_job(
+    State(s): State<SharedState>,
+    Path(id): Path<String>,
+) -> Result<StatusCode, ApiError> {
     s.store.delete_job(&id).await?;
     Ok(StatusCode::NO_CONTENT)
 }
 
-async fn job_cases(State(s): State<SharedState>, Path(id): Path<String>) -> Result<Json<Value>, ApiError> {
+async fn job_cases(
+    State(s): State<SharedState>,
+    Path(id): Path<String>,
+) -> Result<Json<Value>, ApiError> {
     s.store.get_job(&id).await?;
     let rows = s.store.job_cases(&id).await?;
     let cases: Vec<Value> = rows
@@ -250,11 +347,17 @@ async fn job_cases(State(s): State<SharedState>, Path(id): Path<String>) -> Resu
     Ok(Json(json!({"job_id": id, "cases": cases})))
 }
 
-async fn ranking(State(s): State<SharedState>, Path(id): Path<String>) -> Result<Json<calib::Ranking>, ApiError> {
+async fn ranking(
+    State(s): State<SharedState>,
+    Path(id): Path<String>,
+) -> Result<Json<calib::Ranking>, ApiError> {
     Ok(Json(scheduler::ranking_of(&s, &id).await?))
 }
 
-async fn get_case(State(s): State<SharedState>, Path(id): Path<String>) -> Result<Json<Value>, ApiError> {
+async fn get_case(
+    State(s): State<SharedState>,
+    Path(id): Path<String>,
+) -> Result<Json<Value>, ApiError> {
     let c = s.store.get_case(&id).await?;
     Ok(Json(json!({
         "case_id": c.id, "state": c.state, "attempts": c.attempts, "max_attempts": c.max_attempts,
@@ -266,15 +369,24 @@ async fn get_case(State(s): State<SharedState>, Path(id): Path<String>) -> Resul
     })))
 }
 
-async fn case_profile(State(s): State<SharedState>, Path(id): Path<String>) -> Result<Response, ApiError> {
+async fn case_profile(
+    State(s): State<SharedState>,
+    Path(id): Path<String>,
+) -> Result<Response, ApiError> {
     let c = s.store.get_case(&id).await?;
     match c.profile_csv {
         Some(csv) => Ok(([(header::CONTENT_TYPE, "text/csv; charset=utf-8")], csv).into_response()),
-        None => Err(ApiError::not_found(format!("case {id} has no profile yet (state {})", c.state))),
+        None => Err(ApiError::not_found(format!(
+            "case {id} has no profile yet (state {})",
+            c.state
+        ))),
     }
 }
 
-async fn lease(State(s): State<SharedState>, body: Result<Bytes, BytesRejection>) -> Result<Response, ApiError> {
+async fn lease(
+    State(s): State<SharedState>,
+    body: Result<Bytes, BytesRejection>,
+) -> Result<Response, ApiError> {
     let body = body_of(body, s.config.result_body_limit)?;
     let req: LeaseRequest = parse_json(&body)?;
     let lease_secs = s.config.lease_secs;
@@ -305,13 +417,24 @@ async fn heartbeat(
     let body = body_of(body, s.config.result_body_limit)?;
     let req: HeartbeatRequest = parse_json(&body)?;
     s.metrics.heartbeats.fetch_add(1, Ordering::Relaxed);
-    let out = s.store.heartbeat(&id, &req.lease_token, s.config.lease_secs, req.progress, req.phase.as_deref()).await?;
+    let out = s
+        .store
+        .heartbeat(
+            &id,
+            &req.lease_token,
+            s.config.lease_secs,
+            req.progress,
+            req.phase.as_deref(),
+        )
+        .await?;
     let status = match out {
         HeartbeatOutcome::Renewed => "renewed",
         HeartbeatOutcome::Lost => "lost",
         HeartbeatOutcome::Cancelled => "cancelled",
     };
-    Ok(Json(HeartbeatResponse { status: status.into() }))
+    Ok(Json(HeartbeatResponse {
+        status: status.into(),
+    }))
 }
 
 async fn post_result(
@@ -323,10 +446,16 @@ async fn post_result(
     let req: ResultRequest = parse_json(&body)?;
     let outcome = match req.outcome.as_str() {
         "done" => {
-            let result = req.result.ok_or_else(|| ApiError::invalid("result", "required when outcome is done"))?;
-            let csv = req.profile_csv.ok_or_else(|| ApiError::invalid("profile_csv", "required when outcome is done"))?;
+            let result = req
+                .result
+                .ok_or_else(|| ApiError::invalid("result", "required when outcome is done"))?;
+            let csv = req
+                .profile_csv
+                .ok_or_else(|| ApiError::invalid("profile_csv", "required when outcome is done"))?;
             let num = |k: &str| result.get(k).and_then(Value::as_f64);
-            let mdot = num("mass_flow_g_s").ok_or_else(|| ApiError::invalid("result.mass_flow_g_s", "missing or not a number"))?;
+            let mdot = num("mass_flow_g_s").ok_or_else(|| {
+                ApiError::invalid("result.mass_flow_g_s", "missing or not a number")
+            })?;
             Outcome::Done(DoneResult {
                 result_json: result.to_string(),
                 profile_csv: csv,
@@ -342,7 +471,12 @@ async fn post_result(
             error: req.error.unwrap_or_default(),
             permanent: req.permanent,
         },
-        other => return Err(ApiError::invalid("outcome", format!("must be done or failed, got {other:?}"))),
+        other => {
+            return Err(ApiError::invalid(
+                "outcome",
+                format!("must be done or failed, got {other:?}"),
+            ))
+        }
     };
     let out = s.store.complete(&id, &outcome).await?;
     let status = match out {
@@ -361,5 +495,7 @@ async fn post_result(
         }
     };
     tracing::info!(case = %id, status, "result");
-    Ok(Json(ResultResponse { status: status.into() }))
+    Ok(Json(ResultResponse {
+        status: status.into(),
+    }))
 }

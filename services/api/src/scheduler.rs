@@ -53,7 +53,10 @@ fn request_of(job: &JobRow) -> Result<JobRequest, ApiError> {
 }
 
 fn preset_of(req: &JobRequest) -> Preset {
-    req.preset.as_deref().and_then(|p| Preset::parse(p).ok()).unwrap_or(Preset::Quick)
+    req.preset
+        .as_deref()
+        .and_then(|p| Preset::parse(p).ok())
+        .unwrap_or(Preset::Quick)
 }
 
 pub async fn job_view(state: &SharedState, id: &str) -> Result<JobView, ApiError> {
@@ -88,7 +91,12 @@ pub fn view_of(job: &JobRow, rows: &[JobCaseRow]) -> JobView {
         }
     }
     let total = c.total();
-    let st = job_state(job, &c);
+    // A job reads done (or failed) only once its ranking is stored, so whoever sees the end
+    // state also sees every objective.
+    let st = match job_state(job, &c) {
+        "done" | "failed" if job.ranking_json.is_none() => "running",
+        st => st,
+    };
     let eta_s = if st == "running" || st == "queued" {
         (!walls.is_empty()).then(|| {
             let mean = walls.iter().sum::<f64>() / walls.len() as f64;
@@ -109,9 +117,21 @@ pub fn view_of(job: &JobRow, rows: &[JobCaseRow]) -> JobView {
         total,
         progress: if total > 0 { work / total as f64 } else { 1.0 },
         eta_s,
-        preset: req.get("preset").and_then(|v| v.as_str()).unwrap_or("quick").into(),
+        preset: req
+            .get("preset")
+            .and_then(|v| v.as_str())
+            .unwrap_or("quick")
+            .into(),
         request: req,
     }
+}
+
+/// Every case of a live job has reached an end state (whether or not the ranking is stored).
+fn raw_finished(job: &JobRow, rows: &[JobCaseRow]) -> bool {
+    !job.cancelled
+        && rows
+            .iter()
+            .all(|r| r.state == "done" || r.state == "failed")
 }
 
 /// What `POST /v1/jobs` answers.
@@ -152,11 +172,19 @@ pub async fn submit(state: &SharedState, req: &JobRequest) -> Result<Submitted, 
             .collect(),
     };
     state.store.create_job(&new).await?;
-    state.metrics.jobs_created.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    state
+        .metrics
+        .jobs_created
+        .fetch_add(1, std::sync::atomic::Ordering::Relaxed);
     tracing::info!(job = %id, cases = plan.cases.len(), reused, "job created");
     refresh_job(state, &id).await?;
     let job = job_view(state, &id).await?;
-    Ok(Submitted { id, cases: plan.cases.len(), reused, job })
+    Ok(Submitted {
+        id,
+        cases: plan.cases.len(),
+        reused,
+        job,
+    })
 }
 
 /// Computes the objectives of the job's finished cases that lack them and, when the last case
@@ -166,13 +194,17 @@ pub async fn refresh_job(state: &SharedState, job_id: &str) -> Result<(), ApiErr
     let req = request_of(&job)?;
     let preset = preset_of(&req);
     let rows = state.store.job_cases(job_id).await?;
-    let pending: Vec<&JobCaseRow> = rows.iter().filter(|r| r.state == "done" && r.objectives_json.is_none()).collect();
+    let pending: Vec<&JobCaseRow> = rows
+        .iter()
+        .filter(|r| r.state == "done" && r.objectives_json.is_none())
+        .collect();
     if !pending.is_empty() {
         let theta_w = rows
             .first()
             .and_then(|r| serde_json::from_str::<hopper::CaseSpec>(&r.spec_json).ok())
             .map_or(20.0, |s| s.theta_w_deg);
-        let measured = profile::Profile::from_csv_str(&job.measured_csv, theta_w).map_err(ApiError::internal)?;
+        let measured = profile::Profile::from_csv_str(&job.measured_csv, theta_w)
+            .map_err(ApiError::internal)?;
         for r in pending {
             let case = state.store.get_case(&r.case_id).await?;
             let o = calib::evaluate(
@@ -183,22 +215,28 @@ pub async fn refresh_job(state: &SharedState, job_id: &str) -> Result<(), ApiErr
                 preset,
                 &req.ranking,
             );
-            state.store.set_objectives(job_id, &r.case_id, &objective_cols(&o)).await?;
+            state
+                .store
+                .set_objectives(job_id, &r.case_id, &objective_cols(&o))
+                .await?;
         }
     }
-    let view = job_view(state, job_id).await?;
-    if (view.state == "done" || view.state == "failed") && job.ranking_json.is_none() {
+    let finished = raw_finished(&job, &state.store.job_cases(job_id).await?);
+    if finished && job.ranking_json.is_none() {
         let ranking = ranking_of(state, job_id).await?;
         let text = serde_json::to_string(&ranking).map_err(ApiError::internal)?;
         state.store.set_ranking(job_id, &text).await?;
-        tracing::info!(job = %job_id, state = %view.state, "job finished, ranking stored");
+        tracing::info!(job = %job_id, "job finished, ranking stored");
     }
     Ok(())
 }
 
 fn objective_cols(o: &Objectives) -> ObjectiveCols {
     ObjectiveCols {
-        mass_flow_rel_err: o.mass_flow_rel_err.is_finite().then_some(o.mass_flow_rel_err),
+        mass_flow_rel_err: o
+            .mass_flow_rel_err
+            .is_finite()
+            .then_some(o.mass_flow_rel_err),
         within_tolerance: Some(o.within_tolerance),
         vr_rmse_cm_s: o.vr_rmse_cm_s,
         vr_rel_rmse: o.vr_rel_rmse,
@@ -221,10 +259,15 @@ pub async fn ranking_of(state: &SharedState, job_id: &str) -> Result<Ranking, Ap
     }
     let req = request_of(&job)?;
     let rows = state.store.job_cases(job_id).await?;
-    let view = view_of(&job, &rows);
-    let complete = view.state == "done" || view.state == "failed";
+    let complete = raw_finished(&job, &rows);
     let inputs = rows.iter().map(rank_input).collect();
-    Ok(calib::rank(inputs, preset_of(&req), job.measured_mass_flow_g_s, &req.ranking, complete))
+    Ok(calib::rank(
+        inputs,
+        preset_of(&req),
+        job.measured_mass_flow_g_s,
+        &req.ranking,
+        complete,
+    ))
 }
 
 fn rank_input(r: &JobCaseRow) -> RankInput {
@@ -244,7 +287,10 @@ fn rank_input(r: &JobCaseRow) -> RankInput {
         b0: r.b0,
         b1: r.b1,
         fit_error: r.fit_error.clone(),
-        objectives: r.objectives_json.as_deref().and_then(|s| serde_json::from_str(s).ok()),
+        objectives: r
+            .objectives_json
+            .as_deref()
+            .and_then(|s| serde_json::from_str(s).ok()),
         error_kind: r.error_kind.clone(),
         error: r.error.clone(),
     }
@@ -284,7 +330,12 @@ async fn tick(state: &SharedState) -> Result<(), ApiError> {
 
 /// Starts `launcher.workers` worker processes against `api` and restarts any that exits, until
 /// `stop`.
-pub async fn launch_local_workers(launcher: Launcher, api: String, token: Option<String>, mut stop: watch::Receiver<bool>) {
+pub async fn launch_local_workers(
+    launcher: Launcher,
+    api: String,
+    token: Option<String>,
+    mut stop: watch::Receiver<bool>,
+) {
     let spawn = |slot: usize| -> Option<tokio::process::Child> {
         let mut cmd = tokio::process::Command::new(&launcher.program);
         cmd.args(&launcher.args)
@@ -310,7 +361,8 @@ pub async fn launch_local_workers(launcher: Launcher, api: String, token: Option
             }
         }
     };
-    let mut children: Vec<Option<tokio::process::Child>> = (0..launcher.workers).map(spawn).collect();
+    let mut children: Vec<Option<tokio::process::Child>> =
+        (0..launcher.workers).map(spawn).collect();
     loop {
         tokio::select! {
             _ = stop.wait_for(|s| *s) => break,

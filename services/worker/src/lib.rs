@@ -8,7 +8,10 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use anyhow::Context;
-use calib::wire::{Fit, HeartbeatRequest, HeartbeatResponse, LeaseRequest, LeaseResponse, ResultRequest, ResultResponse};
+use calib::wire::{
+    Fit, HeartbeatRequest, HeartbeatResponse, LeaseRequest, LeaseResponse, ResultRequest,
+    ResultResponse,
+};
 use hopper::{CaseSpec, RunOptions};
 use reqwest::blocking::Client;
 use reqwest::StatusCode;
@@ -48,7 +51,11 @@ struct Api {
 }
 
 impl Api {
-    fn post<B: serde::Serialize>(&self, path: &str, body: &B) -> reqwest::Result<reqwest::blocking::Response> {
+    fn post<B: serde::Serialize>(
+        &self,
+        path: &str,
+        body: &B,
+    ) -> reqwest::Result<reqwest::blocking::Response> {
         let mut r = self.client.post(format!("{}{path}", self.base)).json(body);
         if let Some(t) = &self.token {
             r = r.bearer_auth(t);
@@ -64,19 +71,32 @@ pub fn run(args: WorkerArgs) -> anyhow::Result<()> {
         format!("{host}-{}", std::process::id())
     });
     let api = Api {
-        client: Client::builder().timeout(Duration::from_secs(60)).build().context("HTTP client")?,
+        client: Client::builder()
+            .timeout(Duration::from_secs(60))
+            .build()
+            .context("HTTP client")?,
         base: args.api.trim_end_matches('/').to_string(),
-        token: args.token.clone(),
+        token: args.token.clone().filter(|t| !t.is_empty()),
     };
     let mut done = 0usize;
     loop {
         if args.max_cases.is_some_and(|m| done >= m) {
             return Ok(());
         }
-        let lease = match api.post("/v1/worker/lease", &LeaseRequest { worker: name.clone() }) {
+        let lease = match api.post(
+            "/v1/worker/lease",
+            &LeaseRequest {
+                worker: name.clone(),
+            },
+        ) {
             Ok(r) if r.status() == StatusCode::NO_CONTENT => None,
-            Ok(r) if r.status().is_success() => Some(r.json::<LeaseResponse>().context("lease response")?),
-            Ok(r) if r.status() == StatusCode::UNAUTHORIZED || r.status() == StatusCode::FORBIDDEN => {
+            Ok(r) if r.status().is_success() => {
+                Some(r.json::<LeaseResponse>().context("lease response")?)
+            }
+            Ok(r)
+                if r.status() == StatusCode::UNAUTHORIZED
+                    || r.status() == StatusCode::FORBIDDEN =>
+            {
                 anyhow::bail!("the API refused this worker's token ({})", r.status())
             }
             Ok(r) => {
@@ -125,8 +145,15 @@ fn run_one(api: &Api, args: &WorkerArgs, lease: LeaseResponse) {
                     continue;
                 }
                 last = Instant::now();
-                let (p, phase) = progress.lock().map(|g| g.clone()).unwrap_or((0.0, String::new()));
-                let body = HeartbeatRequest { lease_token: lease_token.clone(), progress: Some(p), phase: Some(phase) };
+                let (p, phase) = progress
+                    .lock()
+                    .map(|g| g.clone())
+                    .unwrap_or((0.0, String::new()));
+                let body = HeartbeatRequest {
+                    lease_token: lease_token.clone(),
+                    progress: Some(p),
+                    phase: Some(phase),
+                };
                 let mut r = client.post(&url).json(&body);
                 if let Some(t) = &token {
                     r = r.bearer_auth(t);
@@ -160,32 +187,60 @@ fn failed(lease: &LeaseResponse, kind: &str, error: String, permanent: bool) -> 
 }
 
 /// Runs the case and builds the result to post.
-fn execute(args: &WorkerArgs, lease: &LeaseResponse, progress: &Arc<Mutex<(f64, String)>>) -> ResultRequest {
+fn execute(
+    args: &WorkerArgs,
+    lease: &LeaseResponse,
+    progress: &Arc<Mutex<(f64, String)>>,
+) -> ResultRequest {
     let spec: CaseSpec = match serde_json::from_value(lease.spec.clone()) {
         Ok(s) => s,
         Err(e) => return failed(lease, "invalid_spec", format!("case spec: {e}"), true),
     };
     let mut cb = |p: &hopper::Progress| {
         if let Ok(mut g) = progress.lock() {
-            let phase = serde_json::to_value(p.phase).ok().and_then(|v| v.as_str().map(String::from)).unwrap_or_default();
+            let phase = serde_json::to_value(p.phase)
+                .ok()
+                .and_then(|v| v.as_str().map(String::from))
+                .unwrap_or_default();
             *g = (p.fraction, phase);
         }
     };
-    let opts = RunOptions { threads: args.threads.max(1), bed_dir: args.bed_dir.clone(), progress: Some(&mut cb) };
+    let opts = RunOptions {
+        threads: args.threads.max(1),
+        bed_dir: args.bed_dir.clone(),
+        progress: Some(&mut cb),
+    };
     let result = match hopper::run_case(&spec, opts) {
         Ok(r) => r,
-        Err(hopper::Error::Failed { kind, detail }) => return failed(lease, &kind.to_string(), detail, true),
-        Err(e @ hopper::Error::Invalid { .. }) => return failed(lease, "invalid_spec", e.to_string(), true),
+        Err(hopper::Error::Failed { kind, detail }) => {
+            return failed(lease, &kind.to_string(), detail, true)
+        }
+        Err(e @ hopper::Error::Invalid { .. }) => {
+            return failed(lease, "invalid_spec", e.to_string(), true)
+        }
         Err(e @ hopper::Error::Dem(_)) => return failed(lease, "dem", e.to_string(), true),
         Err(e) => return failed(lease, "io", e.to_string(), false),
     };
     if !result.mass_flow_g_s.is_finite() {
-        return failed(lease, "non_finite", format!("mass flow rate is {}", result.mass_flow_g_s), true);
+        return failed(
+            lease,
+            "non_finite",
+            format!("mass flow rate is {}", result.mass_flow_g_s),
+            true,
+        );
     }
     let csv = result.profile_csv();
     let (fit, fit_error) = match calib::model_profile(&csv, spec.theta_w_deg) {
         Ok(p) => match profile::fit::fit_two_stage(&p, &profile::FitOptions::default()) {
-            Ok(f) => (Some(Fit { a0: f.a0, a1: f.a1, b0: f.b0, b1: f.b1 }), None),
+            Ok(f) => (
+                Some(Fit {
+                    a0: f.a0,
+                    a1: f.a1,
+                    b0: f.b0,
+                    b1: f.b1,
+                }),
+                None,
+            ),
             Err(e) => (None, Some(format!("fit: {e}"))),
         },
         Err(e) => (None, Some(format!("profile: {e}"))),
@@ -214,7 +269,10 @@ fn post_result(api: &Api, case_id: &str, body: &ResultRequest) {
     loop {
         match api.post(&format!("/v1/worker/cases/{case_id}/result"), body) {
             Ok(r) if r.status().is_success() => {
-                let status = r.json::<ResultResponse>().map(|r| r.status).unwrap_or_default();
+                let status = r
+                    .json::<ResultResponse>()
+                    .map(|r| r.status)
+                    .unwrap_or_default();
                 tracing::info!(case = %case_id, %status, "result posted");
                 return;
             }

@@ -59,7 +59,11 @@ pub fn parse_grid(specs: &[String]) -> anyhow::Result<BTreeMap<String, Vec<Value
             let (k, vals) = part
                 .split_once('=')
                 .with_context(|| format!("--grid {part:?}: expected KEY=V1,V2,…"))?;
-            let vals: Vec<Value> = vals.split(',').filter(|v| !v.is_empty()).map(|v| hopper::spec::parse_value(v.trim())).collect();
+            let vals: Vec<Value> = vals
+                .split(',')
+                .filter(|v| !v.is_empty())
+                .map(|v| hopper::spec::parse_value(v.trim()))
+                .collect();
             grid.insert(k.trim().to_string(), vals);
         }
     }
@@ -69,7 +73,8 @@ pub fn parse_grid(specs: &[String]) -> anyhow::Result<BTreeMap<String, Vec<Value
 fn build_request(args: &CalibrateArgs) -> anyhow::Result<calib::JobRequest> {
     let mut req: calib::JobRequest = match &args.job {
         Some(p) => {
-            let text = std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?;
+            let text =
+                std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?;
             serde_json::from_str(&text).with_context(|| format!("job file {}", p.display()))?
         }
         None => calib::JobRequest::default(),
@@ -85,7 +90,11 @@ fn build_request(args: &CalibrateArgs) -> anyhow::Result<calib::JobRequest> {
     }
     if let Some(p) = &args.measured {
         let csv = std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?;
-        req.measured = calib::Measured { dataset: None, profile_csv: Some(csv), mass_flow_g_s: args.mass_flow };
+        req.measured = calib::Measured {
+            dataset: None,
+            profile_csv: Some(csv),
+            mass_flow_g_s: args.mass_flow,
+        };
     } else if let Some(m) = args.mass_flow {
         req.measured.mass_flow_g_s = Some(m);
     }

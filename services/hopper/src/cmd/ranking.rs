@@ -45,7 +45,20 @@ pub fn table(r: &calib::Ranking) -> String {
     );
     s.push_str(&format!(
         "{:>4} {:>5} {:>5} {:>5} {:>9} {:>7} {:>4} {:>8} {:>7} {:>7} {:>8} {:>9} {:>9}  {}\n",
-        "rank", "mu_g", "mu_p", "mu_w", "mdot g/s", "dmdot%", "tol", "a0", "a1", "b0", "b1", "rmse cm/s", "chi2/dof", "state"
+        "rank",
+        "mu_g",
+        "mu_p",
+        "mu_w",
+        "mdot g/s",
+        "dmdot%",
+        "tol",
+        "a0",
+        "a1",
+        "b0",
+        "b1",
+        "rmse cm/s",
+        "chi2/dof",
+        "state"
     ));
     for e in &r.entries {
         s.push_str(&format!(

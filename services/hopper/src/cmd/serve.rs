@@ -52,8 +52,9 @@ impl ServiceArgs {
             lease_secs: self.lease_secs,
             max_cases: self.max_cases,
             body_limit: self.body_limit,
-            user_token: self.user_token.clone(),
-            worker_token: self.worker_token.clone(),
+            // An empty variable (compose's `${X:-}`) means no token.
+            user_token: self.user_token.clone().filter(|t| !t.is_empty()),
+            worker_token: self.worker_token.clone().filter(|t| !t.is_empty()),
             ..Default::default()
         }
     }
@@ -63,7 +64,9 @@ impl ServiceArgs {
         let threads = self.threads.max(1);
         let workers = self.workers.unwrap_or((cores / threads).max(1));
         let bed_dir = self.bed_dir.clone().unwrap_or_else(|| {
-            db.parent().filter(|p| !p.as_os_str().is_empty()).map_or_else(|| PathBuf::from("beds"), |p| p.join("beds"))
+            db.parent()
+                .filter(|p| !p.as_os_str().is_empty())
+                .map_or_else(|| PathBuf::from("beds"), |p| p.join("beds"))
         });
         api::Launcher::current_exe(workers, threads, bed_dir)
     }
@@ -76,7 +79,11 @@ pub fn run(args: ServeArgs) -> anyhow::Result<std::process::ExitCode> {
         let workers = launcher.workers;
         let server = api::start(&args.db, args.bind, args.service.config(), Some(launcher)).await?;
         println!("listening on {}", server.url());
-        eprintln!("hopper serve: {} local worker(s), database {}", workers, args.db.display());
+        eprintln!(
+            "hopper serve: {} local worker(s), database {}",
+            workers,
+            args.db.display()
+        );
         shutdown_signal().await;
         eprintln!("hopper serve: shutting down");
         server.shutdown().await;
@@ -87,13 +94,14 @@ pub fn run(args: ServeArgs) -> anyhow::Result<std::process::ExitCode> {
 async fn shutdown_signal() {
     #[cfg(unix)]
     {
-        let mut term = match tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()) {
-            Ok(s) => s,
-            Err(_) => {
-                let _ = tokio::signal::ctrl_c().await;
-                return;
-            }
-        };
+        let mut term =
+            match tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()) {
+                Ok(s) => s,
+                Err(_) => {
+                    let _ = tokio::signal::ctrl_c().await;
+                    return;
+                }
+            };
         tokio::select! {
             _ = tokio::signal::ctrl_c() => {}
             _ = term.recv() => {}

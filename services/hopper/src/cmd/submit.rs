@@ -59,7 +59,8 @@ pub fn run(args: SubmitArgs) -> anyhow::Result<std::process::ExitCode> {
     let body = if args.job.as_os_str() == "-" {
         std::io::read_to_string(std::io::stdin()).context("reading standard input")?
     } else {
-        std::fs::read_to_string(&args.job).with_context(|| format!("reading {}", args.job.display()))?
+        std::fs::read_to_string(&args.job)
+            .with_context(|| format!("reading {}", args.job.display()))?
     };
     let v = args.client.post("/v1/jobs", body)?;
     println!("{}", serde_json::to_string_pretty(&v)?);

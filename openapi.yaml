@@ -1,0 +1,479 @@
+openapi: 3.1.0
+info:
+  title: hopper-calib calibration service
+  version: 0.1.0
+  description: |
+    Calibrates friction parameters of a DEM model of a quasi-2D wedge hopper against a
+    measured velocity field. Jobs fan out to cases (one per grid point, with a deterministic
+    id); workers lease cases, run the DEM and post results; cases are ranked against the
+    measured data. Errors are JSON: {"error": KIND, "field": PATH|null, "reason": TEXT}.
+    With tokens configured, user routes need `Authorization: Bearer USER_TOKEN` and worker
+    routes the worker (or user) token; a worker token cannot use user routes.
+servers:
+  - url: http://127.0.0.1:8080
+security:
+  - bearer: []
+paths:
+  /healthz:
+    get:
+      summary: Liveness and database check
+      security: []
+      responses:
+        "200":
+          description: OK
+          content:
+            application/json:
+              schema:
+                type: object
+                properties:
+                  status: {type: string}
+                  simulator_version: {type: string}
+  /metrics:
+    get:
+      summary: Prometheus text metrics (cases per state, jobs, requests, leases, results)
+      security: []
+      responses:
+        "200":
+          description: Prometheus exposition format
+          content:
+            text/plain:
+              schema: {type: string}
+  /v1/datasets:
+    get:
+      summary: Bundled measured datasets, with their provenance
+      responses:
+        "200":
+          description: Datasets
+          content:
+            application/json:
+              schema:
+                type: object
+                properties:
+                  datasets:
+                    type: array
+                    items:
+                      type: object
+                      properties:
+                        id: {type: string}
+                        mass_flow_g_s: {type: number}
+                        provenance: {type: string}
+        "401": {$ref: "#/components/responses/Error"}
+  /v1/jobs:
+    post:
+      summary: Create a job
+      requestBody:
+        required: true
+        content:
+          application/json:
+            schema: {$ref: "#/components/schemas/JobRequest"}
+            example:
+              preset: smoke
+              grid: {mu_g: [0.10, 0.20], mu_p: [0.4], mu_w: [0.4]}
+              measured: {dataset: gs15-d25-smooth, mass_flow_g_s: 229}
+      responses:
+        "201":
+          description: Created
+          content:
+            application/json:
+              schema:
+                allOf:
+                  - $ref: "#/components/schemas/Job"
+                  - type: object
+                    properties:
+                      cases: {type: integer, description: cases in the grid}
+                      reused: {type: integer, description: cases already stored (never run twice)}
+        "400": {$ref: "#/components/responses/Error"}
+        "401": {$ref: "#/components/responses/Error"}
+        "403": {$ref: "#/components/responses/Error"}
+        "413": {$ref: "#/components/responses/Error"}
+        "422": {$ref: "#/components/responses/Error"}
+    get:
+      summary: List jobs, newest first
+      parameters:
+        - {name: limit, in: query, schema: {type: integer, minimum: 1, maximum: 1000, default: 100}}
+      responses:
+        "200":
+          description: Jobs
+          content:
+            application/json:
+              schema:
+                type: object
+                properties:
+                  jobs:
+                    type: array
+                    items: {$ref: "#/components/schemas/Job"}
+  /v1/jobs/{id}:
+    parameters:
+      - {name: id, in: path, required: true, schema: {type: string}}
+    get:
+      summary: A job's state, counts per case state, progress and ETA
+      responses:
+        "200":
+          description: The job
+          content:
+            application/json:
+              schema: {$ref: "#/components/schemas/Job"}
+        "404": {$ref: "#/components/responses/Error"}
+    delete:
+      summary: Delete a job (its finished cases stay stored for reuse)
+      responses:
+        "204": {description: Deleted}
+        "404": {$ref: "#/components/responses/Error"}
+  /v1/jobs/{id}/cancel:
+    parameters:
+      - {name: id, in: path, required: true, schema: {type: string}}
+    post:
+      summary: Cancel a job; its unfinished cases are no longer leased (unless another job shares them)
+      responses:
+        "200":
+          description: The cancelled job
+          content:
+            application/json:
+              schema: {$ref: "#/components/schemas/Job"}
+        "404": {$ref: "#/components/responses/Error"}
+  /v1/jobs/{id}/cases:
+    parameters:
+      - {name: id, in: path, required: true, schema: {type: string}}
+    get:
+      summary: The job's cases with their results and objectives
+      responses:
+        "200":
+          description: Cases in grid order
+          content:
+            application/json:
+              schema:
+                type: object
+                properties:
+                  job_id: {type: string}
+                  cases:
+                    type: array
+                    items: {$ref: "#/components/schemas/JobCase"}
+        "404": {$ref: "#/components/responses/Error"}
+  /v1/jobs/{id}/ranking:
+    parameters:
+      - {name: id, in: path, required: true, schema: {type: string}}
+    get:
+      summary: The ranking, best first (stored when the job finishes, partial while it runs)
+      responses:
+        "200":
+          description: Ranking
+          content:
+            application/json:
+              schema: {$ref: "#/components/schemas/Ranking"}
+        "404": {$ref: "#/components/responses/Error"}
+  /v1/cases/{id}:
+    parameters:
+      - {name: id, in: path, required: true, schema: {type: string, description: SHA-256 of the simulator version and the spec}}
+    get:
+      summary: One case, its spec and full run result
+      responses:
+        "200":
+          description: The case
+          content:
+            application/json:
+              schema:
+                type: object
+                properties:
+                  case_id: {type: string}
+                  state: {$ref: "#/components/schemas/StoredCaseState"}
+                  attempts: {type: integer}
+                  max_attempts: {type: integer}
+                  completions: {type: integer}
+                  spec: {type: object, description: hopper CaseSpec}
+                  mass_flow_g_s: {type: [number, "null"]}
+                  a0: {type: [number, "null"]}
+                  a1: {type: [number, "null"]}
+                  b0: {type: [number, "null"]}
+                  b1: {type: [number, "null"]}
+                  fit_error: {type: [string, "null"]}
+                  error_kind: {type: [string, "null"]}
+                  error: {type: [string, "null"]}
+                  result: {type: [object, "null"], description: hopper RunResult}
+        "404": {$ref: "#/components/responses/Error"}
+  /v1/cases/{id}/profile:
+    parameters:
+      - {name: id, in: path, required: true, schema: {type: string}}
+    get:
+      summary: The case's front-layer profile CSV (the measured-profile format plus extra columns)
+      responses:
+        "200":
+          description: CSV
+          content:
+            text/csv:
+              schema: {type: string}
+        "404": {$ref: "#/components/responses/Error"}
+  /v1/worker/lease:
+    post:
+      summary: Lease the next queued case
+      security:
+        - bearer: []
+      requestBody:
+        required: true
+        content:
+          application/json:
+            schema:
+              type: object
+              additionalProperties: false
+              required: [worker]
+              properties:
+                worker: {type: string}
+      responses:
+        "200":
+          description: A lease
+          content:
+            application/json:
+              schema:
+                type: object
+                properties:
+                  case_id: {type: string}
+                  lease_token: {type: string}
+                  spec: {type: object}
+                  attempt: {type: integer}
+                  lease_secs: {type: number}
+                  heartbeat_secs: {type: number}
+        "204": {description: Nothing queued}
+        "401": {$ref: "#/components/responses/Error"}
+        "422": {$ref: "#/components/responses/Error"}
+  /v1/worker/cases/{id}/heartbeat:
+    parameters:
+      - {name: id, in: path, required: true, schema: {type: string}}
+    post:
+      summary: Renew a lease and report progress
+      requestBody:
+        required: true
+        content:
+          application/json:
+            schema:
+              type: object
+              additionalProperties: false
+              required: [lease_token]
+              properties:
+                lease_token: {type: string}
+                progress: {type: number, minimum: 0, maximum: 1}
+                phase: {type: string, enum: [filling, warmup, measuring]}
+      responses:
+        "200":
+          description: Outcome
+          content:
+            application/json:
+              schema:
+                type: object
+                properties:
+                  status: {type: string, enum: [renewed, lost, cancelled]}
+        "422": {$ref: "#/components/responses/Error"}
+  /v1/worker/cases/{id}/result:
+    parameters:
+      - {name: id, in: path, required: true, schema: {type: string}}
+    post:
+      summary: Post a case's result (accepted once per case id; later ones are duplicates)
+      requestBody:
+        required: true
+        content:
+          application/json:
+            schema:
+              type: object
+              additionalProperties: false
+              required: [lease_token, outcome]
+              properties:
+                lease_token: {type: string}
+                outcome: {type: string, enum: [done, failed]}
+                result: {type: object, description: hopper RunResult (done)}
+                profile_csv: {type: string}
+                fit:
+                  type: object
+                  properties:
+                    a0: {type: number}
+                    a1: {type: number}
+                    b0: {type: number}
+                    b1: {type: number}
+                fit_error: {type: string}
+                error_kind: {type: string, description: "non_finite, blown_up_overlap, not_settled, no_flow, invalid_spec, io, …"}
+                error: {type: string}
+                permanent: {type: boolean, description: retrying would fail the same way}
+      responses:
+        "200":
+          description: Outcome
+          content:
+            application/json:
+              schema:
+                type: object
+                properties:
+                  status: {type: string, enum: [accepted, requeued, duplicate]}
+        "404": {$ref: "#/components/responses/Error"}
+        "413": {$ref: "#/components/responses/Error"}
+        "422": {$ref: "#/components/responses/Error"}
+components:
+  securitySchemes:
+    bearer:
+      type: http
+      scheme: bearer
+  responses:
+    Error:
+      description: An error naming the field and the reason
+      content:
+        application/json:
+          schema: {$ref: "#/components/schemas/Error"}
+  schemas:
+    Error:
+      type: object
+      required: [error, reason]
+      properties:
+        error: {type: string, description: "malformed_json, invalid_request, body_too_large, unauthorized, forbidden, not_found, no_route, …"}
+        field: {type: [string, "null"], description: "dotted path into the request, e.g. grid.mu_g, measured.profile_csv, body"}
+        reason: {type: string}
+    JobRequest:
+      type: object
+      additionalProperties: false
+      description: Every field is optional; the empty job is the paper's 27 cases at the quick preset on the bundled data.
+      properties:
+        name: {type: string}
+        preset: {type: string, enum: [smoke, quick, standard, paper], default: quick}
+        system:
+          type: object
+          additionalProperties: false
+          properties:
+            d_mean_mm: {type: number}
+            d_sd_mm: {type: number}
+            rho_kg_m3: {type: number}
+            theta_w_deg: {type: number}
+            b_cm: {type: number}
+            d0_cm: {type: number}
+            height_cm: {type: number}
+            front_back_walls: {type: boolean}
+            grit: {type: integer}
+        overrides:
+          type: object
+          description: Any case-spec parameter by its paper name (mu_r, e, warmup_s, measure_s, …).
+          additionalProperties: true
+        grid:
+          type: object
+          description: Values per parameter; the cases are the Cartesian product (default mu_g × mu_p × mu_w of the paper).
+          additionalProperties:
+            type: array
+            minItems: 1
+        measured:
+          type: object
+          additionalProperties: false
+          properties:
+            dataset: {type: string, enum: [gs15-d25-smooth]}
+            profile_csv: {type: string, description: "r_cm,theta_deg,vr_cm_s[,vr_se_cm_s,vtheta_cm_s,vtheta_se_cm_s]"}
+            mass_flow_g_s: {type: number, exclusiveMinimum: 0}
+        seed: {type: integer, minimum: 0}
+        ranking:
+          type: object
+          additionalProperties: false
+          properties:
+            mass_flow_tolerance: {type: number, default: 0.05}
+            metric: {type: string, enum: [rmse, chi2, score], default: rmse}
+            r_min_cm: {type: number}
+            r_max_cm: {type: number}
+            field_tolerance: {type: number, default: 0.05}
+        max_attempts: {type: integer, minimum: 1, maximum: 20, default: 3}
+    CaseState:
+      type: string
+      enum: [queued, running, done, failed, cancelled]
+    StoredCaseState:
+      type: string
+      enum: [queued, running, done, failed]
+    Job:
+      type: object
+      properties:
+        id: {type: string}
+        name: {type: [string, "null"]}
+        state: {type: string, enum: [queued, running, done, failed, cancelled]}
+        created_at: {type: number, description: seconds since the epoch}
+        finished_at: {type: [number, "null"]}
+        counts:
+          type: object
+          properties:
+            queued: {type: integer}
+            running: {type: integer}
+            done: {type: integer}
+            failed: {type: integer}
+            cancelled: {type: integer}
+        total: {type: integer}
+        progress: {type: number}
+        eta_s: {type: [number, "null"]}
+        preset: {type: string}
+        request: {$ref: "#/components/schemas/JobRequest"}
+    Objectives:
+      type: object
+      properties:
+        mass_flow_g_s: {type: number}
+        measured_mass_flow_g_s: {type: number}
+        mass_flow_rel_err: {type: number}
+        within_tolerance: {type: boolean}
+        r_range_cm: {type: array, items: {type: number}, minItems: 2, maxItems: 2}
+        n_bins: {type: [integer, "null"]}
+        vr_rmse_cm_s: {type: [number, "null"]}
+        vr_rel_rmse: {type: [number, "null"]}
+        chi2_per_dof: {type: [number, "null"]}
+        score: {type: [number, "null"]}
+        field_error: {type: string}
+    JobCase:
+      type: object
+      properties:
+        case_id: {type: string}
+        ord: {type: integer}
+        params: {type: object}
+        state: {$ref: "#/components/schemas/CaseState"}
+        attempts: {type: integer}
+        max_attempts: {type: integer}
+        progress: {type: [number, "null"]}
+        phase: {type: [string, "null"]}
+        worker: {type: [string, "null"]}
+        started_at: {type: [number, "null"]}
+        finished_at: {type: [number, "null"]}
+        completions: {type: integer}
+        mass_flow_g_s: {type: [number, "null"]}
+        mass_flow_se_g_s: {type: [number, "null"]}
+        wall_time_s: {type: [number, "null"]}
+        a0: {type: [number, "null"]}
+        a1: {type: [number, "null"]}
+        b0: {type: [number, "null"]}
+        b1: {type: [number, "null"]}
+        fit_error: {type: [string, "null"]}
+        objectives:
+          oneOf:
+            - $ref: "#/components/schemas/Objectives"
+            - type: "null"
+        error_kind: {type: [string, "null"]}
+        error: {type: [string, "null"]}
+    RankEntry:
+      type: object
+      properties:
+        rank: {type: [integer, "null"], description: 1 = best; null for cases without a result}
+        case_id: {type: string}
+        state: {$ref: "#/components/schemas/CaseState"}
+        mu_g: {type: number}
+        mu_p: {type: number}
+        mu_w: {type: number}
+        params: {type: object}
+        mass_flow_g_s: {type: [number, "null"]}
+        mass_flow_rel_err: {type: [number, "null"]}
+        within_tolerance: {type: [boolean, "null"]}
+        a0: {type: [number, "null"]}
+        a1: {type: [number, "null"]}
+        b0: {type: [number, "null"]}
+        b1: {type: [number, "null"]}
+        vr_rmse_cm_s: {type: [number, "null"]}
+        vr_rel_rmse: {type: [number, "null"]}
+        chi2_per_dof: {type: [number, "null"]}
+        n_bins: {type: [integer, "null"]}
+        score: {type: [number, "null"]}
+        fit_error: {type: string}
+        field_error: {type: string}
+        error_kind: {type: string}
+        error: {type: string}
+    Ranking:
+      type: object
+      properties:
+        complete: {type: boolean}
+        procedure: {type: string}
+        metric: {type: string, enum: [rmse, chi2, score]}
+        mass_flow_tolerance: {type: number}
+        measured_mass_flow_g_s: {type: number}
+        r_range_cm: {type: array, items: {type: number}, minItems: 2, maxItems: 2, description: the r range whose bins were compared}
+        entries:
+          type: array
+          items: {$ref: "#/components/schemas/RankEntry"}

@@ -1,0 +1,465 @@
+//! End-to-end tests of the calibration service: a real API server on a random port, a real
+//! SQLite file, real worker processes (`e2e-worker`, the same code as `hopper worker`).
+//!
+//! The DEM tests take a lock so that they run one at a time on a small machine.
+
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+use serde_json::{json, Value};
+
+static DEM_LOCK: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+fn dem_lock() -> std::sync::MutexGuard<'static, ()> {
+    DEM_LOCK.lock().unwrap_or_else(|e| e.into_inner())
+}
+
+/// Beds settle once per test run and are shared by every test.
+fn bed_dir() -> PathBuf {
+    Path::new(env!("CARGO_TARGET_TMPDIR")).join("e2e-beds")
+}
+
+async fn spawn_app(db: &Path, config: api::Config) -> api::Server {
+    api::start(db, "127.0.0.1:0".parse().unwrap(), config, None)
+        .await
+        .expect("server starts")
+}
+
+fn spawn_worker(url: &str) -> Child {
+    Command::new(env!("CARGO_BIN_EXE_e2e-worker"))
+        .args([
+            "--api",
+            url,
+            "--threads",
+            "2",
+            "--poll-secs",
+            "0.2",
+            "--bed-dir",
+        ])
+        .arg(bed_dir())
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .spawn()
+        .expect("worker starts")
+}
+
+struct Reaper(Vec<Child>);
+impl Drop for Reaper {
+    fn drop(&mut self) {
+        for c in &mut self.0 {
+            let _ = c.kill();
+            let _ = c.wait();
+        }
+    }
+}
+
+/// The smallest job of the issue, with a short warm-up and measurement.
+fn smoke_job(mu_g: &[f64]) -> Value {
+    json!({"preset": "smoke",
+           "grid": {"mu_g": mu_g, "mu_p": [0.4], "mu_w": [0.4]},
+           "overrides": {"warmup_s": 0.15, "measure_s": 0.2},
+           "measured": {"dataset": "gs15-d25-smooth", "mass_flow_g_s": 229}})
+}
+
+async fn get(c: &reqwest::Client, url: &str) -> Value {
+    let r = c.get(url).send().await.expect("GET");
+    assert!(r.status().is_success(), "GET {url}: {}", r.status());
+    r.json().await.expect("json")
+}
+
+async fn post_job(c: &reqwest::Client, base: &str, job: &Value) -> Value {
+    let r = c
+        .post(format!("{base}/v1/jobs"))
+        .json(job)
+        .send()
+        .await
+        .expect("POST");
+    assert_eq!(r.status(), 201);
+    r.json().await.expect("json")
+}
+
+/// Polls the job until `pred` holds.
+async fn wait_job(
+    c: &reqwest::Client,
+    base: &str,
+    id: &str,
+    secs: u64,
+    pred: impl Fn(&Value) -> bool,
+) -> Value {
+    let t0 = Instant::now();
+    loop {
+        if let Ok(r) = c.get(format!("{base}/v1/jobs/{id}")).send().await {
+            if let Ok(v) = r.json::<Value>().await {
+                if pred(&v) {
+                    return v;
+                }
+                assert!(
+                    t0.elapsed() < Duration::from_secs(secs),
+                    "timed out; job is {v}"
+                );
+            }
+        }
+        assert!(
+            t0.elapsed() < Duration::from_secs(secs),
+            "timed out waiting for job {id}"
+        );
+        tokio::time::sleep(Duration::from_millis(200)).await;
+    }
+}
+
+fn done(v: &Value) -> bool {
+    v["state"] == "done"
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn smoke_job_runs_to_done_and_is_reused() {
+    let _g = dem_lock();
+    let dir = tempfile::tempdir().unwrap();
+    let db = dir.path().join("hopper.db");
+    let server = spawn_app(&db, api::Config::default()).await;
+    let base = server.url();
+    let _w = Reaper(vec![spawn_worker(&base)]);
+    let c = reqwest::Client::new();
+
+    let sub = post_job(&c, &base, &smoke_job(&[0.10, 0.20])).await;
+    let id = sub["id"].as_str().unwrap().to_string();
+    assert_eq!(sub["cases"], 2);
+    let job = wait_job(&c, &base, &id, 400, done).await;
+    assert_eq!(job["counts"]["done"], 2);
+    assert_eq!(job["progress"], 1.0);
+
+    let cases = get(&c, &format!("{base}/v1/jobs/{id}/cases")).await;
+    let cases = cases["cases"].as_array().unwrap().clone();
+    assert_eq!(cases.len(), 2);
+    for k in &cases {
+        assert_eq!(k["state"], "done");
+        assert_eq!(k["completions"], 1);
+        assert!(k["mass_flow_g_s"].as_f64().unwrap() > 0.0);
+        assert!(k["objectives"]["mass_flow_rel_err"].is_number());
+    }
+    let ranking = get(&c, &format!("{base}/v1/jobs/{id}/ranking")).await;
+    assert_eq!(ranking["complete"], true);
+    let entries = ranking["entries"].as_array().unwrap();
+    assert_eq!(entries.len(), 2);
+    assert_eq!(entries[0]["rank"], 1);
+    for e in entries {
+        for k in [
+            "mu_g",
+            "mu_p",
+            "mu_w",
+            "mass_flow_g_s",
+            "a0",
+            "a1",
+            "b0",
+            "b1",
+            "vr_rmse_cm_s",
+            "chi2_per_dof",
+        ] {
+            assert!(e.get(k).is_some(), "{k} missing in {e}");
+        }
+        assert!(e["mass_flow_g_s"].is_number());
+    }
+    assert_eq!(ranking["r_range_cm"], json!([2.4, 5.0]));
+
+    let case_id = cases[0]["case_id"].as_str().unwrap();
+    let prof = c
+        .get(format!("{base}/v1/cases/{case_id}/profile"))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(prof.status(), 200);
+    assert!(prof
+        .text()
+        .await
+        .unwrap()
+        .starts_with("r_cm,theta_deg,vr_cm_s"));
+
+    // The same job again: every case is reused, the job is done at once.
+    let again = post_job(&c, &base, &smoke_job(&[0.10, 0.20])).await;
+    assert_eq!(again["reused"], 2);
+    assert_eq!(again["state"], "done");
+    let id2 = again["id"].as_str().unwrap();
+    let r2 = get(&c, &format!("{base}/v1/jobs/{id2}/ranking")).await;
+    assert_eq!(r2["entries"].as_array().unwrap().len(), 2);
+    let metrics = c
+        .get(format!("{base}/metrics"))
+        .send()
+        .await
+        .unwrap()
+        .text()
+        .await
+        .unwrap();
+    assert!(
+        metrics.contains("hopper_cases{state=\"done\"} 2"),
+        "{metrics}"
+    );
+    assert!(
+        metrics.contains("hopper_results_accepted_total 2"),
+        "{metrics}"
+    );
+    let jobs = get(&c, &format!("{base}/v1/jobs")).await;
+    assert_eq!(jobs["jobs"].as_array().unwrap().len(), 2);
+    server.shutdown().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn killed_worker_case_is_leased_again() {
+    let _g = dem_lock();
+    let dir = tempfile::tempdir().unwrap();
+    let db = dir.path().join("hopper.db");
+    let server = spawn_app(
+        &db,
+        api::Config {
+            lease_secs: 2.0,
+            ..Default::default()
+        },
+    )
+    .await;
+    let base = server.url();
+    let c = reqwest::Client::new();
+    let sub = post_job(&c, &base, &smoke_job(&[0.11, 0.12])).await;
+    let id = sub["id"].as_str().unwrap().to_string();
+    let mut first = spawn_worker(&base);
+    // Wait until the first case runs and has reported progress, then kill its worker.
+    wait_job(&c, &base, &id, 120, |v| {
+        v["counts"]["running"] == 1 && v["progress"].as_f64().unwrap_or(0.0) > 0.0
+    })
+    .await;
+    first.kill().unwrap();
+    first.wait().unwrap();
+    let _w = Reaper(vec![spawn_worker(&base)]);
+    let job = wait_job(&c, &base, &id, 400, done).await;
+    assert_eq!(job["counts"]["done"], 2);
+    let cases = get(&c, &format!("{base}/v1/jobs/{id}/cases")).await;
+    let cases = cases["cases"].as_array().unwrap();
+    let attempts: Vec<i64> = cases
+        .iter()
+        .map(|k| k["attempts"].as_i64().unwrap())
+        .collect();
+    assert_eq!(
+        attempts[0], 2,
+        "the killed case was leased again: {cases:?}"
+    );
+    for k in cases {
+        assert_eq!(k["completions"], 1, "each case done exactly once");
+    }
+    server.shutdown().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn api_restart_mid_job_completes() {
+    let _g = dem_lock();
+    let dir = tempfile::tempdir().unwrap();
+    let db = dir.path().join("hopper.db");
+    let server = spawn_app(&db, api::Config::default()).await;
+    let addr = server.addr;
+    let base = server.url();
+    let c = reqwest::Client::new();
+    let sub = post_job(&c, &base, &smoke_job(&[0.13, 0.14])).await;
+    let id = sub["id"].as_str().unwrap().to_string();
+    let _w = Reaper(vec![spawn_worker(&base)]);
+    wait_job(&c, &base, &id, 120, |v| v["counts"]["running"] == 1).await;
+    server.shutdown().await;
+    tokio::time::sleep(Duration::from_secs(2)).await;
+    let server = api::start(&db, addr, api::Config::default(), None)
+        .await
+        .expect("restart on the same port");
+    let job = wait_job(&c, &base, &id, 400, done).await;
+    assert_eq!(job["counts"]["done"], 2);
+    let ranking = get(&c, &format!("{base}/v1/jobs/{id}/ranking")).await;
+    assert_eq!(ranking["complete"], true);
+    server.shutdown().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn bad_input_is_4xx_and_changes_nothing() {
+    let dir = tempfile::tempdir().unwrap();
+    let db = dir.path().join("hopper.db");
+    let cfg = api::Config {
+        max_cases: 10,
+        body_limit: 64 << 10,
+        user_token: Some("user-secret".into()),
+        worker_token: Some("worker-secret".into()),
+        ..Default::default()
+    };
+    let server = spawn_app(&db, cfg).await;
+    let base = server.url();
+    let c = reqwest::Client::new();
+    let user = "user-secret";
+    let ok = c
+        .post(format!("{base}/v1/jobs"))
+        .bearer_auth(user)
+        .json(&smoke_job(&[0.1]))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(ok.status(), 201);
+    let store = store::Store::open(&db).await.unwrap();
+    let before = store.fingerprint().await.unwrap();
+
+    let big_csv = format!("r_cm,theta_deg,vr_cm_s\n{}", "4.15,1,50\n".repeat(10_000));
+    let cases: Vec<(&str, String, Option<&str>, u16, &str)> = vec![
+        ("malformed JSON", "{\"preset\": ".into(), Some(user), 400, "body"),
+        ("not an object", "[1, 2]".into(), Some(user), 422, "body"),
+        ("unknown field", json!({"colour": "red"}).to_string(), Some(user), 422, "colour"),
+        ("unknown nested field", json!({"measured": {"dataset": "gs15-d25-smooth", "extra": 1}}).to_string(), Some(user), 422, "measured.extra"),
+        ("wrong type", json!({"seed": "one"}).to_string(), Some(user), 422, "seed"),
+        ("out of range grid value", json!({"preset": "smoke", "grid": {"mu_g": [-0.1]}}).to_string(), Some(user), 422, "grid.mu_g"),
+        ("unknown grid axis", json!({"preset": "smoke", "grid": {"mu_x": [0.1]}}).to_string(), Some(user), 422, "grid.mu_x"),
+        ("out of range override", json!({"preset": "smoke", "overrides": {"e": 1.5}}).to_string(), Some(user), 422, "overrides.e"),
+        ("unknown preset", json!({"preset": "giant"}).to_string(), Some(user), 422, "preset"),
+        ("bad tolerance", json!({"ranking": {"mass_flow_tolerance": -1}}).to_string(), Some(user), 422, "ranking.mass_flow_tolerance"),
+        ("CSV error", json!({"preset": "smoke", "grid": {"mu_g": [0.1]}, "measured": {"profile_csv": "r_cm,theta_deg,vr_cm_s\n4.15,1,abc\n", "mass_flow_g_s": 222.2}}).to_string(), Some(user), 422, "measured.profile_csv"),
+        ("grid too large", json!({"preset": "smoke", "grid": {"mu_g": [0.1, 0.2, 0.3, 0.4], "mu_p": [0.4, 0.5, 0.6]}}).to_string(), Some(user), 422, "grid"),
+        ("oversized body", json!({"measured": {"profile_csv": big_csv, "mass_flow_g_s": 1}}).to_string(), Some(user), 413, "body"),
+        ("no token", json!({}).to_string(), None, 401, "authorization"),
+        ("worker token creates a job", json!({}).to_string(), Some("worker-secret"), 403, "authorization"),
+        ("wrong token", json!({}).to_string(), Some("guess"), 403, "authorization"),
+    ];
+    for (what, body, token, status, field) in cases {
+        let mut r = c
+            .post(format!("{base}/v1/jobs"))
+            .header("content-type", "application/json")
+            .body(body);
+        if let Some(t) = token {
+            r = r.bearer_auth(t);
+        }
+        let r = r.send().await.unwrap();
+        assert_eq!(r.status().as_u16(), status, "{what}");
+        let v: Value = r
+            .json()
+            .await
+            .unwrap_or_else(|e| panic!("{what}: error body is not JSON: {e}"));
+        assert_eq!(v["field"], field, "{what}: {v}");
+        assert!(
+            v["reason"].as_str().is_some_and(|s| !s.is_empty()),
+            "{what}: {v}"
+        );
+    }
+    // Worker routes: unknown case, bad outcome, missing token.
+    let w = |path: &str, body: Value, tok: Option<&str>| {
+        let mut r = c.post(format!("{base}{path}")).json(&body);
+        if let Some(t) = tok {
+            r = r.bearer_auth(t.to_string());
+        }
+        r.send()
+    };
+    let r = w(
+        "/v1/worker/cases/nope/result",
+        json!({"lease_token": "x", "outcome": "failed"}),
+        Some("worker-secret"),
+    )
+    .await
+    .unwrap();
+    assert_eq!(r.status(), 404);
+    let r = w(
+        "/v1/worker/cases/nope/result",
+        json!({"lease_token": "x", "outcome": "maybe"}),
+        Some("worker-secret"),
+    )
+    .await
+    .unwrap();
+    assert_eq!(r.status(), 422);
+    let r = w("/v1/worker/lease", json!({"worker": "w"}), None)
+        .await
+        .unwrap();
+    assert_eq!(r.status(), 401);
+    let r = w(
+        "/v1/worker/lease",
+        json!({"wrker": "w"}),
+        Some("worker-secret"),
+    )
+    .await
+    .unwrap();
+    assert_eq!(r.status(), 422);
+    let r = c
+        .get(format!("{base}/v1/jobs/nope"))
+        .bearer_auth(user)
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), 404);
+    let r = c
+        .delete(format!("{base}/v1/jobs/nope"))
+        .bearer_auth(user)
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), 404);
+
+    assert_eq!(
+        store.fingerprint().await.unwrap(),
+        before,
+        "a bad request changed the database"
+    );
+    store.close().await;
+    server.shutdown().await;
+}
+
+/// `openapi.yaml`'s paths and methods, read by indentation (two spaces: a path, four: a method).
+fn openapi_routes() -> Vec<(String, String)> {
+    let text =
+        std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("../openapi.yaml"))
+            .expect("openapi.yaml");
+    let mut out = Vec::new();
+    let mut in_paths = false;
+    let mut path = None;
+    for line in text.lines() {
+        if !line.starts_with(' ') && !line.trim().is_empty() {
+            in_paths = line.trim_end() == "paths:";
+            continue;
+        }
+        if !in_paths {
+            continue;
+        }
+        if let Some(p) = line.strip_prefix("  ").filter(|l| l.starts_with('/')) {
+            path = Some(p.trim_end().trim_end_matches(':').to_string());
+        } else if let Some(m) = line.strip_prefix("    ").filter(|l| !l.starts_with(' ')) {
+            let m = m.trim_end().trim_end_matches(':');
+            if ["get", "post", "put", "delete", "patch"].contains(&m) {
+                out.push((m.to_string(), path.clone().expect("a method under a path")));
+            }
+        }
+    }
+    out.sort();
+    out
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn router_and_openapi_agree() {
+    let mut spec = openapi_routes();
+    let mut routes: Vec<(String, String)> = api::ROUTES
+        .iter()
+        .map(|(m, p)| (m.to_string(), p.to_string()))
+        .collect();
+    routes.sort();
+    spec.dedup();
+    assert_eq!(spec, routes, "openapi.yaml and api::ROUTES differ");
+    // Every listed route is served by the router (no fallback), and an unlisted one is not.
+    let dir = tempfile::tempdir().unwrap();
+    let server = spawn_app(&dir.path().join("hopper.db"), api::Config::default()).await;
+    let base = server.url();
+    let c = reqwest::Client::new();
+    for (m, p) in &routes {
+        let url = format!("{base}{}", p.replace("{id}", "x"));
+        let method = reqwest::Method::from_bytes(m.to_uppercase().as_bytes()).unwrap();
+        let r = c
+            .request(method, &url)
+            .header("content-type", "application/json")
+            .body("{}")
+            .send()
+            .await
+            .unwrap();
+        let status = r.status();
+        let text = r.text().await.unwrap_or_default();
+        assert!(
+            !text.contains("\"no_route\"") && !text.contains("\"method_not_allowed\""),
+            "{m} {p}: {status} {text}"
+        );
+    }
+    let r = c.get(format!("{base}/v1/nothing")).send().await.unwrap();
+    assert_eq!(r.status(), 404);
+    assert!(r.text().await.unwrap().contains("no_route"));
+    server.shutdown().await;
+}
