@@ -100,8 +100,10 @@ pub struct System {
     buf: Vec<PairOut>,
     /// Rolling torque on i per pair (empty unless rolling resistance is on).
     roll_out: Vec<Vec3>,
-    /// 1 where the pair touched at the last force evaluation.
+    /// 1 where the pair touched at the last force evaluation (buffered path).
     active: Vec<u8>,
+    /// Pairs in contact at the last force evaluation.
+    contacts: usize,
     /// Mass (kg) through the flux plane per time bin.
     flux_kg: Vec<f64>,
     pool: std::sync::Arc<rayon::ThreadPool>,
@@ -198,6 +200,7 @@ impl System {
             buf: Vec::new(),
             roll_out: Vec::new(),
             active: Vec::new(),
+            contacts: 0,
             flux_kg: Vec::new(),
             pool: std::sync::Arc::new(pool),
             stats: StepStats::default(),
@@ -444,115 +447,125 @@ impl System {
         self.active.resize(np, 0);
     }
 
-    /// Pair kernel, then per-particle gather of pair and wall forces and the second half kick.
+    /// Pair forces, then per particle: the gathered pair forces, the walls and the second half
+    /// kick. On one thread the pair forces are scattered straight onto both particles; on more
+    /// they go through a per-pair buffer that each particle gathers. Both add the same terms in
+    /// the same order (pairs where the particle is second, by pair index, then its own row), so
+    /// the results are bit-identical.
     fn compute_forces(&mut self) {
         let t0 = Instant::now();
         let periods = self.periods();
         let n = self.p.len();
         let nchunks = n.div_ceil(CHUNK);
-        let bounds: Vec<usize> = (0..=nchunks)
-            .map(|c| self.nl.offsets[(c * CHUNK).min(n)] as usize)
-            .collect();
         let has_roll_hist = !self.nl.roll.is_empty();
         let rolling_on = self.cfg.rolling.is_on();
-        let npairs = self.nl.j.len();
-        self.roll_out
-            .resize(if rolling_on { npairs } else { 0 }, Vec3::zeros());
-        let shear_parts = split_by(&mut self.nl.shear, &bounds);
-        let buf_parts = split_by(&mut self.buf, &bounds);
-        let active_parts = split_by(&mut self.active, &bounds);
-        let roll_parts = split_or_empty(&mut self.nl.roll, &bounds, nchunks);
-        let rout_parts = split_or_empty(&mut self.roll_out, &bounds, nchunks);
-        let p = &self.p;
-        let nl_off = &self.nl.offsets;
-        let nl_j = &self.nl.j;
-        let cfg = &self.cfg;
-        let pair_max: Vec<f64> = shear_parts
-            .into_par_iter()
-            .zip(buf_parts)
-            .zip(active_parts)
-            .zip(roll_parts)
-            .zip(rout_parts)
-            .enumerate()
-            .map(|(c, ((((shear, buf), active), roll), rout))| {
-                let (i0, i1) = (c * CHUNK, ((c + 1) * CHUNK).min(n));
-                let k0 = nl_off[i0] as usize;
-                let mut max_ov: f64 = 0.0;
-                for i in i0..i1 {
-                    let (pi, vi, wi, ri) = (p.pos[i], p.vel[i], p.omega[i], p.radius[i]);
-                    let (imi, iii) = (p.inv_mass[i], p.inv_inertia[i]);
-                    for k in nl_off[i] as usize..nl_off[i + 1] as usize {
-                        let j = nl_j[k] as usize;
-                        let local = k - k0;
-                        let mut d = pi - p.pos[j];
-                        min_image(&mut d, &periods);
-                        let rj = p.radius[j];
-                        let rsum = ri + rj;
-                        let dist2 = d.norm_squared();
-                        if dist2 >= rsum * rsum {
-                            active[local] = 0;
-                            if shear[local] != Vec3::zeros() {
-                                shear[local] = Vec3::zeros();
-                            }
-                            if has_roll_hist {
-                                roll[local] = Vec3::zeros();
-                            }
-                            continue;
-                        }
-                        let dist = dist2.sqrt();
-                        let nrm = d / dist;
-                        let delta = rsum - dist;
-                        max_ov = max_ov.max(delta / rsum);
-                        let imj = p.inv_mass[j];
-                        let iij = p.inv_inertia[j];
-                        let wj = p.omega[j];
-                        let (i_roll, inv_i_sum) = if rolling_on {
-                            (roll_inertia(imi, iii, ri, imj, iij, rj), iii + iij)
-                        } else {
-                            (0.0, 0.0)
-                        };
-                        let input = ContactInput {
-                            n: nrm,
-                            delta,
-                            v_rel: vi - p.vel[j],
-                            w_arm: ri * wi + rj * wj,
-                            w_rel: wi - wj,
-                            m_eff: 1.0 / (imi + imj),
-                            r_eff: ri * rj / rsum,
-                            i_roll,
-                            inv_i_sum,
-                            mu: if imi == 0.0 || imj == 0.0 {
-                                cfg.friction.fixed
-                            } else {
-                                cfg.friction.particle
-                            },
-                        };
-                        let out = hooke_history(
-                            &input,
-                            &cfg.law,
-                            &cfg.rolling,
-                            &cfg.adhesion,
-                            cfg.dt,
-                            &mut shear[local],
-                            if has_roll_hist {
+        let scatter = self.cfg.threads == 1;
+        let mut pair_max: Vec<f64> = Vec::new();
+        self.contacts = 0;
+        if scatter {
+            let p = &mut self.p;
+            p.force.iter_mut().for_each(|f| *f = Vec3::zeros());
+            p.torque.iter_mut().for_each(|t| *t = Vec3::zeros());
+            let cfg = &self.cfg;
+            let nl = &mut self.nl;
+            let mut max_ov: f64 = 0.0;
+            let mut touching = 0usize;
+            for i in 0..n {
+                let ri = p.radius[i];
+                // i's sums so far (from the rows before it) continue in registers.
+                let (mut fi, mut ti) = (p.force[i], p.torque[i]);
+                for k in nl.offsets[i] as usize..nl.offsets[i + 1] as usize {
+                    let j = nl.j[k] as usize;
+                    let roll = if has_roll_hist {
+                        Some(&mut nl.roll[k])
+                    } else {
+                        None
+                    };
+                    let Some((out, m_roll, ov)) =
+                        pair_contact(p, cfg, &periods, i, j, &mut nl.shear[k], roll)
+                    else {
+                        continue;
+                    };
+                    touching += 1;
+                    max_ov = max_ov.max(ov);
+                    let rj = p.radius[j];
+                    fi += out.f;
+                    ti -= ri * out.c;
+                    p.force[j] -= out.f;
+                    p.torque[j] -= rj * out.c;
+                    if rolling_on {
+                        ti += m_roll;
+                        p.torque[j] -= m_roll;
+                    }
+                }
+                p.force[i] = fi;
+                p.torque[i] = ti;
+            }
+            self.contacts = touching;
+            pair_max.push(max_ov);
+        } else {
+            let bounds: Vec<usize> = (0..=nchunks)
+                .map(|c| self.nl.offsets[(c * CHUNK).min(n)] as usize)
+                .collect();
+            let npairs = self.nl.j.len();
+            self.roll_out
+                .resize(if rolling_on { npairs } else { 0 }, Vec3::zeros());
+            let shear_parts = split_by(&mut self.nl.shear, &bounds);
+            let buf_parts = split_by(&mut self.buf, &bounds);
+            let active_parts = split_by(&mut self.active, &bounds);
+            let roll_parts = split_or_empty(&mut self.nl.roll, &bounds, nchunks);
+            let rout_parts = split_or_empty(&mut self.roll_out, &bounds, nchunks);
+            let p = &self.p;
+            let nl_off = &self.nl.offsets;
+            let nl_j = &self.nl.j;
+            let cfg = &self.cfg;
+            pair_max = shear_parts
+                .into_par_iter()
+                .zip(buf_parts)
+                .zip(active_parts)
+                .zip(roll_parts)
+                .zip(rout_parts)
+                .enumerate()
+                .map(|(c, ((((shear, buf), active), roll), rout))| {
+                    let (i0, i1) = (c * CHUNK, ((c + 1) * CHUNK).min(n));
+                    let k0 = nl_off[i0] as usize;
+                    let mut max_ov: f64 = 0.0;
+                    let mut touching = 0usize;
+                    for i in i0..i1 {
+                        for k in nl_off[i] as usize..nl_off[i + 1] as usize {
+                            let j = nl_j[k] as usize;
+                            let local = k - k0;
+                            let r = if has_roll_hist {
                                 Some(&mut roll[local])
                             } else {
                                 None
-                            },
-                        );
-                        buf[local] = PairOut {
-                            f: out.force,
-                            c: out.n_cross_ft,
-                        };
-                        if rolling_on {
-                            rout[local] = out.m_roll;
+                            };
+                            match pair_contact(p, cfg, &periods, i, j, &mut shear[local], r) {
+                                Some((out, m_roll, ov)) => {
+                                    max_ov = max_ov.max(ov);
+                                    buf[local] = out;
+                                    if rolling_on {
+                                        rout[local] = m_roll;
+                                    }
+                                    active[local] = 1;
+                                    touching += 1;
+                                }
+                                None => active[local] = 0,
+                            }
                         }
-                        active[local] = 1;
                     }
-                }
-                max_ov
-            })
-            .collect();
+                    (max_ov, touching)
+                })
+                .collect::<Vec<(f64, usize)>>()
+                .into_iter()
+                .map(|(m, t)| {
+                    self.contacts += t;
+                    m
+                })
+                .collect();
+        }
+        let cfg = &self.cfg;
+        let nl_off = &self.nl.offsets;
         let t1 = Instant::now();
         let walls = &self.walls;
         let nw = walls.len();
@@ -583,27 +596,32 @@ impl System {
                 for k in 0..force.len() {
                     let i = base + k;
                     let ri = radius[i];
-                    let mut f = Vec3::zeros();
-                    let mut t = Vec3::zeros();
-                    for q in nl_off[i] as usize..nl_off[i + 1] as usize {
-                        if active[q] != 0 {
-                            f += buf[q].f;
-                            t -= ri * buf[q].c;
-                            if rolling_on {
-                                t += roll_out[q];
+                    let (mut f, mut t) = if scatter {
+                        (force[k], torque[k])
+                    } else {
+                        let mut f = Vec3::zeros();
+                        let mut t = Vec3::zeros();
+                        for &q in &t_pairs[t_off[i] as usize..t_off[i + 1] as usize] {
+                            let q = q as usize;
+                            if active[q] != 0 {
+                                f -= buf[q].f;
+                                t -= ri * buf[q].c;
+                                if rolling_on {
+                                    t -= roll_out[q];
+                                }
                             }
                         }
-                    }
-                    for &q in &t_pairs[t_off[i] as usize..t_off[i + 1] as usize] {
-                        let q = q as usize;
-                        if active[q] != 0 {
-                            f -= buf[q].f;
-                            t -= ri * buf[q].c;
-                            if rolling_on {
-                                t -= roll_out[q];
+                        for q in nl_off[i] as usize..nl_off[i + 1] as usize {
+                            if active[q] != 0 {
+                                f += buf[q].f;
+                                t -= ri * buf[q].c;
+                                if rolling_on {
+                                    t += roll_out[q];
+                                }
                             }
                         }
-                    }
+                        (f, t)
+                    };
                     let im = inv_mass[i];
                     if im > 0.0 && nw > 0 {
                         let xi = pos[i];
@@ -761,8 +779,7 @@ impl System {
 
     /// Number of entries in the neighbour list and of those in contact.
     pub fn pair_counts(&self) -> (usize, usize) {
-        let touching = self.active.iter().filter(|&&a| a != 0).count();
-        (self.nl.j.len(), touching)
+        (self.nl.j.len(), self.contacts)
     }
 
     /// Heap bytes held for the particles, lists and histories.
@@ -781,6 +798,81 @@ impl System {
             + self.roll_out.capacity() * v3
             + (self.wall_shear.capacity() + self.wall_roll.capacity()) * v3
     }
+}
+
+/// The contact of pair (i, j) now: its force output, rolling torque on i and overlap / d, or
+/// `None` (and reset history) when the two do not touch.
+#[inline(always)]
+fn pair_contact(
+    p: &Particles,
+    cfg: &SystemConfig,
+    periods: &Periods,
+    i: usize,
+    j: usize,
+    shear: &mut Vec3,
+    roll: Option<&mut Vec3>,
+) -> Option<(PairOut, Vec3, f64)> {
+    let mut d = p.pos[i] - p.pos[j];
+    min_image(&mut d, periods);
+    let (ri, rj) = (p.radius[i], p.radius[j]);
+    let rsum = ri + rj;
+    let dist2 = d.norm_squared();
+    if dist2 >= rsum * rsum {
+        if *shear != Vec3::zeros() {
+            *shear = Vec3::zeros();
+        }
+        if let Some(r) = roll {
+            *r = Vec3::zeros();
+        }
+        return None;
+    }
+    let dist = dist2.sqrt();
+    let delta = rsum - dist;
+    let (imi, iii, imj, iij) = (
+        p.inv_mass[i],
+        p.inv_inertia[i],
+        p.inv_mass[j],
+        p.inv_inertia[j],
+    );
+    let (wi, wj) = (p.omega[i], p.omega[j]);
+    let (i_roll, inv_i_sum) = if cfg.rolling.is_on() {
+        (roll_inertia(imi, iii, ri, imj, iij, rj), iii + iij)
+    } else {
+        (0.0, 0.0)
+    };
+    let input = ContactInput {
+        n: d / dist,
+        delta,
+        v_rel: p.vel[i] - p.vel[j],
+        w_arm: ri * wi + rj * wj,
+        w_rel: wi - wj,
+        m_eff: 1.0 / (imi + imj),
+        r_eff: ri * rj / rsum,
+        i_roll,
+        inv_i_sum,
+        mu: if imi == 0.0 || imj == 0.0 {
+            cfg.friction.fixed
+        } else {
+            cfg.friction.particle
+        },
+    };
+    let out = hooke_history(
+        &input,
+        &cfg.law,
+        &cfg.rolling,
+        &cfg.adhesion,
+        cfg.dt,
+        shear,
+        roll,
+    );
+    Some((
+        PairOut {
+            f: out.force,
+            c: out.n_cross_ft,
+        },
+        out.m_roll,
+        delta / rsum,
+    ))
 }
 
 /// `data` split at `bounds`, or empty pieces when `data` is empty.
