@@ -2,6 +2,9 @@
 //! SQLite file, real worker processes (`e2e-worker`, the same code as `hopper worker`).
 //!
 //! The DEM tests take a lock so that they run one at a time on a small machine.
+#![allow(clippy::unwrap_used)]
+// The DEM lock is held on purpose across awaits: it serialises the DEM tests.
+#![allow(clippy::await_holding_lock)]
 
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};

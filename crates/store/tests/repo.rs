@@ -1,5 +1,6 @@
 //! Repository tests of the store: jobs share cases, leases expire and are retried, results
 //! are accepted once.
+#![allow(clippy::unwrap_used)]
 
 use store::{CompleteOutcome, DoneResult, HeartbeatOutcome, NewJob, NewJobCase, Outcome, Store};
 

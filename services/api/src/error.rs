@@ -93,19 +93,11 @@ impl IntoResponse for ApiError {
 
 /// Parses a JSON body; errors name the field (a dotted path) and the reason.
 pub fn parse_json<T: serde::de::DeserializeOwned>(body: &[u8]) -> Result<T, ApiError> {
+    // A valid JSON value that is not an object: say so, rather than serde's "expected struct".
     let first = body.iter().find(|b| !b.is_ascii_whitespace());
-    if first.is_some_and(|b| {
-        *b == b'['
-            || b.is_ascii_digit()
-            || *b == b'"'
-            || *b == b't'
-            || *b == b'f'
-            || *b == b'n'
-            || *b == b'-'
-    }) {
-        if serde_json::from_slice::<serde::de::IgnoredAny>(body).is_ok() {
-            return Err(ApiError::invalid("body", "must be a JSON object"));
-        }
+    let not_object = first.is_some_and(|b| *b != b'{');
+    if not_object && serde_json::from_slice::<serde::de::IgnoredAny>(body).is_ok() {
+        return Err(ApiError::invalid("body", "must be a JSON object"));
     }
     let de = &mut serde_json::Deserializer::from_slice(body);
     match serde_path_to_error::deserialize::<_, T>(de) {
