@@ -410,6 +410,8 @@ components:
         chi2_per_dof: {type: [number, "null"]}
         score: {type: [number, "null"]}
         field_error: {type: string}
+        steady: {type: [boolean, "null"], description: the run's mass flow passed the steadiness tests}
+        reentry_blocked: {type: [boolean, "null"], description: the heap reached the top or the flow oscillated}
     JobCase:
       type: object
       properties:
@@ -461,6 +463,8 @@ components:
         chi2_per_dof: {type: [number, "null"]}
         n_bins: {type: [integer, "null"]}
         score: {type: [number, "null"]}
+        steady: {type: [boolean, "null"]}
+        reentry_blocked: {type: [boolean, "null"]}
         fit_error: {type: string}
         field_error: {type: string}
         error_kind: {type: string}

@@ -432,6 +432,12 @@ pub struct Objectives {
     /// Why the field was not compared (no common bins, …).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub field_error: Option<String>,
+    /// The run's ṁ(t) passed the steadiness tests (no trend, halves agree).
+    #[serde(default)]
+    pub steady: Option<bool>,
+    /// The heap reached the top or ṁ oscillated: re-entering beads disturbed the flow.
+    #[serde(default)]
+    pub reentry_blocked: Option<bool>,
 }
 
 /// Reads a DEM run's profile CSV as a [`Profile`], keeping only the columns of the measured
@@ -574,6 +580,9 @@ pub struct RankEntry {
     pub chi2_per_dof: Option<f64>,
     pub n_bins: Option<usize>,
     pub score: Option<f64>,
+    /// Flow diagnostics of the run (see [`Objectives`]): a flagged case is ranked as usual.
+    pub steady: Option<bool>,
+    pub reentry_blocked: Option<bool>,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub fit_error: Option<String>,
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -664,6 +673,8 @@ pub fn rank(
                 chi2_per_dof: o.as_ref().and_then(|o| o.chi2_per_dof),
                 n_bins: o.as_ref().and_then(|o| o.n_bins),
                 score: o.as_ref().and_then(|o| o.score),
+                steady: o.as_ref().and_then(|o| o.steady),
+                reentry_blocked: o.as_ref().and_then(|o| o.reentry_blocked),
                 fit_error: i.fit_error,
                 field_error: o.and_then(|o| o.field_error),
                 error_kind: i.error_kind,

@@ -303,6 +303,16 @@ impl Store {
             .bind(t)
             .execute(&mut *tx)
             .await?;
+            // A case that failed for a reason that may pass (an expired lease, an I/O error)
+            // gets a fresh set of attempts from a new job; a physical failure stays failed.
+            sqlx::query(
+                "UPDATE cases SET state = 'queued', attempts = 0, finished_at = NULL, max_attempts = ? \
+                 WHERE id = ? AND state = 'failed' AND error_kind IN ('lease_expired', 'io')",
+            )
+            .bind(job.max_attempts)
+            .bind(&c.case_id)
+            .execute(&mut *tx)
+            .await?;
             sqlx::query(
                 "INSERT INTO job_cases (job_id, case_id, ord, params_json) VALUES (?, ?, ?, ?) \
                  ON CONFLICT (job_id, case_id) DO NOTHING",

@@ -101,6 +101,10 @@ async fn expired_leases_are_retried_then_failed() {
     let c = s.get_case("a").await.unwrap();
     assert_eq!(c.state, "failed");
     assert_eq!(c.error_kind.as_deref(), Some("lease_expired"));
+    // A new job that holds the case gives it fresh attempts.
+    s.create_job(&job("j2", &["a"], 2)).await.unwrap();
+    let c = s.get_case("a").await.unwrap();
+    assert_eq!((c.state.as_str(), c.attempts), ("queued", 0));
 }
 
 #[tokio::test]
@@ -132,6 +136,9 @@ async fn failures_permanent_or_retried() {
         (c.state.as_str(), c.error_kind.as_deref()),
         ("failed", Some("non_finite"))
     );
+    // A physical failure is not retried by a new job.
+    s.create_job(&job("j2", &["a"], 3)).await.unwrap();
+    assert_eq!(s.get_case("a").await.unwrap().state, "failed");
 }
 
 #[tokio::test]

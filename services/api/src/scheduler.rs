@@ -207,7 +207,7 @@ pub async fn refresh_job(state: &SharedState, job_id: &str) -> Result<(), ApiErr
             .map_err(ApiError::internal)?;
         for r in pending {
             let case = state.store.get_case(&r.case_id).await?;
-            let o = calib::evaluate(
+            let mut o = calib::evaluate(
                 &measured,
                 job.measured_mass_flow_g_s,
                 case.profile_csv.as_deref().unwrap_or(""),
@@ -215,6 +215,14 @@ pub async fn refresh_job(state: &SharedState, job_id: &str) -> Result<(), ApiErr
                 preset,
                 &req.ranking,
             );
+            if let Some(v) = case
+                .result_json
+                .as_deref()
+                .and_then(|t| serde_json::from_str::<Value>(t).ok())
+            {
+                o.steady = v["mass_flow"]["steady"].as_bool();
+                o.reentry_blocked = v["reentry"]["blocked"].as_bool();
+            }
             state
                 .store
                 .set_objectives(job_id, &r.case_id, &objective_cols(&o))

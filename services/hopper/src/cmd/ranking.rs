@@ -32,6 +32,24 @@ fn num(v: Option<f64>, prec: usize) -> String {
     }
 }
 
+fn flags(e: &calib::RankEntry) -> String {
+    let mut f = Vec::new();
+    if e.steady == Some(false) {
+        f.push("unsteady".to_string());
+    }
+    if e.reentry_blocked == Some(true) {
+        f.push("re-entry blocked".to_string());
+    }
+    if let Some(x) = &e.error {
+        f.push(x.clone());
+    }
+    if f.is_empty() {
+        String::new()
+    } else {
+        format!(" ({})", f.join("; "))
+    }
+}
+
 /// The ranking as a text table: rank, the friction coefficients, ṁ and its error, the fit
 /// constants a0, a1, b0, b1 and the field errors.
 pub fn table(r: &calib::Ranking) -> String {
@@ -81,7 +99,7 @@ pub fn table(r: &calib::Ranking) -> String {
             num(e.vr_rmse_cm_s, 3),
             num(e.chi2_per_dof, 2),
             e.state,
-            e.error.as_ref().map_or(String::new(), |x| format!(" ({})", x)),
+            flags(e),
         ));
     }
     s
