@@ -19,11 +19,12 @@ FROM debian:bookworm-slim AS runtime
 RUN apt-get update \
  && apt-get install -y --no-install-recommends ca-certificates tini \
  && rm -rf /var/lib/apt/lists/* \
- && useradd --system --create-home --home-dir /data hopper
+ && useradd --system --create-home --home-dir /data hopper \
+ && mkdir -p /beds && chown hopper /beds
 COPY --from=build /usr/local/bin/hopper /usr/local/bin/hopper
 USER hopper
 WORKDIR /data
-VOLUME ["/data"]
+VOLUME ["/data", "/beds"]
 EXPOSE 8080
 ENV RUST_LOG=info
 ENTRYPOINT ["/usr/bin/tini", "--", "/usr/local/bin/hopper"]

@@ -231,18 +231,27 @@ async fn killed_worker_case_is_leased_again() {
     .await;
     first.kill().unwrap();
     first.wait().unwrap();
+    let before = get(&c, &format!("{base}/v1/jobs/{id}/cases")).await;
+    let killed: Vec<String> = before["cases"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|k| k["state"] == "running")
+        .map(|k| k["case_id"].as_str().unwrap().to_string())
+        .collect();
+    assert_eq!(killed.len(), 1, "one case was running: {before}");
     let _w = Reaper(vec![spawn_worker(&base)]);
     let job = wait_job(&c, &base, &id, 400, done).await;
     assert_eq!(job["counts"]["done"], 2);
     let cases = get(&c, &format!("{base}/v1/jobs/{id}/cases")).await;
     let cases = cases["cases"].as_array().unwrap();
-    let attempts: Vec<i64> = cases
+    let again = cases
         .iter()
-        .map(|k| k["attempts"].as_i64().unwrap())
-        .collect();
+        .find(|k| k["case_id"] == killed[0].as_str())
+        .unwrap();
     assert_eq!(
-        attempts[0], 2,
-        "the killed case was leased again: {cases:?}"
+        again["attempts"], 2,
+        "the killed case was leased again: {again}"
     );
     for k in cases {
         assert_eq!(k["completions"], 1, "each case done exactly once");
