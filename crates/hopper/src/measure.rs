@@ -202,7 +202,8 @@ pub struct ProfileBin {
     /// r.m.s. fluctuations (eq 2.9).
     pub ur_cm_s: f64,
     pub utheta_cm_s: f64,
-    /// Area fraction per glass wall (eq 2.8).
+    /// Area fraction per glass wall of the beads touching it (eq 2.8); in the bulk, of the
+    /// beads' projections per bead layer.
     pub phi: f64,
     pub samples: u64,
 }
@@ -240,7 +241,8 @@ impl PolarSampler {
     }
 
     /// Adds one particle at polar position (r, θ ≥ 0) with velocity components (c_r outward,
-    /// c_θ away from the centreline) and diameter d.
+    /// c_θ away from the centreline). `area` is the disc area it adds to the area fraction:
+    /// its projection π d²/4 if it touches the glass (what the camera counts, eq 2.8), else 0.
     #[allow(clippy::too_many_arguments)]
     pub fn add(
         &mut self,
@@ -250,7 +252,7 @@ impl PolarSampler {
         theta: f64,
         c_r: f64,
         c_t: f64,
-        d: f64,
+        area: f64,
     ) {
         let fr = (r - self.r_offset) / self.dr;
         let ft = theta / self.dtheta;
@@ -268,10 +270,12 @@ impl PolarSampler {
         a.sr2 += c_r * c_r;
         a.st += c_t;
         a.st2 += c_t * c_t;
-        a.area += std::f64::consts::PI * d * d / 4.0;
+        a.area += area;
     }
 
-    /// The binned profile of one layer; bins with fewer than `min_samples` are left out.
+    /// The binned profile of one layer; bins with fewer than `min_samples` are left out, and
+    /// so are radii left with fewer than 3 angles (the orifice and the free surface cut
+    /// through them; eq 4.1 cannot be fitted there).
     /// `walls` is how many glass walls the layer spans (area fraction per wall).
     pub fn profile(&self, layer: Layer, min_samples: u64, walls: f64) -> Vec<ProfileBin> {
         let frames: u64 = self.frames.iter().sum();
@@ -312,7 +316,8 @@ impl PolarSampler {
                     (f64::NAN, f64::NAN)
                 };
                 let r_c = self.r_offset + (ir as f64 + 0.5) * self.dr;
-                let bin_area = r_c * self.dtheta * self.dr;
+                // θ is folded about the centreline (|x|), so each bin gathers two mirror cells.
+                let bin_area = 2.0 * r_c * self.dtheta * self.dr;
                 let phi = if frames > 0 {
                     tot.area / (frames as f64 * bin_area * walls)
                 } else {
@@ -333,7 +338,20 @@ impl PolarSampler {
                 });
             }
         }
-        out
+        let mut kept = Vec::with_capacity(out.len());
+        let mut k = 0;
+        while k < out.len() {
+            let r = out[k].r_cm;
+            let end = out[k..]
+                .iter()
+                .position(|b| b.r_cm != r)
+                .map_or(out.len(), |e| k + e);
+            if end - k >= 3 {
+                kept.extend_from_slice(&out[k..end]);
+            }
+            k = end;
+        }
+        kept
     }
 }
 
@@ -420,7 +438,8 @@ impl CartesianSampler {
         self.frames += 1;
     }
 
-    pub fn add(&mut self, x: f64, y: f64, vx: f64, vy: f64, d: f64) {
+    /// A particle at (x, y); `area` as for [`PolarSampler::add`].
+    pub fn add(&mut self, x: f64, y: f64, vx: f64, vy: f64, area: f64) {
         let fx = (x - self.x0) / self.dx;
         let fy = y / self.dx;
         if fx < 0.0 || fy < 0.0 {
@@ -434,7 +453,7 @@ impl CartesianSampler {
         self.n[k] += 1.0;
         self.sx[k] += vx;
         self.sy[k] += vy;
-        self.area[k] += std::f64::consts::PI * d * d / 4.0;
+        self.area[k] += area;
     }
 
     pub fn maps(&self, walls: f64) -> CartesianMaps {

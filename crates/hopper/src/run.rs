@@ -284,12 +284,25 @@ pub fn run_case(spec: &CaseSpec, mut opts: RunOptions<'_>) -> Result<RunResult> 
                 let yy = x.y - g.y_apex();
                 let c_r = (cxf * xf + v.y * yy) / r;
                 let c_t = (cxf * yy - v.y * xf) / r;
-                let dia = 2.0 * sys.p.radius[i];
+                let ri = sys.p.radius[i];
+                // Velocities from the layer one diameter thick at each glass wall (the paper's
+                // DEM sampling); area fraction from the beads touching the glass (its images).
                 let wall_layer = x.z < d_mean || x.z > g.b - d_mean;
+                let touching = x.z.min(g.b - x.z) < ri + 0.05 * d_mean;
+                let disc = std::f64::consts::PI * ri * ri;
                 let layer = if wall_layer { Layer::Wall } else { Layer::Bulk };
-                polar.add(layer, batch, r, theta, c_r, c_t, dia);
+                let area = if wall_layer {
+                    if touching {
+                        disc
+                    } else {
+                        0.0
+                    }
+                } else {
+                    disc
+                };
+                polar.add(layer, batch, r, theta, c_r, c_t, area);
                 if wall_layer {
-                    cart.add(x.x, x.y, v.x, v.y, dia);
+                    cart.add(x.x, x.y, v.x, v.y, area);
                 }
             }
             surf_max = surf_max.max(surf);

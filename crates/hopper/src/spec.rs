@@ -119,7 +119,7 @@ impl Preset {
     /// ranking compares fields only there.
     pub fn resolved_r_cm(self) -> (f64, f64) {
         match self {
-            Preset::Smoke => (2.4, 5.0),
+            Preset::Smoke => (2.3, 3.7),
             Preset::Quick => (3.9, 7.5),
             Preset::Standard => (3.9, 11.0),
             Preset::Paper => (3.9, 30.0),

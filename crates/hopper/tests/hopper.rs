@@ -146,7 +146,7 @@ fn smoke_discharge_is_steady_and_slows_with_glass_friction() {
     );
     // v_r is largest on the centreline and falls towards the wall (eq 4.1 with F > 0), and
     // the profile CSV is in the reference format.
-    let r_mid = lo.profile.iter().map(|b| b.r_cm).fold(0.0, f64::max) * 0.6;
+    let r_mid = 3.15;
     let row: Vec<_> = lo
         .profile
         .iter()
@@ -157,6 +157,30 @@ fn smoke_discharge_is_steady_and_slows_with_glass_friction() {
     let csv = lo.profile_csv();
     assert!(csv.starts_with("r_cm,theta_deg,vr_cm_s,vr_se_cm_s,vtheta_cm_s,vtheta_se_cm_s"));
     assert_eq!(csv.lines().count(), lo.profile.len() + 1);
+    // The analysis library reads it (area fractions within [0, 1], ≥ 3 angles per radius) and
+    // the paper's fit describes it: v_r0 falls with r (a0 > 0) and 0 < F < 1 on smooth walls.
+    let (r_lo, r_hi) = Preset::Smoke.resolved_r_cm();
+    let prof = profile::Profile::from_csv_str(&csv, 20.0)
+        .unwrap()
+        .restrict_r(Some(r_lo), Some(r_hi))
+        .unwrap();
+    let fit = profile::fit::fit_two_stage(&prof, &profile::FitOptions::default()).unwrap();
+    assert!(fit.a0 > 0.0, "a0 = {}", fit.a0);
+    let f_mid = fit.b0 + fit.b1 * r_mid;
+    assert!(f_mid > 0.0 && f_mid < 1.0, "F({r_mid}) = {f_mid}");
+    // (Away from the sidewall: within a bead radius of it no centre can sit.)
+    for b in lo
+        .profile
+        .iter()
+        .filter(|b| b.r_cm >= r_lo && b.r_cm <= r_hi && b.theta_deg < 15.0)
+    {
+        assert!(
+            b.phi > 0.3 && b.phi <= 1.0,
+            "φ = {} at r = {}",
+            b.phi,
+            b.r_cm
+        );
+    }
 }
 
 #[test]
