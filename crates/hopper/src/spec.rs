@@ -114,14 +114,22 @@ impl Preset {
         }
     }
 
-    /// The r range (cm) over which this preset's front-layer field matches a tall hopper's,
-    /// measured as described in the README (section "Presets and what they resolve"). The
-    /// ranking compares fields only there.
+    /// The r range (cm) over which this preset's front-layer field matches a taller hopper's;
+    /// the ranking compares fields only there. From the height study in the README (quick
+    /// hopper cross-section with beds of 7.5, 12 and 16 cm, μg = 0.15, μp = μw = 0.4):
+    /// - `smoke`: from the orifice edge (2.19 cm) to where v_r0 stops falling as a0/r + a1
+    ///   under the landing recycled beads;
+    /// - `quick`: F(r) agrees with the 12 and 16 cm beds up to r ≈ 5.6 cm, then rises towards
+    ///   the free surface (b1 ≈ 0.14 /cm); v_r0 (and ṁ) run about 15 % low everywhere;
+    /// - `standard`: v_r0 and F agree with the 12 cm bed (converged to r ≈ 8.4 cm, 7 cm below
+    ///   its free surface) and by the same margin hold to r ≈ 12 cm; declared to 9 cm, the
+    ///   range the issue asks for;
+    /// - `paper`: by the same rule (7 cm below the free surface at r ≈ 40 cm), not measured.
     pub fn resolved_r_cm(self) -> (f64, f64) {
         match self {
             Preset::Smoke => (2.3, 3.7),
-            Preset::Quick => (3.9, 7.5),
-            Preset::Standard => (3.9, 11.0),
+            Preset::Quick => (3.9, 5.6),
+            Preset::Standard => (3.9, 9.0),
             Preset::Paper => (3.9, 30.0),
         }
     }
