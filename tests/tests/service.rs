@@ -475,3 +475,40 @@ async fn router_and_openapi_agree() {
     assert!(r.text().await.unwrap().contains("no_route"));
     server.shutdown().await;
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn cancel_and_delete_over_http() {
+    let dir = tempfile::tempdir().unwrap();
+    let server = spawn_app(&dir.path().join("hopper.db"), api::Config::default()).await;
+    let base = server.url();
+    let c = reqwest::Client::new();
+    let sub = post_job(&c, &base, &smoke_job(&[0.15])).await;
+    let id = sub["id"].as_str().unwrap().to_string();
+    assert_eq!(sub["state"], "queued");
+    let r = c
+        .post(format!("{base}/v1/jobs/{id}/cancel"))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), 200);
+    let v: Value = r.json().await.unwrap();
+    assert_eq!(v["state"], "cancelled");
+    assert_eq!(v["counts"]["cancelled"], 1);
+    // Nothing live is queued: a worker gets no lease.
+    let r = c
+        .post(format!("{base}/v1/worker/lease"))
+        .json(&json!({"worker": "t"}))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), 204);
+    let r = c
+        .delete(format!("{base}/v1/jobs/{id}"))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), 204);
+    let r = c.get(format!("{base}/v1/jobs/{id}")).send().await.unwrap();
+    assert_eq!(r.status(), 404);
+    server.shutdown().await;
+}
