@@ -41,7 +41,8 @@ pub struct ServiceArgs {
     /// Bearer token required on worker routes.
     #[arg(long, env = "HOPPER_WORKER_TOKEN", hide_env_values = true)]
     pub worker_token: Option<String>,
-    /// Bed cache of the local workers (default: `beds/` next to the database).
+    /// Bed cache of the local workers (default: $HOPPER_BED_DIR, else `.hopper-beds` next to
+    /// the database).
     #[arg(long)]
     pub bed_dir: Option<PathBuf>,
 }
@@ -63,10 +64,16 @@ impl ServiceArgs {
         let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
         let threads = self.threads.max(1);
         let workers = self.workers.unwrap_or((cores / threads).max(1));
+        // As `simulate`: $HOPPER_BED_DIR, else `.hopper-beds` next to the database.
         let bed_dir = self.bed_dir.clone().unwrap_or_else(|| {
-            db.parent()
-                .filter(|p| !p.as_os_str().is_empty())
-                .map_or_else(|| PathBuf::from("beds"), |p| p.join("beds"))
+            std::env::var_os("HOPPER_BED_DIR").map_or_else(
+                || {
+                    db.parent()
+                        .filter(|p| !p.as_os_str().is_empty())
+                        .map_or_else(|| PathBuf::from(".hopper-beds"), |p| p.join(".hopper-beds"))
+                },
+                PathBuf::from,
+            )
         });
         api::Launcher::current_exe(workers, threads, bed_dir)
     }
