@@ -20,6 +20,9 @@ pub enum Error {
     },
     #[error("bed file {path}: {reason}")]
     Bed { path: String, reason: String },
+    /// Stopped on request (`RunOptions::cancel`) at simulated time `sim_time_s`.
+    #[error("cancelled at t = {sim_time_s:.3} s")]
+    Cancelled { sim_time_s: f64 },
 }
 
 /// Why a run failed, as a stable key.

@@ -45,6 +45,9 @@ pub struct RunOptions<'a> {
     /// Where settled beds are kept and found (by bed key); none: settle in memory.
     pub bed_dir: Option<PathBuf>,
     pub progress: Option<&'a mut dyn FnMut(&Progress)>,
+    /// Set from another thread to stop the run at its next check (about every 1 % of it);
+    /// the run then ends with [`Error::Cancelled`].
+    pub cancel: Option<&'a std::sync::atomic::AtomicBool>,
 }
 
 impl Default for RunOptions<'_> {
@@ -53,6 +56,7 @@ impl Default for RunOptions<'_> {
             threads: 1,
             bed_dir: None,
             progress: None,
+            cancel: None,
         }
     }
 }
@@ -308,6 +312,12 @@ pub fn run_case(spec: &CaseSpec, mut opts: RunOptions<'_>) -> Result<RunResult> 
             surf_max = surf_max.max(surf);
             surf_sum += surf;
             surf_n += 1;
+        }
+        if opts
+            .cancel
+            .is_some_and(|c| c.load(std::sync::atomic::Ordering::Relaxed))
+        {
+            return Err(Error::Cancelled { sim_time_s: t });
         }
         if sys.stats.non_finite {
             return Err(Error::Failed {

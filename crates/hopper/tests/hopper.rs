@@ -28,6 +28,7 @@ fn run(s: &CaseSpec, threads: usize) -> RunResult {
             threads,
             bed_dir: Some(bed_dir()),
             progress: None,
+            cancel: None,
         },
     )
     .unwrap()
@@ -102,6 +103,7 @@ fn smoke_fill_is_small_and_the_bed_round_trips() {
         threads: 2,
         bed_dir: Some(bed_dir()),
         progress: None,
+        cancel: None,
     };
     let bed = hopper::run::obtain_bed(&s, &mut o).unwrap();
     assert_eq!(bed.key, s.bed_key());
@@ -242,4 +244,30 @@ fn grit_sidewalls_slow_the_wall_layer() {
         near(&r),
         near(&smooth)
     );
+}
+
+/// A run stops at its next check once `cancel` is set (a worker whose lease was lost).
+#[test]
+fn a_cancelled_run_stops_early() {
+    let s = spec(json!({}));
+    let flag = std::sync::atomic::AtomicBool::new(true);
+    let t0 = std::time::Instant::now();
+    let err = hopper::run_case(
+        &s,
+        RunOptions {
+            threads: 1,
+            bed_dir: Some(bed_dir()),
+            progress: None,
+            cancel: Some(&flag),
+        },
+    )
+    .unwrap_err();
+    match err {
+        hopper::Error::Cancelled { sim_time_s } => {
+            assert!(sim_time_s < 0.05, "ran to {sim_time_s} s")
+        }
+        other => panic!("expected Cancelled, got {other}"),
+    }
+    // Bed settling (cached after the first test) aside, it returns at once.
+    assert!(t0.elapsed().as_secs_f64() < 60.0);
 }

@@ -129,9 +129,12 @@ fn run_one(api: &Api, args: &WorkerArgs, lease: LeaseResponse) {
     tracing::info!(case = %case_id, attempt = lease.attempt, "running");
     let progress = Arc::new(Mutex::new((0.0f64, String::from("filling"))));
     let finished = Arc::new(AtomicBool::new(false));
+    // Set when the API says the lease is lost or the case's jobs were cancelled.
+    let stop = Arc::new(AtomicBool::new(false));
     let hb = {
         let progress = progress.clone();
         let finished = finished.clone();
+        let stop = stop.clone();
         let client = api.client.clone();
         let url = format!("{}/v1/worker/cases/{case_id}/heartbeat", api.base);
         let token = api.token.clone();
@@ -159,17 +162,23 @@ fn run_one(api: &Api, args: &WorkerArgs, lease: LeaseResponse) {
                     r = r.bearer_auth(t);
                 }
                 match r.send().and_then(|r| r.json::<HeartbeatResponse>()) {
-                    Ok(h) if h.status != "renewed" => tracing::warn!("heartbeat: {}", h.status),
+                    Ok(h) if h.status != "renewed" => {
+                        tracing::warn!("heartbeat: {}; stopping the run", h.status);
+                        stop.store(true, Ordering::Relaxed);
+                    }
                     Ok(_) => {}
                     Err(e) => tracing::warn!("heartbeat failed: {e}"),
                 }
             }
         })
     };
-    let body = execute(args, &lease, &progress);
+    let body = execute(args, &lease, &progress, &stop);
     finished.store(true, Ordering::Relaxed);
     let _ = hb.join();
-    post_result(api, &case_id, &body);
+    match body {
+        Some(body) => post_result(api, &case_id, &body),
+        None => tracing::info!(case = %case_id, "stopped: the lease is no longer ours"),
+    }
 }
 
 fn failed(lease: &LeaseResponse, kind: &str, error: String, permanent: bool) -> ResultRequest {
@@ -191,10 +200,18 @@ fn execute(
     args: &WorkerArgs,
     lease: &LeaseResponse,
     progress: &Arc<Mutex<(f64, String)>>,
-) -> ResultRequest {
+    stop: &AtomicBool,
+) -> Option<ResultRequest> {
     let spec: CaseSpec = match serde_json::from_value(lease.spec.clone()) {
         Ok(s) => s,
-        Err(e) => return failed(lease, "invalid_spec", format!("case spec: {e}"), true),
+        Err(e) => {
+            return Some(failed(
+                lease,
+                "invalid_spec",
+                format!("case spec: {e}"),
+                true,
+            ))
+        }
     };
     let mut cb = |p: &hopper::Progress| {
         if let Ok(mut g) = progress.lock() {
@@ -209,25 +226,27 @@ fn execute(
         threads: args.threads.max(1),
         bed_dir: args.bed_dir.clone(),
         progress: Some(&mut cb),
+        cancel: Some(stop),
     };
     let result = match hopper::run_case(&spec, opts) {
         Ok(r) => r,
+        Err(hopper::Error::Cancelled { .. }) => return None,
         Err(hopper::Error::Failed { kind, detail }) => {
-            return failed(lease, &kind.to_string(), detail, true)
+            return Some(failed(lease, &kind.to_string(), detail, true));
         }
         Err(e @ hopper::Error::Invalid { .. }) => {
-            return failed(lease, "invalid_spec", e.to_string(), true)
+            return Some(failed(lease, "invalid_spec", e.to_string(), true));
         }
-        Err(e @ hopper::Error::Dem(_)) => return failed(lease, "dem", e.to_string(), true),
-        Err(e) => return failed(lease, "io", e.to_string(), false),
+        Err(e @ hopper::Error::Dem(_)) => return Some(failed(lease, "dem", e.to_string(), true)),
+        Err(e) => return Some(failed(lease, "io", e.to_string(), false)),
     };
     if !result.mass_flow_g_s.is_finite() {
-        return failed(
+        return Some(failed(
             lease,
             "non_finite",
             format!("mass flow rate is {}", result.mass_flow_g_s),
             true,
-        );
+        ));
     }
     let csv = result.profile_csv();
     let (fit, fit_error) = match calib::model_profile(&csv, spec.theta_w_deg) {
@@ -247,9 +266,9 @@ fn execute(
     };
     let value = match serde_json::to_value(&result) {
         Ok(v) => v,
-        Err(e) => return failed(lease, "serialize", e.to_string(), true),
+        Err(e) => return Some(failed(lease, "serialize", e.to_string(), true)),
     };
-    ResultRequest {
+    Some(ResultRequest {
         lease_token: lease.lease_token.clone(),
         outcome: "done".into(),
         result: Some(value),
@@ -259,7 +278,7 @@ fn execute(
         error_kind: None,
         error: None,
         permanent: false,
-    }
+    })
 }
 
 /// Posts a result, retrying while the API is unreachable or failing (up to an hour).

@@ -63,6 +63,7 @@ pub fn run(args: BenchArgs) -> anyhow::Result<std::process::ExitCode> {
             threads: all,
             bed_dir: Some(args.bed_dir.unwrap_or_else(default_bed_dir)),
             progress: None,
+            cancel: None,
         },
     )?;
     for l in lines {

@@ -98,6 +98,7 @@ pub fn run(args: SimulateArgs) -> anyhow::Result<std::process::ExitCode> {
             threads: threads_or_all(args.threads),
             bed_dir: Some(args.bed_dir.unwrap_or_else(default_bed_dir)),
             progress: Some(&mut on_progress),
+            cancel: None,
         },
     )?;
     bar.finish_and_clear();
