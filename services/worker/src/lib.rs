@@ -249,8 +249,17 @@ fn execute(
         ));
     }
     let csv = result.profile_csv();
-    let (fit, fit_error) = match calib::model_profile(&csv, spec.theta_w_deg) {
-        Ok(p) => match profile::fit::fit_two_stage(&p, &profile::FitOptions::default()) {
+    // Fit only where the preset resolves the field faithfully (the free surface and the
+    // landing recycled beads bend v_r0 and F beyond it), as the ranking compares only there.
+    let (r_lo, r_hi) = spec.preset.resolved_r_cm();
+    let resolved =
+        calib::model_profile(&csv, spec.theta_w_deg).map(|p| p.restrict_r(Some(r_lo), Some(r_hi)));
+    let (fit, fit_error) = match resolved {
+        Ok(None) => (
+            None,
+            Some(format!("profile: no bins in r ∈ [{r_lo}, {r_hi}] cm")),
+        ),
+        Ok(Some(p)) => match profile::fit::fit_two_stage(&p, &profile::FitOptions::default()) {
             Ok(f) => (
                 Some(Fit {
                     a0: f.a0,
