@@ -88,32 +88,10 @@ impl Wall {
         }
     }
 
-    /// Signed distance and unit normal (pointing from the wall to the particle centre) of the
+    /// Distance and unit normal (pointing from the wall to the particle centre) of the
     /// nearest wall point to `p`. Returns `None` when `p` lies exactly on the wall.
     #[inline(always)]
     pub(crate) fn separation(&self, p: &Vec3) -> Option<(f64, Vec3)> {
-        match self.shape {
-            WallShape::Plane { point, normal } => {
-                let d = (p - point).dot(&normal);
-                if d >= 0.0 {
-                    Some((d, normal))
-                } else {
-                    Some((-d, -normal))
-                }
-            }
-            WallShape::HalfPlaneZ { origin, dir } => {
-                let wx = p.x - origin[0];
-                let wy = p.y - origin[1];
-                let t = (wx * dir[0] + wy * dir[1]).max(0.0);
-                let dx = wx - t * dir[0];
-                let dy = wy - t * dir[1];
-                let dist = (dx * dx + dy * dy).sqrt();
-                if dist > 0.0 {
-                    Some((dist, Vec3::new(dx / dist, dy / dist, 0.0)))
-                } else {
-                    None
-                }
-            }
-        }
+        self.separation_within(p, f64::INFINITY)
     }
 }
