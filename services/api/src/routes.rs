@@ -3,7 +3,7 @@
 
 use std::sync::atomic::Ordering;
 
-use axum::body::Bytes;
+use axum::body::{Body, Bytes};
 use axum::extract::rejection::BytesRejection;
 use axum::extract::{Path, Query, Request, State};
 use axum::http::{header, HeaderMap, StatusCode};
@@ -15,10 +15,10 @@ use calib::wire::{
     HeartbeatRequest, HeartbeatResponse, LeaseRequest, LeaseResponse, ResultRequest, ResultResponse,
 };
 use calib::JobRequest;
+use http_body_util::BodyExt;
 use serde::Deserialize;
 use serde_json::{json, Value};
 use store::{CompleteOutcome, DoneResult, HeartbeatOutcome, Outcome};
-use tower_http::limit::RequestBodyLimitLayer;
 use tower_http::trace::TraceLayer;
 
 use crate::error::parse_json;
@@ -56,14 +56,18 @@ pub fn router(state: SharedState) -> Router {
         .route("/v1/cases/{id}", get(get_case))
         .route("/v1/cases/{id}/profile", get(case_profile))
         .layer(axum::extract::DefaultBodyLimit::max(cfg.body_limit))
-        .layer(RequestBodyLimitLayer::new(cfg.body_limit))
+        .layer(middleware::from_fn(move |req, next| {
+            limit_body(cfg.body_limit, req, next)
+        }))
         .route_layer(middleware::from_fn_with_state(state.clone(), auth_user));
     let worker = Router::new()
         .route("/v1/worker/lease", post(lease))
         .route("/v1/worker/cases/{id}/heartbeat", post(heartbeat))
         .route("/v1/worker/cases/{id}/result", post(post_result))
         .layer(axum::extract::DefaultBodyLimit::max(cfg.result_body_limit))
-        .layer(RequestBodyLimitLayer::new(cfg.result_body_limit))
+        .layer(middleware::from_fn(move |req, next| {
+            limit_body(cfg.result_body_limit, req, next)
+        }))
         .route_layer(middleware::from_fn_with_state(state.clone(), auth_worker));
     Router::new()
         .route("/healthz", get(healthz))
@@ -72,7 +76,6 @@ pub fn router(state: SharedState) -> Router {
         .merge(worker)
         .fallback(no_route)
         .method_not_allowed_fallback(no_method)
-        .layer(middleware::map_response(json_errors))
         .layer(middleware::from_fn_with_state(
             state.clone(),
             count_requests,
@@ -90,23 +93,48 @@ async fn count_requests(State(s): State<SharedState>, req: Request, next: Next) 
     resp
 }
 
-/// tower-http answers an oversized body with plain text: make it JSON like every other error.
-async fn json_errors(resp: Response) -> Response {
-    let is_json = resp
+/// How much of an oversized body is read and thrown away before the 413 is sent.
+///
+/// An HTTP/1 client writes its whole body before it reads the answer; a server that answers
+/// early and closes leaves it with a broken pipe instead of the JSON error. Reading (and
+/// discarding) the rest lets the client see why it was refused. Beyond this many bytes past
+/// the limit — or a declared length beyond it — the server stops reading and the connection
+/// closes: nobody gets to make it read without end.
+const DRAIN_FACTOR: usize = 4;
+
+/// Buffers the request body up to `limit` bytes; answers 413 (field `body`) beyond it.
+async fn limit_body(limit: usize, req: Request, next: Next) -> Response {
+    let drain_cap = limit.saturating_mul(DRAIN_FACTOR);
+    let declared = req
         .headers()
-        .get(header::CONTENT_TYPE)
+        .get(header::CONTENT_LENGTH)
         .and_then(|v| v.to_str().ok())
-        .is_some_and(|v| v.starts_with("application/json"));
-    if resp.status() == StatusCode::PAYLOAD_TOO_LARGE && !is_json {
-        return ApiError::new(
-            StatusCode::PAYLOAD_TOO_LARGE,
-            "body_too_large",
-            Some("body".into()),
-            "request body exceeds the configured limit",
-        )
-        .into_response();
+        .and_then(|v| v.parse::<u64>().ok());
+    if declared.is_some_and(|n| n > drain_cap as u64) {
+        return ApiError::too_large(limit).into_response();
     }
-    resp
+    let (parts, mut body) = req.into_parts();
+    let mut kept = Vec::with_capacity(declared.map_or(0, |n| (n as usize).min(limit)));
+    let mut total = 0usize;
+    while let Some(frame) = body.frame().await {
+        let frame = match frame {
+            Ok(f) => f,
+            Err(e) => return ApiError::malformed(format!("reading the body: {e}")).into_response(),
+        };
+        let Ok(data) = frame.into_data() else {
+            continue;
+        };
+        total = total.saturating_add(data.len());
+        if total <= limit {
+            kept.extend_from_slice(&data);
+        } else if total > drain_cap {
+            break;
+        }
+    }
+    if total > limit {
+        return ApiError::too_large(limit).into_response();
+    }
+    next.run(Request::from_parts(parts, Body::from(kept))).await
 }
 
 async fn no_route() -> ApiError {
