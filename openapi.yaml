@@ -161,6 +161,39 @@ paths:
             application/json:
               schema: {$ref: "#/components/schemas/Ranking"}
         "404": {$ref: "#/components/responses/Error"}
+  /v1/jobs/{id}/diagnosis:
+    parameters:
+      - {name: id, in: path, required: true, schema: {type: string}}
+    post:
+      summary: Start a diagnosis of a finished job (residual → missing effect → recalibration)
+      description: >
+        Probe runs switch each candidate effect on around the best case; the residual is
+        regressed on their signatures beside the grid's friction directions; a significant
+        effect is added and the grid recalibrated with its parameter as a new axis. Probe and
+        recalibration cases are ordinary jobs (see probe_jobs, recalibration_job_id).
+      requestBody:
+        required: false
+        content:
+          application/json:
+            schema: {$ref: "#/components/schemas/DiagnosisOptions"}
+      responses:
+        "202":
+          description: Started
+          content:
+            application/json:
+              schema: {$ref: "#/components/schemas/Diagnosis"}
+        "404": {$ref: "#/components/responses/Error"}
+        "409": {$ref: "#/components/responses/Error"}
+        "422": {$ref: "#/components/responses/Error"}
+    get:
+      summary: The newest diagnosis of a job; the answer once state is done
+      responses:
+        "200":
+          description: Diagnosis
+          content:
+            application/json:
+              schema: {$ref: "#/components/schemas/Diagnosis"}
+        "404": {$ref: "#/components/responses/Error"}
   /v1/cases/{id}:
     parameters:
       - {name: id, in: path, required: true, schema: {type: string, description: SHA-256 of the simulator version and the spec}}
@@ -469,6 +502,77 @@ components:
         field_error: {type: string}
         error_kind: {type: string}
         error: {type: string}
+    DiagnosisOptions:
+      type: object
+      additionalProperties: false
+      properties:
+        alpha: {type: number, default: 0.01, description: significance level (within-noise test; each candidate after Bonferroni)}
+        mass_flow_se_g_s: {type: [number, "null"], description: standard error of the measured ṁ (default 1 % of it)}
+        effects:
+          type: [array, "null"]
+          items: {$ref: "#/components/schemas/Effect"}
+          description: only these candidates (default every one the model lacks)
+        recalibrate_friction: {type: boolean, default: true}
+    Effect:
+      type: string
+      enum: [rolling_resistance, cohesion, glass_friction, rough_sidewalls, polydispersity, none]
+    Diagnosis:
+      type: object
+      required: [id, job_id, state, best_case_id, probe_jobs, cases_finished, cases_total]
+      properties:
+        id: {type: string}
+        job_id: {type: string}
+        state: {type: string, enum: [probing, recalibrating, done, failed]}
+        created_at: {type: number}
+        updated_at: {type: number}
+        options: {$ref: "#/components/schemas/DiagnosisOptions"}
+        best_case_id: {type: string}
+        probe_jobs: {type: object, additionalProperties: {type: string}, description: effect → probe job id}
+        recalibration_job_id: {type: [string, "null"]}
+        cases_finished: {type: integer}
+        cases_total: {type: integer}
+        error: {type: [string, "null"]}
+        effect: {$ref: "#/components/schemas/Effect"}
+        parameter:
+          type: [object, "null"]
+          properties:
+            param: {type: string}
+            value: {type: number}
+            unit: {type: string}
+        chi2_dof_before: {type: number, description: v_r χ²/dof of the best case}
+        chi2_dof_after: {type: [number, "null"], description: v_r χ²/dof after adding the effect}
+        conclusion: {type: string}
+        n_observables: {type: integer}
+        chi2_best: {type: number}
+        chi2_friction_only: {type: number}
+        friction_axes: {type: array, items: {type: string}}
+        candidates:
+          type: array
+          description: the candidate table, best first
+          items:
+            type: object
+            properties:
+              effect: {$ref: "#/components/schemas/Effect"}
+              param: {type: string}
+              unit: {type: string}
+              base_value: {type: number}
+              probe_value: {type: number}
+              delta_chi2: {type: number}
+              explained_fraction: {type: number}
+              delta_bic: {type: number}
+              p_value: {type: number}
+              p_value_adjusted: {type: number}
+              estimate: {type: number}
+              estimate_raw: {type: number}
+              estimate_se: {type: number}
+              physical: {type: boolean}
+              significant: {type: boolean}
+              probe_response: {type: number}
+              why: {type: string}
+        before: {type: object, description: "case_id, params, chi2_dof_vr, vr_rmse_cm_s, mass_flow_g_s, mass_flow_rel_err, d_a0…d_b1 (measured − model)"}
+        after: {type: [object, "null"]}
+        residual_before: {type: object, description: "per-bin residual (measured − model, cm/s, pulls), ṁ, Δa0…Δb1, ΔF(r), Δv_r0(r), χ², p-value"}
+        residual_after: {type: [object, "null"]}
     Ranking:
       type: object
       properties:

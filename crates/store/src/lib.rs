@@ -5,6 +5,8 @@
 //! Times are seconds since the Unix epoch (f64). The store takes plain strings and numbers:
 //! it knows nothing of specs or profiles beyond their JSON/CSV text.
 
+mod diagnoses;
+
 use std::path::Path;
 use std::str::FromStr;
 use std::time::{Duration, SystemTime, UNIX_EPOCH};
@@ -12,6 +14,8 @@ use std::time::{Duration, SystemTime, UNIX_EPOCH};
 use serde::{Deserialize, Serialize};
 use sqlx::sqlite::{SqliteConnectOptions, SqliteJournalMode, SqlitePoolOptions, SqliteSynchronous};
 use sqlx::{Row, SqlitePool};
+
+pub use diagnoses::{DiagnosisRow, DiagnosisUpdate};
 
 /// The migrations under `migrations/` at the workspace root, embedded in the binary.
 pub static MIGRATOR: sqlx::migrate::Migrator = sqlx::migrate!("../../migrations");

@@ -2,6 +2,7 @@
 //! cases in the store, workers lease them over HTTP, results are ranked against the measured
 //! data as they arrive. Only this crate knows HTTP; the scheduler's state lives in the store.
 
+pub mod diagnosis;
 mod error;
 mod routes;
 pub mod scheduler;

@@ -21,6 +21,7 @@ use serde_json::{json, Value};
 use store::{CompleteOutcome, DoneResult, HeartbeatOutcome, Outcome};
 use tower_http::trace::TraceLayer;
 
+use crate::diagnosis;
 use crate::error::parse_json;
 use crate::scheduler::{self, job_view, view_of};
 use crate::{ApiError, SharedState};
@@ -37,6 +38,8 @@ pub const ROUTES: &[(&str, &str)] = &[
     ("post", "/v1/jobs/{id}/cancel"),
     ("get", "/v1/jobs/{id}/cases"),
     ("get", "/v1/jobs/{id}/ranking"),
+    ("post", "/v1/jobs/{id}/diagnosis"),
+    ("get", "/v1/jobs/{id}/diagnosis"),
     ("get", "/v1/cases/{id}"),
     ("get", "/v1/cases/{id}/profile"),
     ("post", "/v1/worker/lease"),
@@ -53,6 +56,10 @@ pub fn router(state: SharedState) -> Router {
         .route("/v1/jobs/{id}/cancel", post(cancel_job))
         .route("/v1/jobs/{id}/cases", get(job_cases))
         .route("/v1/jobs/{id}/ranking", get(ranking))
+        .route(
+            "/v1/jobs/{id}/diagnosis",
+            post(start_diagnosis).get(get_diagnosis),
+        )
         .route("/v1/cases/{id}", get(get_case))
         .route("/v1/cases/{id}/profile", get(case_profile))
         .layer(axum::extract::DefaultBodyLimit::max(cfg.body_limit))
@@ -380,6 +387,31 @@ async fn ranking(
     Path(id): Path<String>,
 ) -> Result<Json<calib::Ranking>, ApiError> {
     Ok(Json(scheduler::ranking_of(&s, &id).await?))
+}
+
+/// Starts a diagnosis of a finished job; the body (optional) holds its options.
+async fn start_diagnosis(
+    State(s): State<SharedState>,
+    Path(id): Path<String>,
+    body: Result<Bytes, BytesRejection>,
+) -> Result<(StatusCode, Json<diagnosis::DiagnosisView>), ApiError> {
+    let body = body_of(body, s.config.body_limit)?;
+    let opts: diagnosis::DiagnosisOptions = if body.iter().all(u8::is_ascii_whitespace) {
+        Default::default()
+    } else {
+        parse_json(&body)?
+    };
+    Ok((
+        StatusCode::ACCEPTED,
+        Json(diagnosis::start(&s, &id, opts).await?),
+    ))
+}
+
+async fn get_diagnosis(
+    State(s): State<SharedState>,
+    Path(id): Path<String>,
+) -> Result<Json<diagnosis::DiagnosisView>, ApiError> {
+    Ok(Json(diagnosis::latest(&s, &id).await?))
 }
 
 async fn get_case(

@@ -48,11 +48,11 @@ pub fn job_state(job: &JobRow, c: &Counts) -> &'static str {
     }
 }
 
-fn request_of(job: &JobRow) -> Result<JobRequest, ApiError> {
+pub(crate) fn request_of(job: &JobRow) -> Result<JobRequest, ApiError> {
     serde_json::from_str(&job.spec_json).map_err(ApiError::internal)
 }
 
-fn preset_of(req: &JobRequest) -> Preset {
+pub(crate) fn preset_of(req: &JobRequest) -> Preset {
     req.preset
         .as_deref()
         .and_then(|p| Preset::parse(p).ok())
@@ -333,7 +333,7 @@ async fn tick(state: &SharedState) -> Result<(), ApiError> {
             refresh_job(state, &job.id).await?;
         }
     }
-    Ok(())
+    crate::diagnosis::advance_all(state).await
 }
 
 /// Starts `launcher.workers` worker processes against `api` and restarts any that exits, until

@@ -38,6 +38,9 @@ enum Command {
     Status(cmd::status::StatusArgs),
     /// Show a job's ranking.
     Ranking(cmd::ranking::RankingArgs),
+    /// Close the loop on a finished job: find the missing effect behind the best case's
+    /// residual, add it, recalibrate, report the error before and after.
+    Diagnose(cmd::diagnose::DiagnoseArgs),
 }
 
 fn main() -> std::process::ExitCode {
@@ -57,6 +60,7 @@ fn main() -> std::process::ExitCode {
         Command::Submit(args) => cmd::submit::run(args),
         Command::Status(args) => cmd::status::run(args),
         Command::Ranking(args) => cmd::ranking::run(args),
+        Command::Diagnose(args) => cmd::diagnose::run(args),
     };
     match result {
         Ok(code) => code,

@@ -2,6 +2,7 @@
 pub mod bench;
 pub mod calibrate;
 pub mod compare;
+pub mod diagnose;
 pub mod fit;
 pub mod ranking;
 pub mod serve;

@@ -1,0 +1,208 @@
+//! The attribution on synthetic fields whose answer is known: the measured field is the best
+//! case plus a known multiple of one candidate's response plus Gaussian noise of the stated
+//! size, so the right candidate, its parameter and the χ² statistics follow analytically.
+#![allow(clippy::unwrap_used)]
+
+use diagnose::residual::chi2_sf;
+use diagnose::{attribute, candidate, Direction, Effect, Layout, Observation, Probe, Residual};
+use profile::{Bin, Profile};
+use rand::SeedableRng;
+use rand_distr::{Distribution, Normal};
+
+const THETA_W: f64 = 20.0;
+
+/// The paper's field, eq 4.1–4.3 with the published constants.
+fn paper(r: f64, th: f64) -> f64 {
+    (214.0 / r + 2.4) * (1.0 - (0.23 + 0.03 * r) * (th / THETA_W).powi(2))
+}
+
+/// Response shapes of the two candidates (per unit parameter): rolling resistance slows the
+/// whole field; cohesion slows the wall region more than the centre.
+fn rolling_shape(r: f64, th: f64) -> f64 {
+    -0.4 * paper(r, th)
+}
+fn cohesion_shape(r: f64, th: f64) -> f64 {
+    -20.0 * paper(r, th) * (th / THETA_W).powi(2) * (r / 5.0)
+}
+/// Friction direction (per unit μp): also a slowdown, more at the walls.
+fn friction_shape(r: f64, th: f64) -> f64 {
+    -0.2 * paper(r, th) * (0.5 + (th / THETA_W).powi(2))
+}
+
+fn field(f: impl Fn(f64, f64) -> f64, se: f64) -> Profile {
+    let mut bins = Vec::new();
+    for i in 0..12 {
+        let r = 3.0 + 0.2 * i as f64;
+        for k in 0..10 {
+            let th = 1.0 + 2.0 * k as f64;
+            bins.push(Bin::new(r, th, f(r, th)).with_vr_se(se));
+        }
+    }
+    Profile::new(bins, THETA_W).unwrap()
+}
+
+fn obs(p: &Profile, mdot: f64) -> Observation<'_> {
+    Observation {
+        profile: p,
+        mass_flow_g_s: mdot,
+        mass_flow_se_g_s: 1.0,
+    }
+}
+
+struct World {
+    best: Profile,
+    friction: Profile,
+    roll: Profile,
+    coh: Profile,
+    poly: Profile,
+}
+
+/// The best case and its probes, each with a small model error.
+fn world() -> World {
+    let se = 0.05;
+    World {
+        best: field(paper, se),
+        friction: field(|r, t| paper(r, t) + 0.1 * friction_shape(r, t), se),
+        roll: field(|r, t| paper(r, t) + 0.15 * rolling_shape(r, t), se),
+        coh: field(|r, t| paper(r, t) + 0.02 * cohesion_shape(r, t), se),
+        // Polydispersity: a response of its own shape (a bulge at mid-radius).
+        poly: field(
+            |r, t| paper(r, t) + 0.5 * (r - 3.5).cos() * (t / THETA_W),
+            se,
+        ),
+    }
+}
+
+fn noisy(f: impl Fn(f64, f64) -> f64, se: f64, seed: u64) -> Profile {
+    let mut rng = rand_pcg::Pcg64::seed_from_u64(seed);
+    let n = Normal::new(0.0, 1.0).unwrap();
+    let mut bins = Vec::new();
+    for b in field(&f, se).bins() {
+        bins.push(
+            Bin::new(b.r_cm, b.theta_deg, b.vr_cm_s + se * n.sample(&mut rng)).with_vr_se(se),
+        );
+    }
+    Profile::new(bins, THETA_W).unwrap()
+}
+
+fn probe(e: Effect, base: f64, v: f64, p: &Profile) -> Probe<'_> {
+    Probe {
+        candidate: candidate(e).unwrap(),
+        base_value: base,
+        probe_value: v,
+        obs: obs(p, 100.0),
+    }
+}
+
+fn run(measured: &Profile, w: &World) -> diagnose::Attribution {
+    let layout = Layout::common(
+        measured,
+        &[&w.best, &w.friction, &w.roll, &w.coh, &w.poly],
+        (0.0, 100.0),
+    )
+    .unwrap();
+    let probes = [
+        probe(Effect::RollingResistance, 0.0, 0.15, &w.roll),
+        probe(Effect::Cohesion, 0.0, 0.02, &w.coh),
+        probe(Effect::Polydispersity, 0.17, 0.32, &w.poly),
+    ];
+    let friction = [Direction {
+        param: "mu_p",
+        delta: 0.1,
+        obs: obs(&w.friction, 100.0),
+    }];
+    attribute(
+        &layout,
+        &obs(measured, 100.0),
+        &obs(&w.best, 100.0),
+        &friction,
+        &probes,
+        0.01,
+    )
+    .unwrap()
+}
+
+#[test]
+fn chi2_tail_matches_tables() {
+    // χ²₁ at 3.841 is the 5 % point, χ²₁₀ at 23.209 the 1 % point.
+    assert!((chi2_sf(3.841, 1.0) - 0.05).abs() < 1e-3);
+    assert!((chi2_sf(23.209, 10.0) - 0.01).abs() < 1e-4);
+    assert_eq!(chi2_sf(0.0, 5.0), 1.0);
+}
+
+#[test]
+fn hidden_rolling_resistance_is_named_with_its_parameter() {
+    let w = world();
+    // μr = 0.1 hidden, a little friction offset too, and noise of the stated size.
+    let measured = noisy(
+        |r, t| paper(r, t) + 0.1 * rolling_shape(r, t) + 0.03 * friction_shape(r, t),
+        0.07,
+        1,
+    );
+    let a = run(&measured, &w);
+    assert_eq!(a.effect, Effect::RollingResistance, "{:#?}", a.candidates);
+    let top = &a.candidates[0];
+    assert!(top.significant && top.delta_bic < 0.0);
+    // The best case's probes carry model noise of 0.05 on 0.07 of measurement noise: the
+    // estimate is within a few per cent of 0.1.
+    assert!(
+        (top.estimate - 0.1).abs() < 0.01,
+        "estimate {}",
+        top.estimate
+    );
+    assert!(top.explained_fraction > 0.9, "{}", top.explained_fraction);
+    assert!(!a.candidates[1..]
+        .iter()
+        .any(|c| c.significant && c.delta_bic < top.delta_bic));
+}
+
+#[test]
+fn hidden_cohesion_is_told_apart_from_rolling_resistance() {
+    let w = world();
+    let measured = noisy(|r, t| paper(r, t) + 0.03 * cohesion_shape(r, t), 0.07, 2);
+    let a = run(&measured, &w);
+    assert_eq!(a.effect, Effect::Cohesion, "{:#?}", a.candidates);
+    assert!((a.candidates[0].estimate - 0.03).abs() < 0.003);
+}
+
+#[test]
+fn pure_friction_offset_or_noise_names_nothing() {
+    let w = world();
+    // A friction offset the grid's direction explains, plus noise: no candidate is needed.
+    let measured = noisy(|r, t| paper(r, t) + 0.05 * friction_shape(r, t), 0.07, 3);
+    let a = run(&measured, &w);
+    assert_eq!(a.effect, Effect::None, "{:#?}", a.candidates);
+    assert!(a.chi2_friction_only < a.chi2_best);
+    // Pure noise: the residual fits within it.
+    let measured = noisy(paper, 0.07, 4);
+    let layout = Layout::common(&measured, &[&w.best], (0.0, 100.0)).unwrap();
+    let r = Residual::of(&layout, &obs(&measured, 100.0), &obs(&w.best, 100.0), 0.01).unwrap();
+    assert!(r.within_noise, "χ² {} over {}", r.chi2_total, r.dof_total);
+    // The noise is 0.07 and σ counts the best case's stated 0.05 too (this synthetic best
+    // case has none in fact): E[χ²/dof] = 0.07² / (0.07² + 0.05²) = 0.662.
+    let expect = 0.07f64.powi(2) / (0.07f64.powi(2) + 0.05f64.powi(2));
+    assert!(
+        (r.chi2_dof_vr - expect).abs() < 0.15,
+        "{} vs {expect}",
+        r.chi2_dof_vr
+    );
+    // The paper-terms residual of identical fields is zero to fit precision.
+    let r = Residual::of(&layout, &obs(&w.best, 100.0), &obs(&w.best, 100.0), 0.01).unwrap();
+    assert!(r.paper.d_a0.unwrap().abs() < 1e-6 && r.paper.d_b1.unwrap().abs() < 1e-9);
+}
+
+#[test]
+fn a_measurement_without_errors_is_refused() {
+    let w = world();
+    let bins: Vec<Bin> = w
+        .best
+        .bins()
+        .iter()
+        .map(|b| Bin::new(b.r_cm, b.theta_deg, b.vr_cm_s))
+        .collect();
+    let bare = Profile::new(bins, THETA_W).unwrap();
+    let e = Layout::common(&bare, &[&w.best], (0.0, 100.0)).unwrap_err();
+    assert!(e.to_string().contains("vr_se_cm_s"), "{e}");
+    let e = Layout::common(&w.best, &[&w.best], (50.0, 60.0)).unwrap_err();
+    assert!(e.to_string().contains("share no bin"), "{e}");
+}

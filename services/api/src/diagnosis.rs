@@ -1,0 +1,677 @@
+//! Diagnoses (issue 6): the loop from a finished job's residual to the missing effect.
+//!
+//! A diagnosis is a small state machine kept in the store, advanced by the housekeeping task:
+//! - `probing`: one child job per candidate effect runs the best case with that effect
+//!   switched on (the signature); the friction neighbours come free from the job's own grid;
+//! - `recalibrating`: when the probes are done, the residual is attributed
+//!   ([`diagnose::attribute`]); if an effect is significant, a child job recalibrates with its
+//!   parameter as a new grid axis, jointly with the friction axes around the best case;
+//! - `done` with a [`diagnose::Report`] (error before and after), or `failed` with the reason.
+//!
+//! Probe and recalibration cases are ordinary jobs: the same scheduler, workers and store, and
+//! a case shared with any other job runs once.
+
+use std::collections::BTreeMap;
+
+use calib::{JobRequest, Measured, RankEntry};
+use diagnose::{Effect, Layout, Observation, Residual};
+use hopper::CaseSpec;
+use profile::Profile;
+use serde::{Deserialize, Serialize};
+use serde_json::{Map, Value};
+use store::{DiagnosisRow, DiagnosisUpdate};
+
+use crate::scheduler::{preset_of, ranking_of, request_of, submit};
+use crate::{ApiError, SharedState};
+
+/// What `POST /v1/jobs/{id}/diagnosis` accepts (every field optional).
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DiagnosisOptions {
+    /// Significance level of the within-noise test and of each candidate (after the
+    /// Bonferroni correction).
+    #[serde(default = "default_alpha")]
+    pub alpha: f64,
+    /// Standard error of the measured ṁ, g/s (default 1 % of it).
+    #[serde(default)]
+    pub mass_flow_se_g_s: Option<f64>,
+    /// Only these candidates (default: every one the job's model lacks).
+    #[serde(default)]
+    pub effects: Option<Vec<Effect>>,
+    /// Recalibrate the friction axes around the best case together with the effect's
+    /// parameter (default true); false keeps the best case's friction.
+    #[serde(default = "yes")]
+    pub recalibrate_friction: bool,
+}
+
+fn default_alpha() -> f64 {
+    0.01
+}
+
+fn yes() -> bool {
+    true
+}
+
+impl Default for DiagnosisOptions {
+    fn default() -> Self {
+        DiagnosisOptions {
+            alpha: default_alpha(),
+            mass_flow_se_g_s: None,
+            effects: None,
+            recalibrate_friction: true,
+        }
+    }
+}
+
+/// What a diagnosis ran, kept in the store.
+#[derive(Clone, Debug, Default, Serialize, Deserialize)]
+pub struct Plan {
+    /// The best case of the job, and its grid point.
+    pub best_case_id: String,
+    pub best_params: Map<String, Value>,
+    /// Friction neighbours on the job's grid: (axis, value − best value, case id).
+    pub friction: Vec<(String, f64, String)>,
+    /// Probe job per effect, with the base and probe values.
+    pub probes: Vec<ProbePlan>,
+}
+
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct ProbePlan {
+    pub effect: Effect,
+    pub job_id: String,
+    pub base_value: f64,
+    pub probe_value: f64,
+}
+
+/// `GET /v1/jobs/{id}/diagnosis`.
+#[derive(Clone, Debug, Serialize)]
+pub struct DiagnosisView {
+    pub id: String,
+    pub job_id: String,
+    pub state: String,
+    pub created_at: f64,
+    pub updated_at: f64,
+    pub options: Value,
+    pub best_case_id: String,
+    pub probe_jobs: BTreeMap<String, String>,
+    pub recalibration_job_id: Option<String>,
+    /// Cases of the child jobs done (or failed) and in all.
+    pub cases_finished: i64,
+    pub cases_total: i64,
+    pub error: Option<String>,
+    /// The answer (`effect`, `parameter`, `chi2_dof_before`, `chi2_dof_after`, `candidates`,
+    /// …) once `state` is `done`.
+    #[serde(flatten)]
+    pub report: Option<Value>,
+}
+
+fn bad(field: &str, reason: impl Into<String>) -> ApiError {
+    ApiError::invalid(field, reason)
+}
+
+/// A failure of a diagnosis step, kept with its reason (unlike `ApiError::internal`, whose
+/// reason a client never sees: this one is stored as the diagnosis's `error`).
+fn fail(reason: impl Into<String>) -> ApiError {
+    ApiError::new(
+        axum::http::StatusCode::INTERNAL_SERVER_ERROR,
+        "diagnosis_failed",
+        None,
+        reason,
+    )
+}
+
+fn conflict(reason: impl Into<String>) -> ApiError {
+    ApiError::new(
+        axum::http::StatusCode::CONFLICT,
+        "not_ready",
+        Some("job".into()),
+        reason,
+    )
+}
+
+/// Starts a diagnosis of a finished job.
+pub async fn start(
+    state: &SharedState,
+    job_id: &str,
+    opts: DiagnosisOptions,
+) -> Result<DiagnosisView, ApiError> {
+    if !(opts.alpha > 0.0 && opts.alpha < 0.5) {
+        return Err(bad(
+            "alpha",
+            format!("must be in (0, 0.5), got {}", opts.alpha),
+        ));
+    }
+    if let Some(se) = opts.mass_flow_se_g_s {
+        if !(se > 0.0 && se.is_finite()) {
+            return Err(bad(
+                "mass_flow_se_g_s",
+                format!("must be positive, got {se}"),
+            ));
+        }
+    }
+    if opts.effects.as_ref().is_some_and(|e| e.is_empty()) {
+        return Err(bad("effects", "give at least one effect, or leave it out"));
+    }
+    if opts
+        .effects
+        .as_ref()
+        .is_some_and(|e| e.contains(&Effect::None))
+    {
+        return Err(bad("effects", "`none` is an answer, not a candidate"));
+    }
+    let job = state.store.get_job(job_id).await?;
+    let ranking = ranking_of(state, job_id).await?;
+    if !ranking.complete {
+        return Err(conflict(
+            "the job has not finished; diagnose it when its ranking is final",
+        ));
+    }
+    let best = ranking
+        .entries
+        .iter()
+        .find(|e| e.rank == Some(1) && e.state == "done")
+        .ok_or_else(|| conflict("the job has no ranked case to diagnose"))?;
+    let req = request_of(&job)?;
+    let best_case = state.store.get_case(&best.case_id).await?;
+    let best_spec: CaseSpec =
+        serde_json::from_str(&best_case.spec_json).map_err(ApiError::internal)?;
+    measured_profile(&job.measured_csv, &best_spec)?;
+
+    let mut plan = Plan {
+        best_case_id: best.case_id.clone(),
+        best_params: best.params.clone(),
+        friction: friction_neighbours(state, job_id, &req, best).await?,
+        probes: Vec::new(),
+    };
+    let id = store::random_token();
+    for c in diagnose::applicable(&best_spec) {
+        if opts
+            .effects
+            .as_ref()
+            .is_some_and(|e| !e.contains(&c.effect))
+        {
+            continue;
+        }
+        let base_value = (c.base)(&best_spec);
+        let probe_value = (c.probe)(&best_spec);
+        let child = child_request(
+            &req,
+            &job.measured_csv,
+            job.measured_mass_flow_g_s,
+            &best_spec,
+            c.overrides(&best_spec, probe_value),
+            BTreeMap::new(),
+            format!("diagnosis {id}: probe {}", c.effect.key()),
+        )?;
+        let sub = submit(state, &child).await?;
+        plan.probes.push(ProbePlan {
+            effect: c.effect,
+            job_id: sub.id,
+            base_value,
+            probe_value,
+        });
+    }
+    let options_json = serde_json::to_string(&opts).map_err(ApiError::internal)?;
+    let plan_json = serde_json::to_string(&plan).map_err(ApiError::internal)?;
+    state
+        .store
+        .create_diagnosis(&id, job_id, &options_json, &plan_json)
+        .await?;
+    tracing::info!(diagnosis = %id, job = %job_id, probes = plan.probes.len(), "diagnosis started");
+    view(state, &state.store.get_diagnosis(&id).await?).await
+}
+
+/// The newest diagnosis of a job, as the API shows it.
+pub async fn latest(state: &SharedState, job_id: &str) -> Result<DiagnosisView, ApiError> {
+    state.store.get_job(job_id).await?;
+    let row = state.store.latest_diagnosis(job_id).await?;
+    view(state, &row).await
+}
+
+async fn view(state: &SharedState, row: &DiagnosisRow) -> Result<DiagnosisView, ApiError> {
+    let plan: Plan = serde_json::from_str(&row.plan_json).map_err(ApiError::internal)?;
+    let (mut finished, mut total) = (0, 0);
+    let jobs = plan
+        .probes
+        .iter()
+        .map(|p| p.job_id.clone())
+        .chain(row.recal_job_id.clone());
+    for j in jobs {
+        if let Ok(c) = state.store.job_counts(&j).await {
+            finished += c.done + c.failed + c.cancelled;
+            total += c.total();
+        }
+    }
+    Ok(DiagnosisView {
+        id: row.id.clone(),
+        job_id: row.job_id.clone(),
+        state: row.state.clone(),
+        created_at: row.created_at,
+        updated_at: row.updated_at,
+        options: serde_json::from_str(&row.options_json).unwrap_or(Value::Null),
+        best_case_id: plan.best_case_id.clone(),
+        probe_jobs: plan
+            .probes
+            .iter()
+            .map(|p| (p.effect.key().to_string(), p.job_id.clone()))
+            .collect(),
+        recalibration_job_id: row.recal_job_id.clone(),
+        cases_finished: finished,
+        cases_total: total,
+        error: row.error.clone(),
+        report: row
+            .report_json
+            .as_deref()
+            .and_then(|t| serde_json::from_str(t).ok()),
+    })
+}
+
+fn measured_profile(csv: &str, spec: &CaseSpec) -> Result<Profile, ApiError> {
+    let p = Profile::from_csv_str(csv, spec.theta_w_deg).map_err(ApiError::internal)?;
+    if !p.has_vr_se() {
+        return Err(bad(
+            "measured.profile_csv",
+            "has no vr_se_cm_s column: a diagnosis judges the residual against the measurement error",
+        ));
+    }
+    Ok(p)
+}
+
+/// The grid axes of a job, as the plan expanded them.
+fn grid_of(req: &JobRequest) -> BTreeMap<String, Vec<Value>> {
+    req.grid.clone().unwrap_or_else(calib::paper_grid)
+}
+
+fn same(a: Option<&Value>, b: Option<&Value>) -> bool {
+    match (a.and_then(Value::as_f64), b.and_then(Value::as_f64)) {
+        (Some(x), Some(y)) => (x - y).abs() <= 1e-12 * x.abs().max(1.0),
+        _ => a == b,
+    }
+}
+
+/// For each numeric grid axis with more than one value: the done cases one grid step either
+/// side of the best case, everything else equal.
+async fn friction_neighbours(
+    state: &SharedState,
+    job_id: &str,
+    req: &JobRequest,
+    best: &RankEntry,
+) -> Result<Vec<(String, f64, String)>, ApiError> {
+    let rows = state.store.job_cases(job_id).await?;
+    let mut out = Vec::new();
+    for (axis, _) in grid_of(req).iter().filter(|(_, v)| v.len() > 1) {
+        let Some(b) = best.params.get(axis).and_then(Value::as_f64) else {
+            continue;
+        };
+        for r in rows.iter().filter(|r| r.state == "done") {
+            let params: Map<String, Value> =
+                serde_json::from_str(&r.params_json).unwrap_or_default();
+            let Some(v) = params.get(axis).and_then(Value::as_f64) else {
+                continue;
+            };
+            let others_equal = best
+                .params
+                .iter()
+                .all(|(k, bv)| k == axis || same(params.get(k), Some(bv)));
+            if others_equal && (v - b).abs() > 1e-12 && is_adjacent(&grid_of(req)[axis], b, v) {
+                out.push((axis.clone(), v - b, r.case_id.clone()));
+            }
+        }
+    }
+    Ok(out)
+}
+
+/// `v` is the next value above or below `b` among an axis's values.
+fn is_adjacent(values: &[Value], b: f64, v: f64) -> bool {
+    let mut xs: Vec<f64> = values.iter().filter_map(Value::as_f64).collect();
+    xs.sort_by(f64::total_cmp);
+    xs.dedup();
+    let Some(i) = xs.iter().position(|x| (x - b).abs() <= 1e-12) else {
+        return false;
+    };
+    let near = |j: Option<usize>| {
+        j.and_then(|j| xs.get(j))
+            .is_some_and(|x| (x - v).abs() <= 1e-12)
+    };
+    near(i.checked_sub(1)) || near(Some(i + 1))
+}
+
+/// A child job: the parent's preset, system, measured data, ranking and seed; the best case's
+/// full spec as overrides; then `extra` and the child's own `grid`.
+fn child_request(
+    parent: &JobRequest,
+    measured_csv: &str,
+    measured_mass_flow_g_s: f64,
+    best: &CaseSpec,
+    extra: Map<String, Value>,
+    grid: BTreeMap<String, Vec<Value>>,
+    name: String,
+) -> Result<JobRequest, ApiError> {
+    let mut overrides = match serde_json::to_value(best) {
+        Ok(Value::Object(m)) => m,
+        _ => return Err(ApiError::internal("case spec is not an object")),
+    };
+    overrides.remove("preset");
+    overrides.remove("seed");
+    overrides.extend(extra);
+    let mut grid = grid;
+    if grid.is_empty() {
+        // A one-case grid over a key the overrides already fix.
+        grid.insert("mu_p".into(), vec![Value::from(best.mu_p)]);
+    }
+    Ok(JobRequest {
+        name: Some(name),
+        preset: parent.preset.clone(),
+        system: Default::default(),
+        overrides,
+        grid: Some(grid),
+        measured: Measured {
+            dataset: None,
+            profile_csv: Some(measured_csv.to_string()),
+            mass_flow_g_s: Some(measured_mass_flow_g_s),
+        },
+        seed: Some(best.seed),
+        ranking: parent.ranking.clone(),
+        max_attempts: parent.max_attempts,
+    })
+}
+
+/// One housekeeping pass over the diagnoses that wait for cases.
+pub async fn advance_all(state: &SharedState) -> Result<(), ApiError> {
+    for row in state.store.active_diagnoses().await? {
+        if let Err(e) = advance(state, &row).await {
+            tracing::warn!(diagnosis = %row.id, "diagnosis failed: {}", e.reason);
+            state
+                .store
+                .update_diagnosis(
+                    &row.id,
+                    &DiagnosisUpdate {
+                        state: "failed".into(),
+                        error: Some(e.reason.clone()),
+                        ..Default::default()
+                    },
+                )
+                .await?;
+        }
+    }
+    Ok(())
+}
+
+async fn finished(state: &SharedState, job_id: &str) -> Result<bool, ApiError> {
+    Ok(state.store.get_job(job_id).await?.ranking_json.is_some())
+}
+
+/// A done case's profile and ṁ.
+struct CaseObs {
+    case_id: String,
+    profile: Profile,
+    mass_flow_g_s: f64,
+    mass_flow_se_g_s: f64,
+}
+
+impl CaseObs {
+    fn obs(&self) -> Observation<'_> {
+        Observation {
+            profile: &self.profile,
+            mass_flow_g_s: self.mass_flow_g_s,
+            mass_flow_se_g_s: self.mass_flow_se_g_s,
+        }
+    }
+}
+
+async fn case_obs(state: &SharedState, case_id: &str, theta_w: f64) -> Option<CaseObs> {
+    let c = state.store.get_case(case_id).await.ok()?;
+    if c.state != "done" {
+        return None;
+    }
+    let profile = calib::model_profile(c.profile_csv.as_deref()?, theta_w).ok()?;
+    let se = c
+        .result_json
+        .as_deref()
+        .and_then(|t| serde_json::from_str::<Value>(t).ok())
+        .and_then(|v| v["mass_flow_se_g_s"].as_f64())
+        .unwrap_or(0.0);
+    Some(CaseObs {
+        case_id: case_id.to_string(),
+        profile,
+        mass_flow_g_s: c.mass_flow_g_s?,
+        mass_flow_se_g_s: se,
+    })
+}
+
+/// The case ranked first in a finished job.
+fn first_of(r: &calib::Ranking) -> Option<&RankEntry> {
+    r.entries
+        .iter()
+        .find(|e| e.rank == Some(1) && e.state == "done")
+}
+
+async fn advance(state: &SharedState, row: &DiagnosisRow) -> Result<(), ApiError> {
+    let plan: Plan = serde_json::from_str(&row.plan_json).map_err(ApiError::internal)?;
+    let opts: DiagnosisOptions =
+        serde_json::from_str(&row.options_json).map_err(ApiError::internal)?;
+    let waiting = match row.state.as_str() {
+        "probing" => plan.probes.iter().map(|p| p.job_id.clone()).collect(),
+        _ => row.recal_job_id.clone().into_iter().collect::<Vec<_>>(),
+    };
+    for j in &waiting {
+        if !finished(state, j).await? {
+            return Ok(());
+        }
+    }
+    let job = state.store.get_job(&row.job_id).await?;
+    let req = request_of(&job)?;
+    let best_case = state.store.get_case(&plan.best_case_id).await?;
+    let best_spec: CaseSpec =
+        serde_json::from_str(&best_case.spec_json).map_err(ApiError::internal)?;
+    let theta_w = best_spec.theta_w_deg;
+    let measured = measured_profile(&job.measured_csv, &best_spec)?;
+    let m_se = opts
+        .mass_flow_se_g_s
+        .unwrap_or(0.01 * job.measured_mass_flow_g_s);
+    let meas = Observation {
+        profile: &measured,
+        mass_flow_g_s: job.measured_mass_flow_g_s,
+        mass_flow_se_g_s: m_se,
+    };
+    let best = case_obs(state, &plan.best_case_id, theta_w)
+        .await
+        .ok_or_else(|| fail("the best case has no result"))?;
+    let mut friction = Vec::new();
+    for (axis, delta, case_id) in &plan.friction {
+        if let Some(o) = case_obs(state, case_id, theta_w).await {
+            friction.push((axis.clone(), *delta, o));
+        }
+    }
+    let mut probes = Vec::new();
+    for p in &plan.probes {
+        let ranking = ranking_of(state, &p.job_id).await?;
+        let Some(e) = ranking.entries.iter().find(|e| e.state == "done") else {
+            continue;
+        };
+        let (Some(c), Some(o)) = (
+            diagnose::candidate(p.effect),
+            case_obs(state, &e.case_id, theta_w).await,
+        ) else {
+            continue;
+        };
+        probes.push((c, p.base_value, p.probe_value, o));
+    }
+    let preset = preset_of(&req);
+    let range = calib::r_range(preset, &req.ranking);
+    let layout_of = |extra: Option<&Profile>| {
+        let mut models: Vec<&Profile> = vec![&best.profile];
+        models.extend(friction.iter().map(|f| &f.2.profile));
+        models.extend(probes.iter().map(|p| &p.3.profile));
+        models.extend(extra);
+        Layout::common(&measured, &models, range)
+    };
+    let diag_err = |e: diagnose::Error| bad("measured.profile_csv", e.to_string());
+    let layout = layout_of(None).map_err(diag_err)?;
+    let dirs: Vec<diagnose::Direction<'_>> = friction
+        .iter()
+        .map(|(axis, delta, o)| diagnose::Direction {
+            param: axis,
+            delta: *delta,
+            obs: o.obs(),
+        })
+        .collect();
+    let prb: Vec<diagnose::Probe<'_>> = probes
+        .iter()
+        .map(|(c, b, v, o)| diagnose::Probe {
+            candidate: c,
+            base_value: *b,
+            probe_value: *v,
+            obs: o.obs(),
+        })
+        .collect();
+    let mut attribution = diagnose::attribute(&layout, &meas, &best.obs(), &dirs, &prb, opts.alpha)
+        .map_err(diag_err)?;
+    let before = Residual::of(&layout, &meas, &best.obs(), opts.alpha).map_err(diag_err)?;
+    if before.within_noise {
+        attribution.effect = Effect::None;
+    }
+
+    if row.state == "probing" && attribution.effect != Effect::None {
+        // Recalibrate: the effect's values × the friction axes around the best case.
+        let Some(c) = diagnose::candidate(attribution.effect) else {
+            return Err(fail("chosen effect has no candidate"));
+        };
+        let Some(score) = attribution.candidates.first() else {
+            return Err(fail("chosen effect has no score"));
+        };
+        let mut grid = BTreeMap::new();
+        grid.insert(
+            c.param.to_string(),
+            diagnose::recalibration_values(c, score)
+                .into_iter()
+                .map(Value::from)
+                .collect(),
+        );
+        if opts.recalibrate_friction {
+            for (axis, values) in grid_of(&req).iter().filter(|(_, v)| v.len() > 1) {
+                let Some(b) = plan.best_params.get(axis).and_then(Value::as_f64) else {
+                    continue;
+                };
+                let near: Vec<Value> = values
+                    .iter()
+                    .filter(|v| {
+                        v.as_f64()
+                            .is_some_and(|x| (x - b).abs() <= 1e-12 || is_adjacent(values, b, x))
+                    })
+                    .cloned()
+                    .collect();
+                grid.insert(axis.clone(), near);
+            }
+        }
+        let child = child_request(
+            &req,
+            &job.measured_csv,
+            job.measured_mass_flow_g_s,
+            &best_spec,
+            (c.enable)(&best_spec),
+            grid,
+            format!("diagnosis {}: recalibrate with {}", row.id, c.effect.key()),
+        )?;
+        let sub = submit(state, &child).await?;
+        state
+            .store
+            .update_diagnosis(
+                &row.id,
+                &DiagnosisUpdate {
+                    state: "recalibrating".into(),
+                    recal_job_id: Some(sub.id.clone()),
+                    plan_json: serde_json::to_string(&plan).ok(),
+                    ..Default::default()
+                },
+            )
+            .await?;
+        tracing::info!(diagnosis = %row.id, effect = attribution.effect.key(), recal = %sub.id, "recalibrating");
+        return Ok(());
+    }
+
+    // Done: with the recalibration's best case, or with `none`.
+    let before_summary = diagnose::Summary::of(&best.case_id, plan.best_params.clone(), &before);
+    let mut report = diagnose::Report {
+        parameter: None,
+        chi2_dof_before: before.chi2_dof_vr,
+        chi2_dof_after: None,
+        conclusion: String::new(),
+        before: before_summary,
+        after: None,
+        residual_before: before.clone(),
+        residual_after: None,
+        attribution,
+    };
+    if let Some(recal) = &row.recal_job_id {
+        let ranking = ranking_of(state, recal).await?;
+        let first = first_of(&ranking).ok_or_else(|| fail("the recalibration ranked no case"))?;
+        let after_obs = case_obs(state, &first.case_id, theta_w)
+            .await
+            .ok_or_else(|| fail("the recalibrated case has no result"))?;
+        // One layout for before and after, so both count the same bins.
+        let layout = layout_of(Some(&after_obs.profile)).map_err(diag_err)?;
+        let before = Residual::of(&layout, &meas, &best.obs(), opts.alpha).map_err(diag_err)?;
+        let after = Residual::of(&layout, &meas, &after_obs.obs(), opts.alpha).map_err(diag_err)?;
+        let effect = report.attribution.effect;
+        let c = diagnose::candidate(effect);
+        report.parameter = c.and_then(|c| {
+            first
+                .params
+                .get(c.param)
+                .and_then(Value::as_f64)
+                .map(|v| diagnose::Fitted {
+                    param: c.param.to_string(),
+                    value: v,
+                    unit: c.unit.to_string(),
+                })
+        });
+        report.chi2_dof_before = before.chi2_dof_vr;
+        report.chi2_dof_after = Some(after.chi2_dof_vr);
+        report.before = diagnose::Summary::of(&best.case_id, plan.best_params.clone(), &before);
+        report.after = Some(diagnose::Summary::of(
+            &after_obs.case_id,
+            first.params.clone(),
+            &after,
+        ));
+        report.conclusion = format!(
+            "{}: adding {} = {} cuts the v_r χ²/dof from {:.2} to {:.2} ({}).",
+            effect.key(),
+            report.parameter.as_ref().map_or("?", |p| p.param.as_str()),
+            report.parameter.as_ref().map_or(f64::NAN, |p| p.value),
+            before.chi2_dof_vr,
+            after.chi2_dof_vr,
+            if after.within_noise {
+                "the model now fits within noise"
+            } else {
+                "a residual remains"
+            }
+        );
+        report.residual_before = before;
+        report.residual_after = Some(after);
+    } else if report.residual_before.within_noise {
+        report.conclusion = format!(
+            "none: the best case already fits within noise (χ²/dof {:.2}, p = {:.2}).",
+            report.residual_before.chi2_total / report.residual_before.dof_total as f64,
+            report.residual_before.p_value
+        );
+    } else {
+        report.conclusion = format!(
+            "none: no candidate explains the residual significantly beyond friction (χ²/dof {:.2}).",
+            report.chi2_dof_before
+        );
+    }
+    state
+        .store
+        .update_diagnosis(
+            &row.id,
+            &DiagnosisUpdate {
+                state: "done".into(),
+                report_json: Some(serde_json::to_string(&report).map_err(ApiError::internal)?),
+                ..Default::default()
+            },
+        )
+        .await?;
+    tracing::info!(diagnosis = %row.id, effect = report.attribution.effect.key(), "diagnosis done");
+    Ok(())
+}

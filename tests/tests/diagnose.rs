@@ -1,0 +1,273 @@
+//! Closing the loop end to end (issue 6): "measured" data made with the DEM itself, with an
+//! effect the job does not declare, 1.5 % noise and a bed of another seed; a friction-only
+//! calibration over HTTP with real worker processes; then `POST /v1/jobs/{id}/diagnosis`
+//! must name the hidden effect and at least halve the v_r χ²/dof — and name nothing for data
+//! made without a hidden effect.
+#![allow(clippy::unwrap_used)]
+
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+use rand::SeedableRng;
+use rand_distr::{Distribution, Normal};
+use serde_json::{json, Map, Value};
+
+fn bed_dir() -> PathBuf {
+    Path::new(env!("CARGO_TARGET_TMPDIR")).join("e2e-beds")
+}
+
+struct Reaper(Vec<Child>);
+impl Drop for Reaper {
+    fn drop(&mut self) {
+        for c in &mut self.0 {
+            let _ = c.kill();
+            let _ = c.wait();
+        }
+    }
+}
+
+fn spawn_worker(url: &str, name: &str) -> Child {
+    Command::new(env!("CARGO_BIN_EXE_e2e-worker"))
+        .args([
+            "--api",
+            url,
+            "--threads",
+            "1",
+            "--poll-secs",
+            "0.2",
+            "--name",
+            name,
+            "--bed-dir",
+        ])
+        .arg(bed_dir())
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .spawn()
+        .expect("worker starts")
+}
+
+/// The friction the "measured" data were made with (on the job's grid).
+const TRUTH: (f64, f64, f64) = (0.15, 0.4, 0.4);
+/// Relative noise added to the "measurement".
+const NOISE: f64 = 0.015;
+
+/// Runs the real DEM at the truth with `hidden` overrides and a bed seed of its own, keeps
+/// the v_r columns, adds 1.5 % Gaussian noise (and says so in the standard errors).
+fn measured(hidden: &[(&str, Value)], noise_seed: u64) -> (String, f64) {
+    let mut o = Map::new();
+    o.insert("mu_g".into(), json!(TRUTH.0));
+    o.insert("mu_p".into(), json!(TRUTH.1));
+    o.insert("mu_w".into(), json!(TRUTH.2));
+    o.insert("seed".into(), json!(7));
+    for (k, v) in hidden {
+        o.insert((*k).into(), v.clone());
+    }
+    let spec = hopper::CaseSpec::from_overrides(hopper::Preset::Smoke, &o).unwrap();
+    let run = hopper::run_case(
+        &spec,
+        hopper::RunOptions {
+            threads: 2,
+            bed_dir: Some(bed_dir()),
+            progress: None,
+            cancel: None,
+        },
+    )
+    .unwrap();
+    let prof = calib::model_profile(&run.profile_csv(), spec.theta_w_deg).unwrap();
+    let mut rng = rand_pcg::Pcg64::seed_from_u64(noise_seed);
+    let unit = Normal::new(0.0, 1.0).unwrap();
+    let mut csv = String::from("r_cm,theta_deg,vr_cm_s,vr_se_cm_s\n");
+    for b in prof.bins() {
+        let v = b.vr_cm_s * (1.0 + NOISE * unit.sample(&mut rng));
+        let se = (b.vr_se_cm_s.unwrap_or(0.0).powi(2) + (NOISE * b.vr_cm_s).powi(2)).sqrt();
+        csv.push_str(&format!(
+            "{},{},{v:.4},{:.4}\n",
+            b.r_cm,
+            b.theta_deg,
+            se.max(1e-3)
+        ));
+    }
+    let mdot = run.mass_flow_g_s * (1.0 + NOISE * unit.sample(&mut rng));
+    (csv, mdot)
+}
+
+async fn send(r: reqwest::RequestBuilder) -> (u16, Value) {
+    let r = r.send().await.expect("request");
+    let status = r.status().as_u16();
+    (status, r.json().await.unwrap_or(Value::Null))
+}
+
+async fn wait_job(c: &reqwest::Client, base: &str, id: &str, limit: Duration) -> Value {
+    let t0 = Instant::now();
+    loop {
+        let (_, v) = send(c.get(format!("{base}/v1/jobs/{id}"))).await;
+        if matches!(v["state"].as_str(), Some("done" | "failed" | "cancelled")) {
+            return v;
+        }
+        assert!(t0.elapsed() < limit, "job {id} did not finish: {v}");
+        tokio::time::sleep(Duration::from_millis(300)).await;
+    }
+}
+
+async fn diagnose(c: &reqwest::Client, base: &str, csv: &str, mdot: f64, limit: Duration) -> Value {
+    let job = json!({
+        "preset": "smoke",
+        "grid": {"mu_g": [TRUTH.0], "mu_p": [0.3, 0.4, 0.5], "mu_w": [TRUTH.2]},
+        "measured": {"profile_csv": csv, "mass_flow_g_s": mdot},
+    });
+    let (status, sub) = send(c.post(format!("{base}/v1/jobs")).json(&job)).await;
+    assert_eq!(status, 201, "{sub}");
+    let id = sub["id"].as_str().unwrap().to_string();
+    let j = wait_job(c, base, &id, limit).await;
+    assert_eq!(j["state"], "done", "{j}");
+    let url = format!("{base}/v1/jobs/{id}/diagnosis");
+    let opts = json!({"mass_flow_se_g_s": NOISE * mdot});
+    let (status, d) = send(c.post(&url).json(&opts)).await;
+    assert_eq!(status, 202, "{d}");
+    let t0 = Instant::now();
+    loop {
+        let (status, d) = send(c.get(&url)).await;
+        assert_eq!(status, 200, "{d}");
+        match d["state"].as_str() {
+            Some("done") => return d,
+            Some("failed") => panic!("diagnosis failed: {d}"),
+            _ => {}
+        }
+        assert!(t0.elapsed() < limit, "diagnosis did not finish: {d}");
+        tokio::time::sleep(Duration::from_millis(500)).await;
+    }
+}
+
+fn table(d: &Value) -> String {
+    d["candidates"]
+        .as_array()
+        .into_iter()
+        .flatten()
+        .map(|c| {
+            format!(
+                "{} Δχ²={:.1} ΔBIC={:.1} p={:.2e} est={:.4} sig={}",
+                c["effect"],
+                c["delta_chi2"].as_f64().unwrap_or(f64::NAN),
+                c["delta_bic"].as_f64().unwrap_or(f64::NAN),
+                c["p_value_adjusted"].as_f64().unwrap_or(f64::NAN),
+                c["estimate"].as_f64().unwrap_or(f64::NAN),
+                c["significant"]
+            )
+        })
+        .collect::<Vec<_>>()
+        .join("\n")
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn diagnosis_names_the_hidden_effect_and_nothing_for_a_control() {
+    let dir = tempfile::tempdir().unwrap();
+    let db = dir.path().join("diag.db");
+    let server = api::start(
+        &db,
+        "127.0.0.1:0".parse().unwrap(),
+        api::Config {
+            lease_secs: 20.0,
+            ..Default::default()
+        },
+        None,
+    )
+    .await
+    .unwrap();
+    let base = server.url();
+    let _workers = Reaper(vec![spawn_worker(&base, "w1"), spawn_worker(&base, "w2")]);
+    let c = reqwest::Client::new();
+    let limit = Duration::from_secs(900);
+
+    // The "measurements" (the DEM, one at a time, before the workers get busy).
+    let (roll_csv, roll_mdot) =
+        tokio::task::spawn_blocking(|| measured(&[("mu_r", json!(0.1))], 11))
+            .await
+            .unwrap();
+    let (coh_csv, coh_mdot) =
+        tokio::task::spawn_blocking(|| measured(&[("surface_energy_j_m2", json!(0.03))], 12))
+            .await
+            .unwrap();
+    let (ctl_csv, ctl_mdot) = tokio::task::spawn_blocking(|| measured(&[], 13))
+        .await
+        .unwrap();
+
+    // Hidden rolling resistance.
+    let d = diagnose(&c, &base, &roll_csv, roll_mdot, limit).await;
+    let (before, after) = (
+        d["chi2_dof_before"].as_f64().unwrap(),
+        d["chi2_dof_after"].as_f64().unwrap_or(f64::NAN),
+    );
+    eprintln!(
+        "rolling: {} before {before:.2} after {after:.2} param {}\n{}",
+        d["effect"],
+        d["parameter"],
+        table(&d)
+    );
+    assert_eq!(d["effect"], "rolling_resistance", "{}", table(&d));
+    assert!(after <= 0.5 * before, "χ²/dof {before} → {after}");
+    assert_eq!(d["parameter"]["param"], "mu_r");
+    assert!(d["residual_before"]["bins"].as_array().unwrap().len() > 10);
+    assert!(d["residual_after"]["bins"].is_array());
+
+    // Hidden cohesion: told apart from rolling resistance.
+    let d = diagnose(&c, &base, &coh_csv, coh_mdot, limit).await;
+    let (before, after) = (
+        d["chi2_dof_before"].as_f64().unwrap(),
+        d["chi2_dof_after"].as_f64().unwrap_or(f64::NAN),
+    );
+    eprintln!(
+        "cohesion: {} before {before:.2} after {after:.2} param {}\n{}",
+        d["effect"],
+        d["parameter"],
+        table(&d)
+    );
+    assert_eq!(d["effect"], "cohesion", "{}", table(&d));
+    assert!(after <= 0.5 * before, "χ²/dof {before} → {after}");
+
+    // Control: no hidden effect.
+    let d = diagnose(&c, &base, &ctl_csv, ctl_mdot, limit).await;
+    eprintln!(
+        "control: {} before {:.2}: {}\n{}",
+        d["effect"],
+        d["chi2_dof_before"].as_f64().unwrap_or(f64::NAN),
+        d["conclusion"],
+        table(&d)
+    );
+    assert_eq!(d["effect"], "none", "{}", table(&d));
+    assert!(d["chi2_dof_after"].is_null());
+    assert!(
+        d["candidates"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .all(|c| c["significant"] == false),
+        "{}",
+        table(&d)
+    );
+
+    // Bad input: unknown option, a job that is not finished, no such job.
+    let (status, e) = send(
+        c.post(format!("{base}/v1/jobs/nope/diagnosis"))
+            .json(&json!({})),
+    )
+    .await;
+    assert_eq!(status, 404, "{e}");
+    let (_, jobs) = send(c.get(format!("{base}/v1/jobs"))).await;
+    let any = jobs["jobs"][0]["id"].as_str().unwrap_or("").to_string();
+    let (status, e) = send(
+        c.post(format!("{base}/v1/jobs/{any}/diagnosis"))
+            .json(&json!({"alpha": 2})),
+    )
+    .await;
+    assert_eq!(status, 422, "{e}");
+    assert_eq!(e["field"], "alpha", "{e}");
+    let (status, e) = send(
+        c.post(format!("{base}/v1/jobs/{any}/diagnosis"))
+            .json(&json!({"bogus": 1})),
+    )
+    .await;
+    assert_eq!(status, 422, "{e}");
+    assert!(e["reason"].as_str().unwrap_or("").contains("bogus"), "{e}");
+    server.shutdown().await;
+}
