@@ -1,16 +1,16 @@
 //! From the residual to the effect: each candidate's signature (how the observables respond
-//! to its parameter, measured by probe runs around the best case) and a regression of the
-//! residual on it.
+//! to its parameter, measured by a probe run around the best case) and how much of the
+//! residual it explains.
 //!
-//! Everything is whitened by σ = √(se_measured² + se_best²) per observable, so that the
-//! residual vector z = (y_measured − y_best)/σ has unit variance per entry when the model is
-//! right. The alternative every candidate must beat is "friction only": the residual regressed
-//! on the friction directions the grid already ran (finite differences between the best case
-//! and its grid neighbours), since a calibrated grid point is only as good as the grid's
-//! spacing. A candidate's Δχ² is what adding its signature to those directions removes; its
-//! Bayesian information criterion ΔBIC = −Δχ² + ln N charges it for the extra parameter; its
-//! p-value is that of Δχ² under χ²₁ (what a signature unrelated to the residual would give),
-//! Bonferroni-corrected for the number of candidates.
+//! The measurement m is fitted by the family of DEM runs around the best case b,
+//! ŷ(γ) = b + Σ γ_i (y_i − b), where each run y_i changes one parameter by Δ_i (so γ_i Δ_i is
+//! the parameter change), weighting each observable by the variance of the measurement and of
+//! the prediction (see [`fit_family`]). The alternative every candidate must beat is
+//! "friction only": the family of the friction neighbours the grid already ran, since a
+//! calibrated grid point is only as good as the grid's spacing. A candidate's Δχ² is what
+//! adding its probe to that family removes; ΔBIC = −Δχ² + ln N charges it for the extra
+//! parameter; its p-value is that of Δχ² under χ²₁, Bonferroni-corrected for the number of
+//! candidates.
 
 use nalgebra::{DMatrix, DVector};
 use serde::{Deserialize, Serialize};
@@ -69,6 +69,10 @@ pub struct CandidateScore {
     /// How strongly the probe moved the observables: |signature| × probe step (in σ units).
     pub probe_response: f64,
     pub why: String,
+    /// v_r χ²/dof of this effect's best recalibrated case, for the contenders the service
+    /// recalibrated (the DEM's verdict between candidates the linear screen cannot separate).
+    #[serde(default)]
+    pub chi2_dof_recalibrated: Option<f64>,
 }
 
 /// The diagnosis's attribution.
@@ -90,71 +94,84 @@ pub struct Attribution {
     pub effect: Effect,
 }
 
-/// Whitened residual z and signatures on the layout.
-struct Whitened {
-    z: DVector<f64>,
-    sigma: Vec<f64>,
-    best: Vec<f64>,
+/// One DEM run of the family around the best case: its values and their standard errors.
+struct Run {
+    y: Vec<f64>,
+    se: Vec<f64>,
 }
 
-fn whiten(
-    layout: &Layout,
-    measured: &Observation<'_>,
-    best: &Observation<'_>,
-) -> Result<Whitened, Error> {
-    let ym = layout.values(measured)?;
-    let yb = layout.values(best)?;
-    let sigma: Vec<f64> = ym
-        .iter()
-        .zip(&yb)
-        .map(|(a, b)| (a.se * a.se + b.se * b.se).sqrt())
-        .collect();
-    if let Some(i) = sigma.iter().position(|s| !(*s > 0.0)) {
-        return Err(Error::ZeroError { index: i });
-    }
-    let z = DVector::from_iterator(
-        ym.len(),
-        ym.iter()
-            .zip(&yb)
-            .zip(&sigma)
-            .map(|((a, b), s)| (a.v - b.v) / s),
-    );
-    Ok(Whitened {
-        z,
-        sigma,
-        best: yb.iter().map(|v| v.v).collect(),
+fn run_of(layout: &Layout, obs: &Observation<'_>) -> Result<Run, Error> {
+    let v = layout.values(obs)?;
+    Ok(Run {
+        y: v.iter().map(|x| x.v).collect(),
+        se: v.iter().map(|x| x.se).collect(),
     })
 }
 
-/// Signature per unit parameter, whitened.
-fn signature(
-    layout: &Layout,
-    w: &Whitened,
-    obs: &Observation<'_>,
-    delta: f64,
-) -> Result<DVector<f64>, Error> {
-    let y = layout.values(obs)?;
-    Ok(DVector::from_iterator(
-        y.len(),
-        y.iter()
-            .zip(&w.best)
-            .zip(&w.sigma)
-            .map(|((p, b), s)| (p.v - b) / (delta * s)),
-    ))
+/// The fit of the measurement by the family ŷ(γ) = b + Σ γ_i (y_i − b): the best case moved
+/// along the directions the runs span (γ_i Δ_i is the parameter change).
+struct FamilyFit {
+    chi2: f64,
+    gamma: DVector<f64>,
+    cov: Option<DMatrix<f64>>,
 }
 
-/// Least squares of z on the columns of `a`: (χ² left, coefficients, their covariance).
-fn lsq(a: &DMatrix<f64>, z: &DVector<f64>) -> (f64, DVector<f64>, Option<DMatrix<f64>>) {
-    if a.ncols() == 0 {
-        return (z.norm_squared(), DVector::zeros(0), None);
+/// Weighted least squares of the measurement on the family, with each observable's variance
+/// that of the measurement *and of the prediction*: var ŷ = se_b² (1 − Σγ)² + Σ γ_i² se_i².
+///
+/// Why not an ordinary regression of (m − b)/σ on (y_i − b)/σ: the best case's sampling noise
+/// is in both sides, so a regression on any probe "explains" part of it — under no effect at
+/// all, Δχ² comes out near N/4 instead of χ²₁. Counting the prediction's own noise in the
+/// weights (iteratively reweighted, the weights depend on γ) restores the χ²₁ null.
+fn fit_family(m: &Run, b: &Run, runs: &[&Run]) -> FamilyFit {
+    let n = m.y.len();
+    let k = runs.len();
+    let mut gamma = DVector::zeros(k);
+    let sigma_of = |g: &DVector<f64>| -> Vec<f64> {
+        let sum: f64 = g.iter().sum();
+        (0..n)
+            .map(|r| {
+                let mut v = m.se[r].powi(2) + (b.se[r] * (1.0 - sum)).powi(2);
+                for (i, run) in runs.iter().enumerate() {
+                    v += (g[i] * run.se[r]).powi(2);
+                }
+                v.max(f64::MIN_POSITIVE).sqrt()
+            })
+            .collect()
+    };
+    let mut cov = None;
+    for _ in 0..if k == 0 { 1 } else { 12 } {
+        let sigma = sigma_of(&gamma);
+        if k == 0 {
+            break;
+        }
+        let a = DMatrix::from_fn(n, k, |r, i| (runs[i].y[r] - b.y[r]) / sigma[r]);
+        let z = DVector::from_fn(n, |r, _| (m.y[r] - b.y[r]) / sigma[r]);
+        let next = a
+            .clone()
+            .svd(true, true)
+            .solve(&z, 1e-12)
+            .unwrap_or_else(|_| DVector::zeros(k));
+        cov = (a.transpose() * &a).try_inverse();
+        let done = (&next - &gamma).amax() < 1e-10;
+        gamma = next;
+        if done {
+            break;
+        }
     }
-    let svd = a.clone().svd(true, true);
-    let beta = svd
-        .solve(z, 1e-12)
-        .unwrap_or_else(|_| DVector::zeros(a.ncols()));
-    let chi2 = (z - a * &beta).norm_squared();
-    let cov = (a.transpose() * a).try_inverse();
-    (chi2, beta, cov)
+    let sigma = sigma_of(&gamma);
+    let chi2 = (0..n)
+        .map(|r| {
+            let pred = b.y[r]
+                + runs
+                    .iter()
+                    .enumerate()
+                    .map(|(i, run)| gamma[i] * (run.y[r] - b.y[r]))
+                    .sum::<f64>();
+            ((m.y[r] - pred) / sigma[r]).powi(2)
+        })
+        .sum();
+    FamilyFit { chi2, gamma, cov }
 }
 
 /// Ranks the candidates by how much of the residual their signatures explain.
@@ -166,34 +183,40 @@ pub fn attribute(
     probes: &[Probe<'_>],
     alpha: f64,
 ) -> Result<Attribution, Error> {
-    let w = whiten(layout, measured, best)?;
+    let m = run_of(layout, measured)?;
+    let b = run_of(layout, best)?;
+    if let Some(i) = (0..m.y.len()).position(|r| !(m.se[r].hypot(b.se[r]) > 0.0)) {
+        return Err(Error::ZeroError { index: i });
+    }
     let n = layout.len();
-    let mut cols: Vec<DVector<f64>> = Vec::new();
+    let mut fr = Vec::new();
     let mut axes = Vec::new();
     for d in friction {
-        cols.push(signature(layout, &w, &d.obs, d.delta)?);
+        fr.push(run_of(layout, &d.obs)?);
         axes.push(format!("{} {:+}", d.param, d.delta));
     }
-    let a0 = DMatrix::from_columns(&cols);
-    let (chi2_0, _, _) = lsq(&a0, &w.z);
-    let m = probes.len().max(1) as f64;
+    let base_runs: Vec<&Run> = fr.iter().collect();
+    let chi2_best = fit_family(&m, &b, &[]).chi2;
+    let chi2_0 = fit_family(&m, &b, &base_runs).chi2.min(chi2_best);
+    let n_cand = probes.len().max(1) as f64;
     let mut rows = Vec::with_capacity(probes.len());
     for p in probes {
         let step = p.probe_value - p.base_value;
-        let s = signature(layout, &w, &p.obs, step)?;
-        let mut c = cols.clone();
-        c.push(s.clone());
-        let a = DMatrix::from_columns(&c);
-        let (chi2_c, beta, cov) = lsq(&a, &w.z);
-        let k = c.len() - 1;
-        let coef = beta[k];
-        let coef_se = cov
+        let run = run_of(layout, &p.obs)?;
+        let mut runs = base_runs.clone();
+        runs.push(&run);
+        let fit = fit_family(&m, &b, &runs);
+        let k = runs.len() - 1;
+        // γ scales the probe's change: the parameter moves by γ Δ.
+        let coef = fit.gamma[k] * step;
+        let coef_se = fit
+            .cov
             .as_ref()
-            .map(|cv| cv[(k, k)].max(0.0).sqrt())
+            .map(|cv| cv[(k, k)].max(0.0).sqrt() * step.abs())
             .unwrap_or(f64::INFINITY);
-        let delta_chi2 = (chi2_0 - chi2_c).max(0.0);
+        let delta_chi2 = (chi2_0 - fit.chi2).max(0.0);
         let p_value = chi2_sf(delta_chi2, 1.0);
-        let p_adj = (p_value * m).min(1.0);
+        let p_adj = (p_value * n_cand).min(1.0);
         let delta_bic = -delta_chi2 + (n as f64).ln();
         let estimate_raw = p.base_value + coef;
         let physical = if p.candidate.one_sided {
@@ -202,7 +225,10 @@ pub fn attribute(
             estimate_raw >= p.candidate.min
         };
         let significant = physical && p_adj < alpha && delta_bic < 0.0;
-        let probe_response = s.norm() * step.abs();
+        let probe_response = (0..n)
+            .map(|r| ((run.y[r] - b.y[r]) / m.se[r].hypot(b.se[r])).powi(2))
+            .sum::<f64>()
+            .sqrt();
         let why = if significant {
             format!(
                 "explains {:.0} % of the residual beyond friction (Δχ² = {delta_chi2:.1}, p = {p_adj:.1e})",
@@ -240,6 +266,7 @@ pub fn attribute(
             significant,
             probe_response,
             why,
+            chi2_dof_recalibrated: None,
         });
     }
     rows.sort_by(|a, b| {
@@ -253,7 +280,7 @@ pub fn attribute(
         .map_or(Effect::None, |r| r.effect);
     Ok(Attribution {
         n_observables: n,
-        chi2_best: w.z.norm_squared(),
+        chi2_best,
         chi2_friction_only: chi2_0,
         friction_axes: axes,
         alpha,

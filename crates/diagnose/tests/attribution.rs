@@ -206,3 +206,40 @@ fn a_measurement_without_errors_is_refused() {
     let e = Layout::common(&w.best, &[&w.best], (50.0, 60.0)).unwrap_err();
     assert!(e.to_string().contains("share no bin"), "{e}");
 }
+
+/// Every run — measurement, best case, friction neighbour, probes — carries its own sampling
+/// noise of the stated size. The best case's noise is then in the residual and in every
+/// signature; a plain regression would find it "explained" by any probe. The family fit must
+/// keep Δχ² at its χ²₁ null: mean about 1, and almost never significant.
+#[test]
+fn shared_best_case_noise_is_not_an_effect() {
+    let se = 0.05;
+    let mut total = 0.0;
+    let mut rows = 0;
+    let mut significant = 0;
+    for seed in 0..20u64 {
+        let s = 100 * seed;
+        let measured = noisy(paper, se, s + 1);
+        let w = World {
+            best: noisy(paper, se, s + 2),
+            friction: noisy(|r, t| paper(r, t) + 0.1 * friction_shape(r, t), se, s + 3),
+            roll: noisy(|r, t| paper(r, t) + 0.15 * rolling_shape(r, t), se, s + 4),
+            coh: noisy(|r, t| paper(r, t) + 0.02 * cohesion_shape(r, t), se, s + 5),
+            poly: noisy(
+                |r, t| paper(r, t) + 0.5 * (r - 3.5).cos() * (t / THETA_W),
+                se,
+                s + 6,
+            ),
+        };
+        let a = run(&measured, &w);
+        assert_eq!(a.effect, Effect::None, "seed {seed}: {:#?}", a.candidates);
+        for c in &a.candidates {
+            total += c.delta_chi2;
+            rows += 1;
+            significant += usize::from(c.significant);
+        }
+    }
+    let mean = total / rows as f64;
+    assert!(mean < 2.0, "mean Δχ² under no effect {mean} (χ²₁: 1)");
+    assert_eq!(significant, 0);
+}

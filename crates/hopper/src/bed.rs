@@ -347,3 +347,49 @@ pub fn make_bed(spec: &CaseSpec, threads: usize, progress: SettleProgress<'_>) -
         settle_steps: sys.stats.steps,
     })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{Rng, SeedableRng};
+
+    /// A bed read back is the bed that was written, to the bit: the determinism of a case
+    /// must not depend on whether its bed was settled now or loaded from the cache.
+    #[test]
+    fn bed_files_round_trip_exactly() {
+        let mut rng = rand_pcg::Pcg64::seed_from_u64(3);
+        let particles: Vec<BedParticle> = (0..2000)
+            .map(|i| BedParticle {
+                id: i,
+                x_m: rng.gen_range(-0.05..0.05),
+                y_m: rng.gen_range(0.0..0.4),
+                z_m: rng.gen::<f64>() * 0.012,
+                radius_m: 0.00093 * (1.0 + 0.1 * rng.gen::<f64>()),
+                fixed: i % 97 == 0,
+            })
+            .collect();
+        let bed = Bed {
+            format: 1,
+            key: "k".into(),
+            mobile: particles.len(),
+            fixed: 0,
+            particles,
+            settled_height_cm: 1.0 / 3.0,
+            settle_time_s: 0.1 + 0.2,
+            settle_steps: 7,
+        };
+        let dir = tempfile::tempdir().expect("tempdir");
+        let p = dir.path().join("bed.json");
+        bed.save(&p).expect("save");
+        let back = Bed::load(&p).expect("load");
+        let bits = |b: &Bed| -> Vec<u64> {
+            b.particles
+                .iter()
+                .flat_map(|q| [q.x_m, q.y_m, q.z_m, q.radius_m])
+                .map(f64::to_bits)
+                .collect()
+        };
+        assert_eq!(bits(&bed), bits(&back));
+        assert_eq!(bed, back);
+    }
+}

@@ -73,7 +73,27 @@ pub struct Plan {
     pub friction: Vec<(String, f64, String)>,
     /// Probe job per effect, with the base and probe values.
     pub probes: Vec<ProbePlan>,
+    /// The attribution from the probes (set when probing ends).
+    #[serde(default)]
+    pub attribution: Option<diagnose::Attribution>,
+    /// One recalibration job per contender effect.
+    #[serde(default)]
+    pub recalibrations: Vec<RecalPlan>,
 }
+
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct RecalPlan {
+    pub effect: Effect,
+    pub job_id: String,
+}
+
+/// Candidates whose Δχ² comes within this share of the leader's are all recalibrated, and the
+/// DEM decides between them: a linear signature from one probe run is a screen, not a verdict
+/// (two slowdowns — rolling resistance and cohesion — can look alike to first order, and the
+/// probe's own sampling noise is in the signature).
+pub const CONTENDER_SHARE: f64 = 0.8;
+/// At most this many contenders are recalibrated.
+pub const MAX_CONTENDERS: usize = 3;
 
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct ProbePlan {
@@ -94,6 +114,9 @@ pub struct DiagnosisView {
     pub options: Value,
     pub best_case_id: String,
     pub probe_jobs: BTreeMap<String, String>,
+    /// Recalibration job per contender effect.
+    pub recalibration_jobs: BTreeMap<String, String>,
+    /// The recalibration job of the effect found.
     pub recalibration_job_id: Option<String>,
     /// Cases of the child jobs done (or failed) and in all.
     pub cases_finished: i64,
@@ -181,7 +204,7 @@ pub async fn start(
         best_case_id: best.case_id.clone(),
         best_params: best.params.clone(),
         friction: friction_neighbours(state, job_id, &req, best).await?,
-        probes: Vec::new(),
+        ..Default::default()
     };
     let id = store::random_token();
     for c in diagnose::applicable(&best_spec) {
@@ -235,7 +258,7 @@ async fn view(state: &SharedState, row: &DiagnosisRow) -> Result<DiagnosisView, 
         .probes
         .iter()
         .map(|p| p.job_id.clone())
-        .chain(row.recal_job_id.clone());
+        .chain(plan.recalibrations.iter().map(|r| r.job_id.clone()));
     for j in jobs {
         if let Ok(c) = state.store.job_counts(&j).await {
             finished += c.done + c.failed + c.cancelled;
@@ -254,6 +277,11 @@ async fn view(state: &SharedState, row: &DiagnosisRow) -> Result<DiagnosisView, 
             .probes
             .iter()
             .map(|p| (p.effect.key().to_string(), p.job_id.clone()))
+            .collect(),
+        recalibration_jobs: plan
+            .recalibrations
+            .iter()
+            .map(|r| (r.effect.key().to_string(), r.job_id.clone()))
             .collect(),
         recalibration_job_id: row.recal_job_id.clone(),
         cases_finished: finished,
@@ -439,20 +467,17 @@ async fn case_obs(state: &SharedState, case_id: &str, theta_w: f64) -> Option<Ca
     })
 }
 
-/// The case ranked first in a finished job.
-fn first_of(r: &calib::Ranking) -> Option<&RankEntry> {
-    r.entries
-        .iter()
-        .find(|e| e.rank == Some(1) && e.state == "done")
-}
-
 async fn advance(state: &SharedState, row: &DiagnosisRow) -> Result<(), ApiError> {
-    let plan: Plan = serde_json::from_str(&row.plan_json).map_err(ApiError::internal)?;
+    let mut plan: Plan = serde_json::from_str(&row.plan_json).map_err(ApiError::internal)?;
     let opts: DiagnosisOptions =
         serde_json::from_str(&row.options_json).map_err(ApiError::internal)?;
-    let waiting = match row.state.as_str() {
+    let waiting: Vec<String> = match row.state.as_str() {
         "probing" => plan.probes.iter().map(|p| p.job_id.clone()).collect(),
-        _ => row.recal_job_id.clone().into_iter().collect::<Vec<_>>(),
+        _ => plan
+            .recalibrations
+            .iter()
+            .map(|r| r.job_id.clone())
+            .collect(),
     };
     for j in &waiting {
         if !finished(state, j).await? {
@@ -497,100 +522,136 @@ async fn advance(state: &SharedState, row: &DiagnosisRow) -> Result<(), ApiError
         };
         probes.push((c, p.base_value, p.probe_value, o));
     }
-    let preset = preset_of(&req);
-    let range = calib::r_range(preset, &req.ranking);
-    let layout_of = |extra: Option<&Profile>| {
-        let mut models: Vec<&Profile> = vec![&best.profile];
-        models.extend(friction.iter().map(|f| &f.2.profile));
-        models.extend(probes.iter().map(|p| &p.3.profile));
-        models.extend(extra);
-        Layout::common(&measured, &models, range)
-    };
-    let diag_err = |e: diagnose::Error| bad("measured.profile_csv", e.to_string());
-    let layout = layout_of(None).map_err(diag_err)?;
-    let dirs: Vec<diagnose::Direction<'_>> = friction
-        .iter()
-        .map(|(axis, delta, o)| diagnose::Direction {
-            param: axis,
-            delta: *delta,
-            obs: o.obs(),
-        })
-        .collect();
-    let prb: Vec<diagnose::Probe<'_>> = probes
-        .iter()
-        .map(|(c, b, v, o)| diagnose::Probe {
-            candidate: c,
-            base_value: *b,
-            probe_value: *v,
-            obs: o.obs(),
-        })
-        .collect();
-    let mut attribution = diagnose::attribute(&layout, &meas, &best.obs(), &dirs, &prb, opts.alpha)
-        .map_err(diag_err)?;
-    let before = Residual::of(&layout, &meas, &best.obs(), opts.alpha).map_err(diag_err)?;
-    if before.within_noise {
-        attribution.effect = Effect::None;
-    }
-
-    if row.state == "probing" && attribution.effect != Effect::None {
-        // Recalibrate: the effect's values × the friction axes around the best case.
-        let Some(c) = diagnose::candidate(attribution.effect) else {
-            return Err(fail("chosen effect has no candidate"));
-        };
-        let Some(score) = attribution.candidates.first() else {
-            return Err(fail("chosen effect has no score"));
-        };
-        let mut grid = BTreeMap::new();
-        grid.insert(
-            c.param.to_string(),
-            diagnose::recalibration_values(c, score)
-                .into_iter()
-                .map(Value::from)
-                .collect(),
-        );
-        if opts.recalibrate_friction {
-            for (axis, values) in grid_of(&req).iter().filter(|(_, v)| v.len() > 1) {
-                let Some(b) = plan.best_params.get(axis).and_then(Value::as_f64) else {
-                    continue;
-                };
-                let near: Vec<Value> = values
-                    .iter()
-                    .filter(|v| {
-                        v.as_f64()
-                            .is_some_and(|x| (x - b).abs() <= 1e-12 || is_adjacent(values, b, x))
-                    })
-                    .cloned()
-                    .collect();
-                grid.insert(axis.clone(), near);
+    // Every done case of each contender's recalibration, with its grid point.
+    let mut recal: Vec<(Effect, Vec<(Map<String, Value>, CaseObs)>)> = Vec::new();
+    for r in &plan.recalibrations {
+        let mut cases = Vec::new();
+        for jc in state.store.job_cases(&r.job_id).await? {
+            if let Some(o) = case_obs(state, &jc.case_id, theta_w).await {
+                let params = serde_json::from_str(&jc.params_json).unwrap_or_default();
+                cases.push((params, o));
             }
         }
-        let child = child_request(
-            &req,
-            &job.measured_csv,
-            job.measured_mass_flow_g_s,
-            &best_spec,
-            (c.enable)(&best_spec),
-            grid,
-            format!("diagnosis {}: recalibrate with {}", row.id, c.effect.key()),
-        )?;
-        let sub = submit(state, &child).await?;
-        state
-            .store
-            .update_diagnosis(
-                &row.id,
-                &DiagnosisUpdate {
-                    state: "recalibrating".into(),
-                    recal_job_id: Some(sub.id.clone()),
-                    plan_json: serde_json::to_string(&plan).ok(),
-                    ..Default::default()
-                },
-            )
-            .await?;
-        tracing::info!(diagnosis = %row.id, effect = attribution.effect.key(), recal = %sub.id, "recalibrating");
-        return Ok(());
+        recal.push((r.effect, cases));
+    }
+    let preset = preset_of(&req);
+    let range = calib::r_range(preset, &req.ranking);
+    let mut models: Vec<&Profile> = vec![&best.profile];
+    models.extend(friction.iter().map(|f| &f.2.profile));
+    models.extend(probes.iter().map(|p| &p.3.profile));
+    models.extend(recal.iter().flat_map(|r| r.1.iter().map(|c| &c.1.profile)));
+    let diag_err = |e: diagnose::Error| bad("measured.profile_csv", e.to_string());
+    let layout = Layout::common(&measured, &models, range).map_err(diag_err)?;
+    let before = Residual::of(&layout, &meas, &best.obs(), opts.alpha).map_err(diag_err)?;
+
+    if row.state == "probing" {
+        let dirs: Vec<diagnose::Direction<'_>> = friction
+            .iter()
+            .map(|(axis, delta, o)| diagnose::Direction {
+                param: axis,
+                delta: *delta,
+                obs: o.obs(),
+            })
+            .collect();
+        let prb: Vec<diagnose::Probe<'_>> = probes
+            .iter()
+            .map(|(c, b, v, o)| diagnose::Probe {
+                candidate: c,
+                base_value: *b,
+                probe_value: *v,
+                obs: o.obs(),
+            })
+            .collect();
+        let mut attribution =
+            diagnose::attribute(&layout, &meas, &best.obs(), &dirs, &prb, opts.alpha)
+                .map_err(diag_err)?;
+        if before.within_noise {
+            attribution.effect = Effect::None;
+        }
+        let contenders: Vec<diagnose::CandidateScore> = if attribution.effect == Effect::None {
+            Vec::new()
+        } else {
+            let lead = attribution.candidates.first().map_or(0.0, |c| c.delta_chi2);
+            attribution
+                .candidates
+                .iter()
+                .filter(|c| c.significant && c.delta_chi2 >= CONTENDER_SHARE * lead)
+                .take(MAX_CONTENDERS)
+                .cloned()
+                .collect()
+        };
+        plan.attribution = Some(attribution);
+        if !contenders.is_empty() {
+            for score in &contenders {
+                let Some(c) = diagnose::candidate(score.effect) else {
+                    continue;
+                };
+                let grid = recalibration_grid(c, score, &req, &plan, &opts);
+                let child = child_request(
+                    &req,
+                    &job.measured_csv,
+                    job.measured_mass_flow_g_s,
+                    &best_spec,
+                    (c.enable)(&best_spec),
+                    grid,
+                    format!("diagnosis {}: recalibrate with {}", row.id, c.effect.key()),
+                )?;
+                let sub = submit(state, &child).await?;
+                plan.recalibrations.push(RecalPlan {
+                    effect: c.effect,
+                    job_id: sub.id,
+                });
+            }
+            state
+                .store
+                .update_diagnosis(
+                    &row.id,
+                    &DiagnosisUpdate {
+                        state: "recalibrating".into(),
+                        plan_json: Some(serde_json::to_string(&plan).map_err(ApiError::internal)?),
+                        ..Default::default()
+                    },
+                )
+                .await?;
+            tracing::info!(diagnosis = %row.id, contenders = plan.recalibrations.len(), "recalibrating");
+            return Ok(());
+        }
     }
 
-    // Done: with the recalibration's best case, or with `none`.
+    let mut attribution = plan
+        .attribution
+        .clone()
+        .ok_or_else(|| fail("the probes left no attribution"))?;
+    // Each contender's best recalibrated case: the least χ² over every observable.
+    let mut winner: Option<(Effect, &Map<String, Value>, &CaseObs, Residual)> = None;
+    for (effect, cases) in &recal {
+        let mut best_of: Option<(&Map<String, Value>, &CaseObs, Residual)> = None;
+        for (params, o) in cases {
+            let r = Residual::of(&layout, &meas, &o.obs(), opts.alpha).map_err(diag_err)?;
+            if best_of
+                .as_ref()
+                .is_none_or(|b| r.chi2_total < b.2.chi2_total)
+            {
+                best_of = Some((params, o, r));
+            }
+        }
+        let Some((params, o, r)) = best_of else {
+            continue;
+        };
+        if let Some(row) = attribution
+            .candidates
+            .iter_mut()
+            .find(|c| c.effect == *effect)
+        {
+            row.chi2_dof_recalibrated = Some(r.chi2_dof_vr);
+        }
+        if winner
+            .as_ref()
+            .is_none_or(|w| r.chi2_total < w.3.chi2_total)
+        {
+            winner = Some((*effect, params, o, r));
+        }
+    }
     let before_summary = diagnose::Summary::of(&best.case_id, plan.best_params.clone(), &before);
     let mut report = diagnose::Report {
         parameter: None,
@@ -603,21 +664,12 @@ async fn advance(state: &SharedState, row: &DiagnosisRow) -> Result<(), ApiError
         residual_after: None,
         attribution,
     };
-    if let Some(recal) = &row.recal_job_id {
-        let ranking = ranking_of(state, recal).await?;
-        let first = first_of(&ranking).ok_or_else(|| fail("the recalibration ranked no case"))?;
-        let after_obs = case_obs(state, &first.case_id, theta_w)
-            .await
-            .ok_or_else(|| fail("the recalibrated case has no result"))?;
-        // One layout for before and after, so both count the same bins.
-        let layout = layout_of(Some(&after_obs.profile)).map_err(diag_err)?;
-        let before = Residual::of(&layout, &meas, &best.obs(), opts.alpha).map_err(diag_err)?;
-        let after = Residual::of(&layout, &meas, &after_obs.obs(), opts.alpha).map_err(diag_err)?;
-        let effect = report.attribution.effect;
+    let mut recal_job_id = None;
+    if let Some((effect, params, o, after)) = winner {
         let c = diagnose::candidate(effect);
+        report.attribution.effect = effect;
         report.parameter = c.and_then(|c| {
-            first
-                .params
+            params
                 .get(c.param)
                 .and_then(Value::as_f64)
                 .map(|v| diagnose::Fitted {
@@ -626,16 +678,18 @@ async fn advance(state: &SharedState, row: &DiagnosisRow) -> Result<(), ApiError
                     unit: c.unit.to_string(),
                 })
         });
-        report.chi2_dof_before = before.chi2_dof_vr;
         report.chi2_dof_after = Some(after.chi2_dof_vr);
-        report.before = diagnose::Summary::of(&best.case_id, plan.best_params.clone(), &before);
-        report.after = Some(diagnose::Summary::of(
-            &after_obs.case_id,
-            first.params.clone(),
-            &after,
-        ));
+        report.after = Some(diagnose::Summary::of(&o.case_id, params.clone(), &after));
+        let contest = if recal.len() > 1 {
+            format!(
+                " Recalibrated {} contenders; it left the least χ².",
+                recal.len()
+            )
+        } else {
+            String::new()
+        };
         report.conclusion = format!(
-            "{}: adding {} = {} cuts the v_r χ²/dof from {:.2} to {:.2} ({}).",
+            "{}: adding {} = {} cuts the v_r χ²/dof from {:.2} to {:.2} ({}).{contest}",
             effect.key(),
             report.parameter.as_ref().map_or("?", |p| p.param.as_str()),
             report.parameter.as_ref().map_or(f64::NAN, |p| p.value),
@@ -647,15 +701,21 @@ async fn advance(state: &SharedState, row: &DiagnosisRow) -> Result<(), ApiError
                 "a residual remains"
             }
         );
-        report.residual_before = before;
         report.residual_after = Some(after);
+        recal_job_id = plan
+            .recalibrations
+            .iter()
+            .find(|r| r.effect == effect)
+            .map(|r| r.job_id.clone());
     } else if report.residual_before.within_noise {
+        report.attribution.effect = Effect::None;
         report.conclusion = format!(
             "none: the best case already fits within noise (χ²/dof {:.2}, p = {:.2}).",
             report.residual_before.chi2_total / report.residual_before.dof_total as f64,
             report.residual_before.p_value
         );
     } else {
+        report.attribution.effect = Effect::None;
         report.conclusion = format!(
             "none: no candidate explains the residual significantly beyond friction (χ²/dof {:.2}).",
             report.chi2_dof_before
@@ -667,6 +727,8 @@ async fn advance(state: &SharedState, row: &DiagnosisRow) -> Result<(), ApiError
             &row.id,
             &DiagnosisUpdate {
                 state: "done".into(),
+                plan_json: Some(serde_json::to_string(&plan).map_err(ApiError::internal)?),
+                recal_job_id,
                 report_json: Some(serde_json::to_string(&report).map_err(ApiError::internal)?),
                 ..Default::default()
             },
@@ -674,4 +736,41 @@ async fn advance(state: &SharedState, row: &DiagnosisRow) -> Result<(), ApiError
         .await?;
     tracing::info!(diagnosis = %row.id, effect = report.attribution.effect.key(), "diagnosis done");
     Ok(())
+}
+
+/// The recalibration grid of one contender: its parameter's values around the estimate, and
+/// (unless the options keep friction fixed) each friction axis of the job at the best value
+/// and its grid neighbours.
+fn recalibration_grid(
+    c: &diagnose::Candidate,
+    score: &diagnose::CandidateScore,
+    req: &JobRequest,
+    plan: &Plan,
+    opts: &DiagnosisOptions,
+) -> BTreeMap<String, Vec<Value>> {
+    let mut grid = BTreeMap::new();
+    grid.insert(
+        c.param.to_string(),
+        diagnose::recalibration_values(c, score)
+            .into_iter()
+            .map(Value::from)
+            .collect(),
+    );
+    if opts.recalibrate_friction {
+        for (axis, values) in grid_of(req).iter().filter(|(_, v)| v.len() > 1) {
+            let Some(b) = plan.best_params.get(axis).and_then(Value::as_f64) else {
+                continue;
+            };
+            let near: Vec<Value> = values
+                .iter()
+                .filter(|v| {
+                    v.as_f64()
+                        .is_some_and(|x| (x - b).abs() <= 1e-12 || is_adjacent(values, b, x))
+                })
+                .cloned()
+                .collect();
+            grid.insert(axis.clone(), near);
+        }
+    }
+    grid
 }

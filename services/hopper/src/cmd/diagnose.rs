@@ -174,7 +174,7 @@ pub fn table(v: &Value) -> String {
     ));
     for c in v["candidates"].as_array().into_iter().flatten() {
         s.push_str(&format!(
-            "{:<20} {:<20} {:>9} {:>9} {:>7}% {:>9} {:>10} {:>9}  {}\n",
+            "{:<20} {:<20} {:>9} {:>9} {:>7}% {:>9} {:>10} {:>9} {:>9}  {}\n",
             c["effect"].as_str().unwrap_or("?"),
             c["param"].as_str().unwrap_or("?"),
             num(&c["probe_value"], 3),
@@ -188,6 +188,7 @@ pub fn table(v: &Value) -> String {
                 .as_f64()
                 .map_or("-".into(), |p| format!("{p:.1e}")),
             num(&c["estimate"], 3),
+            num(&c["chi2_dof_recalibrated"], 2),
             c["why"].as_str().unwrap_or(""),
         ));
     }
