@@ -8,7 +8,7 @@ use std::collections::BTreeMap;
 
 use hopper::{CaseSpec, Preset, SIMULATOR_VERSION};
 use profile::compare::{compare, CompareOptions};
-use profile::Profile;
+use profile::{FieldFit, Profile};
 use serde::{Deserialize, Serialize};
 use serde_json::{Map, Value};
 
@@ -477,6 +477,19 @@ pub fn model_profile(csv: &str, theta_w_deg: f64) -> Result<Profile, profile::Pr
         out.push('\n');
     }
     Profile::from_csv_str(&out, theta_w_deg)
+}
+
+/// The fit of a DEM run's profile as the worker stores it: the two-stage fit of eqs 4.1–4.3
+/// over the r range the preset resolves faithfully (beyond it the free surface and the landing
+/// recycled beads bend v_r0 and F), as the ranking compares only there. The figures refit with
+/// this, so the constants they draw are the stored ones. The error says which step failed.
+pub fn fit_model(csv: &str, theta_w_deg: f64, preset: Preset) -> Result<FieldFit, String> {
+    let (r_lo, r_hi) = preset.resolved_r_cm();
+    let p = model_profile(csv, theta_w_deg).map_err(|e| format!("profile: {e}"))?;
+    let p = p
+        .restrict_r(Some(r_lo), Some(r_hi))
+        .ok_or_else(|| format!("profile: no bins in r ∈ [{r_lo}, {r_hi}] cm"))?;
+    profile::fit::fit_two_stage(&p, &profile::FitOptions::default()).map_err(|e| format!("fit: {e}"))
 }
 
 /// The r range that takes part in a comparison.

@@ -219,3 +219,34 @@ fn fits_table(h: &mut String, r: &Report) {
     }
     h.push_str("</table>\n");
 }
+
+/// Seconds since the Unix epoch as `YYYY-MM-DD HH:MM UTC` (the civil-from-days algorithm of
+/// H. Hinnant), so a report says when it was made without a date-time dependency.
+pub fn utc_time(secs: f64) -> String {
+    let s = secs.max(0.0) as i64;
+    let (days, rem) = (s.div_euclid(86_400), s.rem_euclid(86_400));
+    let z = days + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z - era * 146_097;
+    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let d = doy - (153 * mp + 2) / 5 + 1;
+    let m = if mp < 10 { mp + 3 } else { mp - 9 };
+    let y = yoe + era * 400 + i64::from(m <= 2);
+    format!(
+        "{y:04}-{m:02}-{d:02} {:02}:{:02} UTC",
+        rem / 3600,
+        (rem % 3600) / 60
+    )
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn utc_time_of_known_instants() {
+        assert_eq!(super::utc_time(0.0), "1970-01-01 00:00 UTC");
+        assert_eq!(super::utc_time(951_782_400.0), "2000-02-29 00:00 UTC");
+        assert_eq!(super::utc_time(1_797_199_260.0), "2026-12-13 22:01 UTC");
+    }
+}

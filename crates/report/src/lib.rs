@@ -16,7 +16,7 @@ mod plot;
 pub mod verify;
 
 pub use case::{cartesian_map, mass_flow_time, MapQuantity};
-pub use html::{escape, report_html, CaseFitRow, JobSummary, Report};
+pub use html::{escape, report_html, utc_time, CaseFitRow, JobSummary, Report};
 pub use job::{
     f_r, mass_flow_grid, residual_map, vr0_inverse_r, vr_theta, vr_x2, FlowPoint, JobInputs,
     Measured, Model,

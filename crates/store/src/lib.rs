@@ -103,6 +103,18 @@ impl Counts {
     }
 }
 
+/// What a job's progress and ETA are computed from, aggregated in SQL so a page of jobs needs
+/// no case rows.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct JobAgg {
+    pub counts: Counts,
+    /// Σ progress (clamped to 0…1) of the running cases.
+    pub running_progress: f64,
+    /// Σ and number of the wall times of the done cases that have one.
+    pub done_wall_sum_s: f64,
+    pub done_wall_n: i64,
+}
+
 /// One case of a job, with its result columns and this job's objectives.
 #[derive(Clone, Debug, Serialize, Deserialize, sqlx::FromRow)]
 pub struct JobCaseRow {
@@ -258,6 +270,20 @@ impl Store {
         Self::connect(opts, 4).await
     }
 
+    /// Opens an existing database for reading only (reports next to a running API: only
+    /// the API writes). It must have been migrated by [`Store::open`].
+    pub async fn open_read_only(path: &Path) -> Result<Self> {
+        let opts = SqliteConnectOptions::new()
+            .filename(path)
+            .read_only(true)
+            .busy_timeout(Duration::from_secs(10));
+        let pool = SqlitePoolOptions::new()
+            .max_connections(2)
+            .connect_with(opts)
+            .await?;
+        Ok(Self { pool })
+    }
+
     /// An in-memory database (tests).
     pub async fn open_memory() -> Result<Self> {
         let opts = SqliteConnectOptions::from_str("sqlite::memory:")?.foreign_keys(true);
@@ -338,12 +364,59 @@ impl Store {
 
     /// Jobs, newest first.
     pub async fn list_jobs(&self, limit: i64) -> Result<Vec<JobRow>> {
-        Ok(
-            sqlx::query_as::<_, JobRow>("SELECT * FROM jobs ORDER BY created_at DESC, id LIMIT ?")
-                .bind(limit)
-                .fetch_all(&self.pool)
-                .await?,
+        self.list_jobs_page(limit, 0).await
+    }
+
+    /// A page of jobs, newest first.
+    pub async fn list_jobs_page(&self, limit: i64, offset: i64) -> Result<Vec<JobRow>> {
+        Ok(sqlx::query_as::<_, JobRow>(
+            "SELECT * FROM jobs ORDER BY created_at DESC, id LIMIT ? OFFSET ?",
         )
+        .bind(limit)
+        .bind(offset)
+        .fetch_all(&self.pool)
+        .await?)
+    }
+
+    /// Counts, running progress and done wall times of each job in `ids`, in one query.
+    pub async fn job_aggregates(
+        &self,
+        ids: &[String],
+    ) -> Result<std::collections::HashMap<String, JobAgg>> {
+        let mut out: std::collections::HashMap<String, JobAgg> =
+            ids.iter().map(|id| (id.clone(), JobAgg::default())).collect();
+        if ids.is_empty() {
+            return Ok(out);
+        }
+        let marks = vec!["?"; ids.len()].join(", ");
+        let sql = format!(
+            "SELECT job_id, state, COUNT(*) AS n, \
+             SUM(CASE WHEN state = 'running' THEN MIN(MAX(COALESCE(progress, 0.0), 0.0), 1.0) ELSE 0.0 END) AS work, \
+             SUM(CASE WHEN state = 'done' THEN wall_time_s END) AS wall_sum, \
+             COUNT(CASE WHEN state = 'done' THEN wall_time_s END) AS wall_n \
+             FROM ({JOB_CASE_SELECT} WHERE jc.job_id IN ({marks})) GROUP BY job_id, state"
+        );
+        let mut q = sqlx::query(&sql);
+        for id in ids {
+            q = q.bind(id);
+        }
+        for r in q.fetch_all(&self.pool).await? {
+            let id: String = r.get("job_id");
+            let n: i64 = r.get("n");
+            let a = out.entry(id).or_default();
+            let c = &mut a.counts;
+            match r.get::<String, _>("state").as_str() {
+                "queued" => c.queued += n,
+                "running" => c.running += n,
+                "done" => c.done += n,
+                "failed" => c.failed += n,
+                _ => c.cancelled += n,
+            }
+            a.running_progress += r.get::<Option<f64>, _>("work").unwrap_or(0.0);
+            a.done_wall_sum_s += r.get::<Option<f64>, _>("wall_sum").unwrap_or(0.0);
+            a.done_wall_n += r.get::<i64, _>("wall_n");
+        }
+        Ok(out)
     }
 
     pub async fn job_counts(&self, id: &str) -> Result<Counts> {
@@ -375,6 +448,34 @@ impl Store {
         .bind(id)
         .fetch_all(&self.pool)
         .await?)
+    }
+
+    /// A page of the cases of a job in grid order.
+    pub async fn job_cases_page(
+        &self,
+        id: &str,
+        limit: i64,
+        offset: i64,
+    ) -> Result<Vec<JobCaseRow>> {
+        Ok(sqlx::query_as::<_, JobCaseRow>(&format!(
+            "{JOB_CASE_SELECT} WHERE jc.job_id = ? ORDER BY jc.ord LIMIT ? OFFSET ?"
+        ))
+        .bind(id)
+        .bind(limit)
+        .bind(offset)
+        .fetch_all(&self.pool)
+        .await?)
+    }
+
+    /// A case's stored profile CSV (none before it is done), without the rest of its result.
+    pub async fn case_profile_csv(&self, id: &str) -> Result<Option<String>> {
+        let row: Option<(Option<String>,)> =
+            sqlx::query_as("SELECT profile_csv FROM cases WHERE id = ?")
+                .bind(id)
+                .fetch_optional(&self.pool)
+                .await?;
+        row.map(|r| r.0)
+            .ok_or_else(|| Error::NotFound(format!("case {id}")))
     }
 
     pub async fn get_case(&self, id: &str) -> Result<CaseRow> {

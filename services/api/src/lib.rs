@@ -1,8 +1,11 @@
 //! The calibration service's HTTP API (axum, under `/v1`) and its scheduler: jobs fan out to
 //! cases in the store, workers lease them over HTTP, results are ranked against the measured
 //! data as they arrive. Only this crate knows HTTP; the scheduler's state lives in the store.
+//! It also serves the dashboard at `/` and the figures as SVG (drawn by the report crate).
 
+mod dashboard;
 mod error;
+pub mod figures;
 mod routes;
 pub mod scheduler;
 

@@ -22,7 +22,7 @@ use store::{CompleteOutcome, DoneResult, HeartbeatOutcome, Outcome};
 use tower_http::trace::TraceLayer;
 
 use crate::error::parse_json;
-use crate::scheduler::{self, job_view, view_of};
+use crate::scheduler::{self, job_view};
 use crate::{ApiError, SharedState};
 
 /// Every route: (method, path) in OpenAPI's path syntax.
@@ -39,6 +39,14 @@ pub const ROUTES: &[(&str, &str)] = &[
     ("get", "/v1/jobs/{id}/ranking"),
     ("get", "/v1/cases/{id}"),
     ("get", "/v1/cases/{id}/profile"),
+    ("get", "/v1/jobs/{id}/figures/{figure}"),
+    ("get", "/v1/jobs/{id}/report"),
+    ("get", "/v1/cases/{id}/figures/{figure}"),
+    ("get", "/"),
+    ("get", "/jobs/{id}"),
+    ("get", "/cases/{id}"),
+    ("get", "/assets/dashboard.js"),
+    ("get", "/assets/dashboard.css"),
     ("post", "/v1/worker/lease"),
     ("post", "/v1/worker/cases/{id}/heartbeat"),
     ("post", "/v1/worker/cases/{id}/result"),
@@ -55,6 +63,9 @@ pub fn router(state: SharedState) -> Router {
         .route("/v1/jobs/{id}/ranking", get(ranking))
         .route("/v1/cases/{id}", get(get_case))
         .route("/v1/cases/{id}/profile", get(case_profile))
+        .route("/v1/jobs/{id}/figures/{figure}", get(job_figure))
+        .route("/v1/jobs/{id}/report", get(job_report))
+        .route("/v1/cases/{id}/figures/{figure}", get(case_figure))
         .layer(axum::extract::DefaultBodyLimit::max(cfg.body_limit))
         .layer(middleware::from_fn(move |req, next| {
             limit_body(cfg.body_limit, req, next)
@@ -72,6 +83,7 @@ pub fn router(state: SharedState) -> Router {
     Router::new()
         .route("/healthz", get(healthz))
         .route("/metrics", get(metrics))
+        .merge(crate::dashboard::pages())
         .merge(user)
         .merge(worker)
         .fallback(no_route)
@@ -306,25 +318,38 @@ async fn create_job(
     Ok((StatusCode::CREATED, Json(sub)).into_response())
 }
 
+/// `?limit=&offset=` of the paged lists.
 #[derive(Deserialize)]
 struct ListQuery {
     limit: Option<i64>,
+    offset: Option<i64>,
+}
+
+impl ListQuery {
+    fn page(&self) -> (i64, i64) {
+        (
+            self.limit.unwrap_or(100).clamp(1, 1000),
+            self.offset.unwrap_or(0).max(0),
+        )
+    }
 }
 
 async fn list_jobs(
     State(s): State<SharedState>,
     Query(q): Query<ListQuery>,
 ) -> Result<Json<Value>, ApiError> {
-    let mut jobs = Vec::new();
-    for j in s
-        .store
-        .list_jobs(q.limit.unwrap_or(100).clamp(1, 1000))
-        .await?
-    {
-        let rows = s.store.job_cases(&j.id).await?;
-        jobs.push(view_of(&j, &rows));
-    }
-    Ok(Json(json!({"jobs": jobs})))
+    let (limit, offset) = q.page();
+    let rows = s.store.list_jobs_page(limit, offset).await?;
+    let ids: Vec<String> = rows.iter().map(|j| j.id.clone()).collect();
+    let aggs = s.store.job_aggregates(&ids).await?;
+    let jobs: Vec<scheduler::JobView> = rows
+        .iter()
+        .map(|j| scheduler::view_from_agg(j, &aggs.get(&j.id).copied().unwrap_or_default()))
+        .collect();
+    let total = s.store.job_total().await?;
+    Ok(Json(
+        json!({"jobs": jobs, "total": total, "limit": limit, "offset": offset}),
+    ))
 }
 
 async fn get_job(
@@ -350,50 +375,152 @@ async fn delete_job(
     Ok(StatusCode::NO_CONTENT)
 }
 
+/// A case of a job as `GET /v1/jobs/{id}/cases` lists it.
+pub(crate) fn case_json(r: &store::JobCaseRow) -> Value {
+    json!({
+        "case_id": r.case_id, "ord": r.ord,
+        "params": serde_json::from_str::<Value>(&r.params_json).unwrap_or(Value::Null),
+        "state": r.state, "attempts": r.attempts, "max_attempts": r.max_attempts,
+        "progress": r.progress, "phase": r.phase, "worker": r.worker,
+        "started_at": r.started_at, "finished_at": r.finished_at, "completions": r.completions,
+        "mass_flow_g_s": r.mass_flow_g_s, "mass_flow_se_g_s": r.mass_flow_se_g_s, "wall_time_s": r.wall_time_s,
+        "a0": r.a0, "a1": r.a1, "b0": r.b0, "b1": r.b1, "fit_error": r.fit_error,
+        "objectives": r.objectives_json.as_deref().and_then(|t| serde_json::from_str::<Value>(t).ok()),
+        "error_kind": r.error_kind, "error": r.error,
+    })
+}
+
 async fn job_cases(
     State(s): State<SharedState>,
     Path(id): Path<String>,
+    Query(q): Query<ListQuery>,
 ) -> Result<Json<Value>, ApiError> {
     s.store.get_job(&id).await?;
-    let rows = s.store.job_cases(&id).await?;
-    let cases: Vec<Value> = rows
-        .iter()
-        .map(|r| {
-            json!({
-                "case_id": r.case_id, "ord": r.ord,
-                "params": serde_json::from_str::<Value>(&r.params_json).unwrap_or(Value::Null),
-                "state": r.state, "attempts": r.attempts, "max_attempts": r.max_attempts,
-                "progress": r.progress, "phase": r.phase, "worker": r.worker,
-                "started_at": r.started_at, "finished_at": r.finished_at, "completions": r.completions,
-                "mass_flow_g_s": r.mass_flow_g_s, "mass_flow_se_g_s": r.mass_flow_se_g_s, "wall_time_s": r.wall_time_s,
-                "a0": r.a0, "a1": r.a1, "b0": r.b0, "b1": r.b1, "fit_error": r.fit_error,
-                "objectives": r.objectives_json.as_deref().and_then(|t| serde_json::from_str::<Value>(t).ok()),
-                "error_kind": r.error_kind, "error": r.error,
-            })
-        })
-        .collect();
-    Ok(Json(json!({"job_id": id, "cases": cases})))
+    let (limit, offset) = q.page();
+    let rows = s.store.job_cases_page(&id, limit, offset).await?;
+    let total = s.store.job_counts(&id).await?.total();
+    let cases: Vec<Value> = rows.iter().map(case_json).collect();
+    Ok(Json(
+        json!({"job_id": id, "cases": cases, "total": total, "limit": limit, "offset": offset}),
+    ))
+}
+
+#[derive(Deserialize)]
+struct RankingQuery {
+    /// Only the first entries (the dashboard's table); the ranking itself covers every case.
+    limit: Option<usize>,
 }
 
 async fn ranking(
     State(s): State<SharedState>,
     Path(id): Path<String>,
+    Query(q): Query<RankingQuery>,
 ) -> Result<Json<calib::Ranking>, ApiError> {
-    Ok(Json(scheduler::ranking_of(&s, &id).await?))
+    let mut r = scheduler::ranking_of(&s, &id).await?;
+    if let Some(n) = q.limit {
+        r.entries.truncate(n);
+    }
+    Ok(Json(r))
 }
+
+/// `{figure}` is a figure key with `.svg`.
+fn figure_key(figure: &str) -> Result<&str, ApiError> {
+    figure
+        .strip_suffix(".svg")
+        .ok_or_else(|| ApiError::not_found(format!("figure {figure} (figures end in .svg)")))
+}
+
+fn svg(text: String) -> Response {
+    (
+        [
+            (header::CONTENT_TYPE, "image/svg+xml"),
+            (header::CACHE_CONTROL, "no-cache"),
+        ],
+        text,
+    )
+        .into_response()
+}
+
+#[derive(Deserialize)]
+struct JobFigureQuery {
+    /// Draw this case of the job instead of the best-ranked one.
+    case: Option<String>,
+}
+
+async fn job_figure(
+    State(s): State<SharedState>,
+    Path((id, figure)): Path<(String, String)>,
+    Query(q): Query<JobFigureQuery>,
+) -> Result<Response, ApiError> {
+    let key = figure_key(&figure)?;
+    Ok(svg(
+        crate::figures::job_figure(&s, &id, key, q.case.as_deref()).await?,
+    ))
+}
+
+#[derive(Deserialize)]
+struct CaseFigureQuery {
+    /// Show this job's measured ṁ on ṁ(t).
+    job: Option<String>,
+}
+
+async fn case_figure(
+    State(s): State<SharedState>,
+    Path((id, figure)): Path<(String, String)>,
+    Query(q): Query<CaseFigureQuery>,
+) -> Result<Response, ApiError> {
+    let key = figure_key(&figure)?;
+    Ok(svg(
+        crate::figures::case_figure(&s, &id, key, q.job.as_deref()).await?,
+    ))
+}
+
+async fn job_report(
+    State(s): State<SharedState>,
+    Path(id): Path<String>,
+) -> Result<Response, ApiError> {
+    let r = crate::figures::job_report(&s, &id).await?;
+    Ok((
+        [(header::CONTENT_TYPE, "text/html; charset=utf-8")],
+        report::report_html(&r),
+    )
+        .into_response())
+}
+
+#[derive(Deserialize)]
+struct CaseQuery {
+    /// `summary`: the result without its bins, maps and ṁ series (the case page; its figures
+    /// come as SVG).
+    view: Option<String>,
+}
+
+/// The bulky parts of a stored result that `?view=summary` leaves out.
+const RESULT_ARRAYS: [&str; 4] = ["profile", "profile_bulk", "maps", "mass_flow_series"];
 
 async fn get_case(
     State(s): State<SharedState>,
     Path(id): Path<String>,
+    Query(q): Query<CaseQuery>,
 ) -> Result<Json<Value>, ApiError> {
     let c = s.store.get_case(&id).await?;
+    let mut result = c
+        .result_json
+        .as_deref()
+        .and_then(|t| serde_json::from_str::<Value>(t).ok());
+    if q.view.as_deref() == Some("summary") {
+        if let Some(Value::Object(m)) = result.as_mut() {
+            for k in RESULT_ARRAYS {
+                m.remove(k);
+            }
+        }
+    }
     Ok(Json(json!({
         "case_id": c.id, "state": c.state, "attempts": c.attempts, "max_attempts": c.max_attempts,
         "completions": c.completions,
         "spec": serde_json::from_str::<Value>(&c.spec_json).unwrap_or(Value::Null),
         "mass_flow_g_s": c.mass_flow_g_s, "a0": c.a0, "a1": c.a1, "b0": c.b0, "b1": c.b1, "fit_error": c.fit_error,
         "error_kind": c.error_kind, "error": c.error,
-        "result": c.result_json.as_deref().and_then(|t| serde_json::from_str::<Value>(t).ok()),
+        "result": result,
     })))
 }
 

@@ -8,7 +8,7 @@ use calib::{JobRequest, Objectives, RankInput, Ranking};
 use hopper::Preset;
 use serde::Serialize;
 use serde_json::{Map, Value};
-use store::{Counts, JobCaseRow, JobRow, NewJob, NewJobCase, ObjectiveCols};
+use store::{Counts, JobAgg, JobCaseRow, JobRow, NewJob, NewJobCase, ObjectiveCols};
 use tokio::sync::watch;
 
 use crate::{ApiError, Launcher, SharedState};
@@ -48,11 +48,11 @@ pub fn job_state(job: &JobRow, c: &Counts) -> &'static str {
     }
 }
 
-fn request_of(job: &JobRow) -> Result<JobRequest, ApiError> {
+pub(crate) fn request_of(job: &JobRow) -> Result<JobRequest, ApiError> {
     serde_json::from_str(&job.spec_json).map_err(ApiError::internal)
 }
 
-fn preset_of(req: &JobRequest) -> Preset {
+pub(crate) fn preset_of(req: &JobRequest) -> Preset {
     req.preset
         .as_deref()
         .and_then(|p| Preset::parse(p).ok())
@@ -61,35 +61,21 @@ fn preset_of(req: &JobRequest) -> Preset {
 
 pub async fn job_view(state: &SharedState, id: &str) -> Result<JobView, ApiError> {
     let job = state.store.get_job(id).await?;
-    let rows = state.store.job_cases(id).await?;
-    Ok(view_of(&job, &rows))
+    let agg = state
+        .store
+        .job_aggregates(std::slice::from_ref(&job.id))
+        .await?
+        .remove(&job.id)
+        .unwrap_or_default();
+    Ok(view_from_agg(&job, &agg))
 }
 
-pub fn view_of(job: &JobRow, rows: &[JobCaseRow]) -> JobView {
-    let mut c = Counts::default();
-    let mut work = 0.0;
-    let mut walls = Vec::new();
-    for r in rows {
-        match r.state.as_str() {
-            "queued" => c.queued += 1,
-            "running" => {
-                c.running += 1;
-                work += r.progress.unwrap_or(0.0).clamp(0.0, 1.0);
-            }
-            "done" => {
-                c.done += 1;
-                work += 1.0;
-                if let Some(w) = r.wall_time_s {
-                    walls.push(w);
-                }
-            }
-            "failed" => {
-                c.failed += 1;
-                work += 1.0;
-            }
-            _ => c.cancelled += 1,
-        }
-    }
+/// A job's view from its aggregated cases (see [`store::Store::job_aggregates`]), so a page
+/// of jobs is drawn without reading their cases.
+pub fn view_from_agg(job: &JobRow, agg: &JobAgg) -> JobView {
+    let c = agg.counts;
+    // Failed cases count as finished work.
+    let work = agg.running_progress + (c.done + c.failed) as f64;
     let total = c.total();
     // A job reads done (or failed) only once its ranking is stored, so whoever sees the end
     // state also sees every objective.
@@ -98,8 +84,8 @@ pub fn view_of(job: &JobRow, rows: &[JobCaseRow]) -> JobView {
         st => st,
     };
     let eta_s = if st == "running" || st == "queued" {
-        (!walls.is_empty()).then(|| {
-            let mean = walls.iter().sum::<f64>() / walls.len() as f64;
+        (agg.done_wall_n > 0).then(|| {
+            let mean = agg.done_wall_sum_s / agg.done_wall_n as f64;
             let remaining = (total - c.cancelled) as f64 - work;
             remaining.max(0.0) * mean / (c.running.max(1) as f64)
         })

@@ -249,29 +249,17 @@ fn execute(
         ));
     }
     let csv = result.profile_csv();
-    // Fit only where the preset resolves the field faithfully (the free surface and the
-    // landing recycled beads bend v_r0 and F beyond it), as the ranking compares only there.
-    let (r_lo, r_hi) = spec.preset.resolved_r_cm();
-    let resolved =
-        calib::model_profile(&csv, spec.theta_w_deg).map(|p| p.restrict_r(Some(r_lo), Some(r_hi)));
-    let (fit, fit_error) = match resolved {
-        Ok(None) => (
+    let (fit, fit_error) = match calib::fit_model(&csv, spec.theta_w_deg, spec.preset) {
+        Ok(f) => (
+            Some(Fit {
+                a0: f.a0,
+                a1: f.a1,
+                b0: f.b0,
+                b1: f.b1,
+            }),
             None,
-            Some(format!("profile: no bins in r ∈ [{r_lo}, {r_hi}] cm")),
         ),
-        Ok(Some(p)) => match profile::fit::fit_two_stage(&p, &profile::FitOptions::default()) {
-            Ok(f) => (
-                Some(Fit {
-                    a0: f.a0,
-                    a1: f.a1,
-                    b0: f.b0,
-                    b1: f.b1,
-                }),
-                None,
-            ),
-            Err(e) => (None, Some(format!("fit: {e}"))),
-        },
-        Err(e) => (None, Some(format!("profile: {e}"))),
+        Err(e) => (None, Some(e)),
     };
     let value = match serde_json::to_value(&result) {
         Ok(v) => v,

@@ -1,0 +1,227 @@
+//! Gathers what the figures are drawn from — a job's measured field, its cases' ṁ, the best
+//! case's profile, one case's maps and ṁ(t) — from the store, and draws them with the report
+//! crate. The SVG routes, the report route and `hopper report --db` all come here, so the
+//! dashboard, the report and the CLI show the same pictures.
+//!
+//! Only columns and one profile CSV are read for a job figure: never the stored results of
+//! every case.
+
+use hopper::measure::CartesianMaps;
+use report::{FlowPoint, JobInputs, Measured, Model};
+use serde::Deserialize;
+use serde_json::Value;
+use store::JobCaseRow;
+
+use crate::scheduler::{self, job_view};
+use crate::{ApiError, SharedState};
+
+fn draw_error(e: report::Error) -> ApiError {
+    match e {
+        report::Error::UnknownFigure(k) => ApiError::not_found(format!("figure {k}")),
+        e => ApiError::internal(e),
+    }
+}
+
+/// μg, μp, μw of a case row, from its spec.
+fn mus(row: &JobCaseRow) -> (f64, f64, f64) {
+    let spec: Value = serde_json::from_str(&row.spec_json).unwrap_or(Value::Null);
+    let f = |k: &str| spec.get(k).and_then(Value::as_f64).unwrap_or(f64::NAN);
+    (f("mu_g"), f("mu_p"), f("mu_w"))
+}
+
+fn theta_w_of(rows: &[JobCaseRow]) -> f64 {
+    rows.first()
+        .and_then(|r| serde_json::from_str::<hopper::CaseSpec>(&r.spec_json).ok())
+        .map_or(20.0, |s| s.theta_w_deg)
+}
+
+/// What the job figures of `job_id` are drawn from. The model is case `case` when given (it
+/// must belong to the job), else the best-ranked case; none before a case has finished.
+pub async fn job_inputs(
+    state: &SharedState,
+    job_id: &str,
+    case: Option<&str>,
+) -> Result<JobInputs, ApiError> {
+    let job = state.store.get_job(job_id).await?;
+    let req = scheduler::request_of(&job)?;
+    let preset = scheduler::preset_of(&req);
+    let rows = state.store.job_cases(job_id).await?;
+    let theta_w = theta_w_of(&rows);
+    let measured = profile::Profile::from_csv_str(&job.measured_csv, theta_w)
+        .map_err(ApiError::internal)?;
+    let flow_points = rows
+        .iter()
+        .filter(|r| r.state == "done")
+        .filter_map(|r| {
+            let (mu_g, mu_p, mu_w) = mus(r);
+            Some(FlowPoint {
+                mu_g,
+                mu_p,
+                mu_w,
+                mass_flow_g_s: r.mass_flow_g_s?,
+                mass_flow_se_g_s: r.mass_flow_se_g_s,
+            })
+        })
+        .collect();
+    let ranking = scheduler::ranking_of(state, job_id).await?;
+    let chosen = match case {
+        Some(id) => Some(
+            rows.iter()
+                .find(|r| r.case_id == id)
+                .ok_or_else(|| ApiError::not_found(format!("case {id} in job {job_id}")))?,
+        ),
+        None => ranking
+            .entries
+            .iter()
+            .find(|e| e.rank == Some(1))
+            .and_then(|e| rows.iter().find(|r| r.case_id == e.case_id)),
+    };
+    let mut model = None;
+    if let Some(row) = chosen {
+        if let Some(csv) = state.store.case_profile_csv(&row.case_id).await? {
+            let (mu_g, mu_p, mu_w) = mus(row);
+            let who = if case.is_some() { "case" } else { "best case" };
+            let (fit, fit_error) = match calib::fit_model(&csv, theta_w, preset) {
+                Ok(f) => (Some(f), None),
+                Err(e) => (None, Some(e)),
+            };
+            model = Some(Model {
+                label: format!("{who} μg = {mu_g:.2}, μp = {mu_p:.2}, μw = {mu_w:.2}"),
+                profile: calib::model_profile(&csv, theta_w).map_err(ApiError::internal)?,
+                fit,
+                fit_error,
+            });
+        }
+    }
+    Ok(JobInputs {
+        flow_points,
+        measured_mass_flow_g_s: job.measured_mass_flow_g_s,
+        mass_flow_tolerance: req.ranking.mass_flow_tolerance,
+        measured: Measured::new(measured),
+        model,
+        r_range_cm: ranking.r_range_cm,
+    })
+}
+
+/// One job figure as SVG.
+pub async fn job_figure(
+    state: &SharedState,
+    job_id: &str,
+    key: &str,
+    case: Option<&str>,
+) -> Result<String, ApiError> {
+    if !report::JOB_FIGURES.iter().any(|f| f.key == key) {
+        return Err(ApiError::not_found(format!("figure {key}")));
+    }
+    let inputs = job_inputs(state, job_id, case).await?;
+    report::job_figure(key, &inputs).map_err(draw_error)
+}
+
+/// The parts of a stored run result the case figures read.
+#[derive(Deserialize)]
+struct StoredRun {
+    mass_flow_g_s: f64,
+    #[serde(default)]
+    mass_flow_se_g_s: Option<f64>,
+    #[serde(default)]
+    warmup_s: f64,
+    #[serde(default)]
+    mass_flow_series: Vec<(f64, f64)>,
+    maps: Option<CartesianMaps>,
+    spec: StoredSpec,
+}
+
+#[derive(Deserialize)]
+struct StoredSpec {
+    theta_w_deg: f64,
+    d0_cm: f64,
+}
+
+/// One case figure as SVG; with `job`, ṁ(t) also shows that job's measured ṁ.
+pub async fn case_figure(
+    state: &SharedState,
+    case_id: &str,
+    key: &str,
+    job: Option<&str>,
+) -> Result<String, ApiError> {
+    if !report::CASE_FIGURES.iter().any(|f| f.key == key) {
+        return Err(ApiError::not_found(format!("figure {key}")));
+    }
+    let c = state.store.get_case(case_id).await?;
+    let Some(text) = c.result_json.as_deref() else {
+        return Err(ApiError::not_found(format!(
+            "case {case_id} has no result yet (state {})",
+            c.state
+        )));
+    };
+    let run: StoredRun = serde_json::from_str(text).map_err(ApiError::internal)?;
+    let drawn = match report::MapQuantity::parse(key) {
+        Some(q) => match &run.maps {
+            Some(m) => report::cartesian_map(m, q, run.spec.theta_w_deg, run.spec.d0_cm),
+            None => return Err(ApiError::not_found(format!("case {case_id} has no maps"))),
+        },
+        None => {
+            let measured = match job {
+                Some(j) => Some(state.store.get_job(j).await?.measured_mass_flow_g_s),
+                None => None,
+            };
+            report::mass_flow_time(
+                &run.mass_flow_series,
+                run.warmup_s,
+                run.mass_flow_g_s,
+                run.mass_flow_se_g_s.unwrap_or(f64::NAN),
+                measured,
+            )
+        }
+    };
+    drawn.map_err(draw_error)
+}
+
+/// The whole report of a job: its header, ranking, every case's fit, the job figures and the
+/// best case's figures.
+pub async fn job_report(state: &SharedState, job_id: &str) -> Result<report::Report, ApiError> {
+    let view = job_view(state, job_id).await?;
+    let job = serde_json::to_value(&view)
+        .and_then(serde_json::from_value)
+        .map_err(ApiError::internal)?;
+    let ranking = scheduler::ranking_of(state, job_id).await?;
+    let rows = state.store.job_cases(job_id).await?;
+    let cases = rows
+        .iter()
+        .map(|r| serde_json::from_value(crate::routes::case_json(r)))
+        .collect::<Result<Vec<_>, _>>()
+        .map_err(ApiError::internal)?;
+    let inputs = job_inputs(state, job_id, None).await?;
+    let mut figures = Vec::new();
+    for f in report::JOB_FIGURES {
+        figures.push((
+            f.title.to_string(),
+            report::job_figure(f.key, &inputs).map_err(draw_error)?,
+        ));
+    }
+    let best = ranking.entries.iter().find(|e| e.rank == Some(1));
+    if let Some(b) = best {
+        for f in report::CASE_FIGURES {
+            let svg = case_figure(state, &b.case_id, f.key, Some(job_id)).await?;
+            figures.push((
+                format!(
+                    "Best case (μg = {:.2}, μp = {:.2}, μw = {:.2}): {}",
+                    b.mu_g, b.mu_p, b.mu_w, f.title
+                ),
+                svg,
+            ));
+        }
+    }
+    Ok(report::Report {
+        job,
+        measured_fit: inputs
+            .measured
+            .fit
+            .as_ref()
+            .map(|f| [f.a0, f.a1, f.b0, f.b1]),
+        ranking,
+        cases,
+        figures,
+        generated: report::utc_time(store::now()),
+    })
+}
