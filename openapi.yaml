@@ -88,9 +88,10 @@ paths:
         "413": {$ref: "#/components/responses/Error"}
         "422": {$ref: "#/components/responses/Error"}
     get:
-      summary: List jobs, newest first
+      summary: List jobs, newest first, a page at a time (counts and progress aggregated in SQL)
       parameters:
         - {name: limit, in: query, schema: {type: integer, minimum: 1, maximum: 1000, default: 100}}
+        - {name: offset, in: query, schema: {type: integer, minimum: 0, default: 0}}
       responses:
         "200":
           description: Jobs
@@ -102,6 +103,9 @@ paths:
                   jobs:
                     type: array
                     items: {$ref: "#/components/schemas/Job"}
+                  total: {type: integer, description: jobs in the store}
+                  limit: {type: integer}
+                  offset: {type: integer}
   /v1/jobs/{id}:
     parameters:
       - {name: id, in: path, required: true, schema: {type: string}}
@@ -135,7 +139,10 @@ paths:
     parameters:
       - {name: id, in: path, required: true, schema: {type: string}}
     get:
-      summary: The job's cases with their results and objectives
+      summary: The job's cases with their results and objectives, a page at a time
+      parameters:
+        - {name: limit, in: query, schema: {type: integer, minimum: 1, maximum: 1000, default: 100}}
+        - {name: offset, in: query, schema: {type: integer, minimum: 0, default: 0}}
       responses:
         "200":
           description: Cases in grid order
@@ -148,12 +155,17 @@ paths:
                   cases:
                     type: array
                     items: {$ref: "#/components/schemas/JobCase"}
+                  total: {type: integer, description: cases of the job}
+                  limit: {type: integer}
+                  offset: {type: integer}
         "404": {$ref: "#/components/responses/Error"}
   /v1/jobs/{id}/ranking:
     parameters:
       - {name: id, in: path, required: true, schema: {type: string}}
     get:
       summary: The ranking, best first (stored when the job finishes, partial while it runs)
+      parameters:
+        - {name: limit, in: query, description: only the first entries, schema: {type: integer, minimum: 0}}
       responses:
         "200":
           description: Ranking
@@ -166,6 +178,8 @@ paths:
       - {name: id, in: path, required: true, schema: {type: string, description: SHA-256 of the simulator version and the spec}}
     get:
       summary: One case, its spec and full run result
+      parameters:
+        - {name: view, in: query, description: "summary: the result without its bins, maps and ṁ series", schema: {type: string, enum: [summary]}}
       responses:
         "200":
           description: The case
@@ -202,6 +216,116 @@ paths:
             text/csv:
               schema: {type: string}
         "404": {$ref: "#/components/responses/Error"}
+  /v1/jobs/{id}/figures/{figure}:
+    parameters:
+      - {name: id, in: path, required: true, schema: {type: string}}
+      - name: figure
+        in: path
+        required: true
+        description: |
+          mass-flow.svg (ṁ against μw per (μg, μp), measured ṁ and tolerance band; paper fig 22),
+          vr-theta.svg (v_r against θ at several r, measured and best case; fig 23),
+          vr-x2.svg (v_r against (θ/θw)² with the eq 4.1 fits; fig 24a),
+          vr0-r.svg (v_r0 against 1/r, eq 4.2; figs 9b, 24b), f-r.svg (F against r, eq 4.3;
+          figs 9c, 24c), residual.svg (measured − best case v_r over (r, θ)).
+        schema: {type: string, enum: [mass-flow.svg, vr-theta.svg, vr-x2.svg, vr0-r.svg, f-r.svg, residual.svg]}
+      - {name: case, in: query, description: draw this case of the job instead of the best-ranked one, schema: {type: string}}
+    get:
+      summary: A job figure drawn on the server from the stored results
+      description: |
+        SVG with a <metadata id="hopper-figure"> element: JSON with the figure key and, per
+        series, its label, mark (circles, triangles, line, cells, band), colour and point count.
+      responses:
+        "200":
+          description: SVG
+          content:
+            image/svg+xml:
+              schema: {type: string}
+        "404": {$ref: "#/components/responses/Error"}
+  /v1/jobs/{id}/report:
+    parameters:
+      - {name: id, in: path, required: true, schema: {type: string}}
+    get:
+      summary: The job's self-contained HTML report (figures inline as SVG, ranking, a0…b1 per case)
+      responses:
+        "200":
+          description: HTML
+          content:
+            text/html:
+              schema: {type: string}
+        "404": {$ref: "#/components/responses/Error"}
+  /v1/cases/{id}/figures/{figure}:
+    parameters:
+      - {name: id, in: path, required: true, schema: {type: string}}
+      - name: figure
+        in: path
+        required: true
+        description: vy.svg, vx.svg, phi.svg (wall-layer maps; paper figs 6–8), mass-flow-t.svg (ṁ(t) with the measuring window)
+        schema: {type: string, enum: [vy.svg, vx.svg, phi.svg, mass-flow-t.svg]}
+      - {name: job, in: query, description: also draw this job's measured ṁ on ṁ(t), schema: {type: string}}
+    get:
+      summary: A figure of one finished case, drawn on the server
+      responses:
+        "200":
+          description: SVG (with the same metadata as the job figures)
+          content:
+            image/svg+xml:
+              schema: {type: string}
+        "404": {$ref: "#/components/responses/Error"}
+  /:
+    get:
+      summary: The dashboard (job list); the page reads the API with the user's token
+      security: []
+      responses:
+        "200":
+          description: HTML
+          content:
+            text/html:
+              schema: {type: string}
+  /jobs/{id}:
+    parameters:
+      - {name: id, in: path, required: true, schema: {type: string}}
+    get:
+      summary: The dashboard's job page (progress, ranking, figures; polls the API)
+      security: []
+      responses:
+        "200":
+          description: HTML
+          content:
+            text/html:
+              schema: {type: string}
+  /cases/{id}:
+    parameters:
+      - {name: id, in: path, required: true, schema: {type: string}}
+    get:
+      summary: The dashboard's case page (maps, ṁ(t))
+      security: []
+      responses:
+        "200":
+          description: HTML
+          content:
+            text/html:
+              schema: {type: string}
+  /assets/dashboard.js:
+    get:
+      summary: The dashboard's script
+      security: []
+      responses:
+        "200":
+          description: JavaScript
+          content:
+            text/javascript:
+              schema: {type: string}
+  /assets/dashboard.css:
+    get:
+      summary: The dashboard's stylesheet
+      security: []
+      responses:
+        "200":
+          description: CSS
+          content:
+            text/css:
+              schema: {type: string}
   /v1/worker/lease:
     post:
       summary: Lease the next queued case

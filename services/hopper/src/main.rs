@@ -38,6 +38,8 @@ enum Command {
     Status(cmd::status::StatusArgs),
     /// Show a job's ranking.
     Ranking(cmd::ranking::RankingArgs),
+    /// Write a job's self-contained HTML report (figures, ranking, a0…b1 per case).
+    Report(cmd::report::ReportArgs),
 }
 
 fn main() -> std::process::ExitCode {
@@ -57,6 +59,7 @@ fn main() -> std::process::ExitCode {
         Command::Submit(args) => cmd::submit::run(args),
         Command::Status(args) => cmd::status::run(args),
         Command::Ranking(args) => cmd::ranking::run(args),
+        Command::Report(args) => cmd::report::run(args),
     };
     match result {
         Ok(code) => code,

@@ -4,6 +4,7 @@ pub mod calibrate;
 pub mod compare;
 pub mod fit;
 pub mod ranking;
+pub mod report;
 pub mod serve;
 pub mod simulate;
 pub mod status;

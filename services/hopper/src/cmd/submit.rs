@@ -17,12 +17,24 @@ pub struct ClientArgs {
 
 impl ClientArgs {
     pub fn get(&self, path: &str) -> anyhow::Result<serde_json::Value> {
+        let text = self.get_text(path)?;
+        serde_json::from_str(&text).with_context(|| format!("response is not JSON: {text}"))
+    }
+
+    /// GET as text (HTML, SVG, CSV); an error status is an error with the body.
+    pub fn get_text(&self, path: &str) -> anyhow::Result<String> {
         let client = reqwest::blocking::Client::new();
         let mut r = client.get(format!("{}{path}", self.api.trim_end_matches('/')));
         if let Some(t) = &self.token {
             r = r.bearer_auth(t);
         }
-        answer(r.send().with_context(|| format!("GET {path}"))?)
+        let r = r.send().with_context(|| format!("GET {path}"))?;
+        let status = r.status();
+        let text = r.text().unwrap_or_default();
+        if !status.is_success() {
+            anyhow::bail!("HTTP {status}: {text}");
+        }
+        Ok(text)
     }
 
     pub fn post(&self, path: &str, body: String) -> anyhow::Result<serde_json::Value> {
