@@ -97,10 +97,18 @@ pub fn cartesian_map(
     let plot_w = ((x1 - x0) * px_per_cm).clamp(160.0, 700.0);
     let size = ((plot_w + 60.0 + 24.0 + 96.0) as u32, (plot_h + 44.0 + 60.0) as u32);
     let tan = theta_w_deg.to_radians().tan();
+    // Each sidewall from the orifice edge up to the top of the map or the edge of the plot,
+    // whichever it reaches first (plotters does not clip).
     let wall = |side: f64| -> Vec<(f64, f64)> {
+        let edge = if side < 0.0 { -x0 } else { x1 };
+        let y_top = if tan > 0.0 {
+            y1.min((edge - 0.5 * d0_cm) / tan)
+        } else {
+            y1
+        };
         vec![
             (side * 0.5 * d0_cm, 0.0),
-            (side * (0.5 * d0_cm + (y1 - 0.0) * tan), y1),
+            (side * (0.5 * d0_cm + y_top * tan), y_top),
         ]
     };
     render(figure, size, |root, meta| {

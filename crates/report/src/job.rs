@@ -591,11 +591,17 @@ pub fn residual_map(
     let cmp = match compare(&measured.profile, &x.profile, &opts) {
         Ok(c) => c,
         Err(e) => {
+            let why = match e {
+                profile::compare::CompareError::NoCommonBins { .. } => {
+                    "the fields have no bin in common".to_string()
+                }
+                e => e.to_string(),
+            };
             return message(
                 "residual",
                 TITLE,
                 &format!(
-                    "{e} (r ∈ [{:.2}, {:.2}] cm compared; measured r ∈ [{:.2}, {:.2}] cm, model r ∈ [{:.2}, {:.2}] cm)",
+                    "{why} in the compared r ∈ [{:.2}, {:.2}] cm (measured r ∈ [{:.2}, {:.2}] cm, model r ∈ [{:.2}, {:.2}] cm)",
                     r_range_cm.0,
                     r_range_cm.1,
                     measured.profile.r_range_cm().0,

@@ -129,15 +129,35 @@ pub fn render(
 
 /// A figure with nothing to plot: the reason, centred, and metadata without series.
 pub fn message(figure: &'static str, title: &str, note: &str) -> Result<String> {
-    render(figure, (SIZE.0, 160), |root, meta| {
+    let lines = wrap(note, 80);
+    let height = 90 + 20 * lines.len() as u32;
+    render(figure, (SIZE.0, height), |root, meta| {
         meta.note = Some(note.into());
-        root.titled(title, (FONT, 17))?.draw(&Text::new(
-            note.to_string(),
-            (20, 50),
-            (FONT, 14).into_font().color(&BLACK.mix(0.7)),
-        ))?;
+        let area = root.titled(title, (FONT, 17))?;
+        for (k, line) in lines.iter().enumerate() {
+            area.draw(&Text::new(
+                line.clone(),
+                (20, 30 + 20 * k as i32),
+                (FONT, 14).into_font().color(&BLACK.mix(0.7)),
+            ))?;
+        }
         Ok(())
     })
+}
+
+/// Words of `text` in lines of at most about `width` characters.
+fn wrap(text: &str, width: usize) -> Vec<String> {
+    let mut lines: Vec<String> = Vec::new();
+    for word in text.split_whitespace() {
+        match lines.last_mut() {
+            Some(l) if l.chars().count() + 1 + word.chars().count() <= width => {
+                l.push(' ');
+                l.push_str(word);
+            }
+            _ => lines.push(word.to_string()),
+        }
+    }
+    lines
 }
 
 fn xml_escape(s: &str) -> String {
