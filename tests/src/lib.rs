@@ -35,8 +35,8 @@ pub fn post_fake_results(
         let k = ids.len();
         let (mut result, csv) = report::verify::fake_run(scale(k), mass_flow(k));
         let theta_w = lease.spec["theta_w_deg"].as_f64().unwrap_or(20.0);
-        let preset = serde_json::from_value(lease.spec["preset"].clone())
-            .unwrap_or(hopper::Preset::Quick);
+        let preset =
+            serde_json::from_value(lease.spec["preset"].clone()).unwrap_or(hopper::Preset::Quick);
         result["spec"] = lease.spec.clone();
         let fit = calib::fit_model(&csv, theta_w, preset).ok().map(|f| Fit {
             a0: f.a0,
@@ -55,14 +55,11 @@ pub fn post_fake_results(
             error: None,
             permanent: false,
         };
-        auth(client.post(format!(
-            "{base}/v1/worker/cases/{}/result",
-            lease.case_id
-        )))
-        .json(&body)
-        .send()
-        .context("result")?
-        .error_for_status()?;
+        auth(client.post(format!("{base}/v1/worker/cases/{}/result", lease.case_id)))
+            .json(&body)
+            .send()
+            .context("result")?
+            .error_for_status()?;
         ids.push(lease.case_id);
     }
 }

@@ -163,7 +163,10 @@ async fn dashboard_pages_figures_and_report() {
         .await
         .unwrap();
     assert_eq!(ranking["entries"].as_array().unwrap().len(), 2);
-    let best = ranking["entries"][0]["case_id"].as_str().unwrap().to_string();
+    let best = ranking["entries"][0]["case_id"]
+        .as_str()
+        .unwrap()
+        .to_string();
     assert_eq!(best, ids[2], "the unscaled field ranks first");
     for f in report::CASE_FIGURES {
         let url = format!("{base}/v1/cases/{best}/figures/{}.svg?job={id}", f.key);
@@ -218,11 +221,18 @@ async fn dashboard_pages_figures_and_report() {
 
     // The case page's summary leaves the bulky arrays out.
     let full = text(&c, &format!("{base}/v1/cases/{best}")).await.2;
-    let summary = text(&c, &format!("{base}/v1/cases/{best}?view=summary")).await.2;
+    let summary = text(&c, &format!("{base}/v1/cases/{best}?view=summary"))
+        .await
+        .2;
     let v: Value = serde_json::from_str(&summary).unwrap();
     assert!(v["result"]["mass_flow_g_s"].is_number());
     assert!(v["result"].get("maps").is_none());
-    assert!(summary.len() * 4 < full.len(), "{} vs {}", summary.len(), full.len());
+    assert!(
+        summary.len() * 4 < full.len(),
+        "{} vs {}",
+        summary.len(),
+        full.len()
+    );
 
     // The report: every figure inline and valid, the tables.
     let (status, ct, html) = text(&c, &format!("{base}/v1/jobs/{id}/report")).await;
@@ -258,8 +268,15 @@ async fn pages_are_open_but_data_and_figures_need_the_token() {
     let base = server.url();
     let c = reqwest::Client::new();
     assert_eq!(text(&c, &format!("{base}/")).await.0, 200);
-    assert_eq!(text(&c, &format!("{base}/assets/dashboard.css")).await.0, 200);
-    for url in ["/v1/jobs", "/v1/jobs/x/figures/mass-flow.svg", "/v1/jobs/x/report"] {
+    assert_eq!(
+        text(&c, &format!("{base}/assets/dashboard.css")).await.0,
+        200
+    );
+    for url in [
+        "/v1/jobs",
+        "/v1/jobs/x/figures/mass-flow.svg",
+        "/v1/jobs/x/report",
+    ] {
         assert_eq!(text(&c, &format!("{base}{url}")).await.0, 401, "{url}");
     }
     let r = c

@@ -489,7 +489,8 @@ pub fn fit_model(csv: &str, theta_w_deg: f64, preset: Preset) -> Result<FieldFit
     let p = p
         .restrict_r(Some(r_lo), Some(r_hi))
         .ok_or_else(|| format!("profile: no bins in r ∈ [{r_lo}, {r_hi}] cm"))?;
-    profile::fit::fit_two_stage(&p, &profile::FitOptions::default()).map_err(|e| format!("fit: {e}"))
+    profile::fit::fit_two_stage(&p, &profile::FitOptions::default())
+        .map_err(|e| format!("fit: {e}"))
 }
 
 /// The r range that takes part in a comparison.

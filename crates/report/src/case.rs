@@ -5,8 +5,7 @@ use hopper::measure::CartesianMaps;
 use plotters::prelude::*;
 
 use crate::plot::{
-    colorbar, legend, mesh, message, render, span, swatch, Mark, Scale, FONT, MEASURED, MODEL,
-    SIZE,
+    colorbar, legend, mesh, message, render, span, swatch, Mark, Scale, FONT, MEASURED, MODEL, SIZE,
 };
 use crate::Result;
 
@@ -95,7 +94,10 @@ pub fn cartesian_map(
     let plot_h = 440.0;
     let px_per_cm = plot_h / (y1 - y0);
     let plot_w = ((x1 - x0) * px_per_cm).clamp(160.0, 700.0);
-    let size = ((plot_w + 60.0 + 24.0 + 96.0) as u32, (plot_h + 44.0 + 60.0) as u32);
+    let size = (
+        (plot_w + 60.0 + 24.0 + 96.0) as u32,
+        (plot_h + 44.0 + 60.0) as u32,
+    );
     let tan = theta_w_deg.to_radians().tan();
     // Each sidewall from the orifice edge up to the top of the map or the edge of the plot,
     // whichever it reaches first (plotters does not clip).

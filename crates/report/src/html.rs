@@ -124,9 +124,9 @@ pub fn report_html(r: &Report) -> String {
     fits_table(&mut h, r);
     h.push_str("<h2>Figures</h2>\n");
     for (title, svg) in &r.figures {
-        let _ = write!(
+        let _ = writeln!(
             h,
-            "<figure>{svg}<figcaption>{}</figcaption></figure>\n",
+            "<figure>{svg}<figcaption>{}</figcaption></figure>",
             escape(title)
         );
     }
@@ -142,7 +142,11 @@ fn ranking_table(h: &mut String, r: &Ranking) {
          <th>χ²/dof</th><th>score</th><th>a0 (cm²/s)</th><th>a1 (cm/s)</th><th>b0</th>\
          <th>b1 (1/cm)</th><th class=\"l\">notes</th></tr>\n",
         escape(&r.procedure),
-        if r.complete { "" } else { " (partial: cases still running)" }
+        if r.complete {
+            ""
+        } else {
+            " (partial: cases still running)"
+        }
     );
     for e in &r.entries {
         let mut notes = Vec::new();
@@ -152,7 +156,10 @@ fn ranking_table(h: &mut String, r: &Ranking) {
         if e.reentry_blocked == Some(true) {
             notes.push("re-entry blocked".into());
         }
-        for s in [&e.field_error, &e.fit_error, &e.error].into_iter().flatten() {
+        for s in [&e.field_error, &e.fit_error, &e.error]
+            .into_iter()
+            .flatten()
+        {
             notes.push(s.clone());
         }
         if e.rank.is_none() {

@@ -35,8 +35,7 @@ pub struct Measured {
 impl Measured {
     /// Fits `profile` with the default options of the profile crate.
     pub fn new(profile: Profile) -> Self {
-        let (fit, fit_error) = match profile::fit::fit_two_stage(&profile, &FitOptions::default())
-        {
+        let (fit, fit_error) = match profile::fit::fit_two_stage(&profile, &FitOptions::default()) {
             Ok(f) => (Some(f), None),
             Err(e) => (None, Some(e.to_string())),
         };
@@ -76,14 +75,20 @@ pub fn mass_flow_grid(points: &[FlowPoint], measured_g_s: f64, tolerance: f64) -
     let key = |v: f64| (v * 1e6).round() as i64;
     let mut groups: BTreeMap<(i64, i64), Vec<FlowPoint>> = BTreeMap::new();
     for p in points.iter().filter(|p| p.mass_flow_g_s.is_finite()) {
-        groups.entry((key(p.mu_g), key(p.mu_p))).or_default().push(*p);
+        groups
+            .entry((key(p.mu_g), key(p.mu_p)))
+            .or_default()
+            .push(*p);
     }
     for g in groups.values_mut() {
         g.sort_by(|a, b| a.mu_w.total_cmp(&b.mu_w));
     }
     let se = |p: &FlowPoint| p.mass_flow_se_g_s.filter(|s| s.is_finite()).unwrap_or(0.0);
     let xs = span(points.iter().map(|p| p.mu_w), 0.08);
-    let band = (measured_g_s * (1.0 - tolerance), measured_g_s * (1.0 + tolerance));
+    let band = (
+        measured_g_s * (1.0 - tolerance),
+        measured_g_s * (1.0 + tolerance),
+    );
     let ys = span(
         points
             .iter()
@@ -239,7 +244,12 @@ pub fn vr_theta(measured: &Measured, model: Option<&Model>) -> Result<String> {
                 ours.iter()
                     .map(|b| Circle::new((b.theta_deg, b.vr_cm_s), 3, c.filled())),
             )?;
-            meta.push(format!("measured r = {r:.2} cm"), Mark::Circles, c, ours.len());
+            meta.push(
+                format!("measured r = {r:.2} cm"),
+                Mark::Circles,
+                c,
+                ours.len(),
+            );
             if let Some(x) = model {
                 let theirs = bins_at(&x.profile, *r);
                 if !theirs.is_empty() {
@@ -295,7 +305,10 @@ pub fn vr_x2(measured: &Measured, model: Option<&Model>) -> Result<String> {
         0.06,
     );
     let caption = match model {
-        Some(x) => format!("v_r against (θ/θw)²: measured (●), {} (▲), eq 4.1 fits", x.label),
+        Some(x) => format!(
+            "v_r against (θ/θw)²: measured (●), {} (▲), eq 4.1 fits",
+            x.label
+        ),
         None => "v_r against (θ/θw)² with the eq 4.1 fits".into(),
     };
     render("vr-x2", SIZE, |root, meta| {
@@ -328,7 +341,12 @@ pub fn vr_x2(measured: &Measured, model: Option<&Model>) -> Result<String> {
                 ours.iter()
                     .map(|b| Circle::new((b.x2(tw), b.vr_cm_s), 3, c.filled())),
             )?;
-            meta.push(format!("measured r = {r:.2} cm"), Mark::Circles, c, ours.len());
+            meta.push(
+                format!("measured r = {r:.2} cm"),
+                Mark::Circles,
+                c,
+                ours.len(),
+            );
             let x2_max = ours.iter().map(|b| b.x2(tw)).fold(0.0, f64::max);
             if let Some(rf) = radius_fit(measured.fit.as_ref(), *r) {
                 let line = eq41_line(rf.vr0_stage1_cm_s, rf.f_stage1, x2_max);
@@ -347,7 +365,12 @@ pub fn vr_x2(measured: &Measured, model: Option<&Model>) -> Result<String> {
                         .iter()
                         .map(|b| TriangleMarker::new((b.x2(tw), b.vr_cm_s), 4, c.filled())),
                 )?;
-                meta.push(format!("model r = {r:.2} cm"), Mark::Triangles, c, theirs.len());
+                meta.push(
+                    format!("model r = {r:.2} cm"),
+                    Mark::Triangles,
+                    c,
+                    theirs.len(),
+                );
                 if let Some(rf) = radius_fit(x.fit.as_ref(), *r) {
                     let line = eq41_line(rf.vr0_stage1_cm_s, rf.f_stage1, x2_max);
                     chart.draw_series(LineSeries::new(line, c.mix(0.45).stroke_width(2)))?;
@@ -407,8 +430,12 @@ fn draw_constants(
     sets: &[Constants],
 ) -> Result<String> {
     let xs = span(
-        sets.iter()
-            .flat_map(|s| s.points.iter().map(|p| p.0).chain(s.line.iter().map(|p| p.0))),
+        sets.iter().flat_map(|s| {
+            s.points
+                .iter()
+                .map(|p| p.0)
+                .chain(s.line.iter().map(|p| p.0))
+        }),
         0.05,
     );
     let ys = span(
@@ -473,11 +500,7 @@ fn finite_se(v: f64) -> f64 {
 pub fn vr0_inverse_r(measured: &Measured, model: Option<&Model>) -> Result<String> {
     let fits = both_fits(measured, model);
     if fits.is_empty() {
-        return message(
-            "vr0-r",
-            "v_r0 against 1/r",
-            &fits_missing(measured, model),
-        );
+        return message("vr0-r", "v_r0 against 1/r", &fits_missing(measured, model));
     }
     let sets: Vec<Constants> = fits
         .into_iter()
@@ -563,7 +586,10 @@ pub fn f_r(measured: &Measured, model: Option<&Model>) -> Result<String> {
 fn bin_width(mut v: Vec<f64>, default: f64) -> f64 {
     v.sort_by(f64::total_cmp);
     v.dedup_by(|a, b| (*a - *b).abs() < 1e-6);
-    let gap = v.windows(2).map(|w| w[1] - w[0]).fold(f64::INFINITY, f64::min);
+    let gap = v
+        .windows(2)
+        .map(|w| w[1] - w[0])
+        .fold(f64::INFINITY, f64::min);
     if gap.is_finite() {
         gap
     } else {
@@ -609,7 +635,7 @@ pub fn residual_map(
                     x.profile.r_range_cm().0,
                     x.profile.r_range_cm().1,
                 ),
-            )
+            );
         }
     };
     let cells: Vec<(f64, f64, f64)> = cmp

@@ -28,7 +28,10 @@ pub use plot::{FigureMeta, Mark, SeriesMeta, COLORBAR_STEPS, METADATA_ID};
 pub enum Error {
     /// plotters refused (a degenerate range, a write into the string that failed).
     #[error("drawing {figure}: {reason}")]
-    Draw { figure: &'static str, reason: String },
+    Draw {
+        figure: &'static str,
+        reason: String,
+    },
     /// No figure has this key.
     #[error("no figure named {0:?}")]
     UnknownFigure(String),

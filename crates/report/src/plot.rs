@@ -168,8 +168,14 @@ fn xml_escape(s: &str) -> String {
 
 fn with_meta(svg: &str, meta: &FigureMeta) -> String {
     let json = serde_json::to_string(meta).unwrap_or_else(|_| "{}".into());
-    let tag = format!("<metadata id=\"{METADATA_ID}\">{}</metadata>", xml_escape(&json));
-    match svg.find("<svg").and_then(|i| svg[i..].find('>').map(|j| i + j + 1)) {
+    let tag = format!(
+        "<metadata id=\"{METADATA_ID}\">{}</metadata>",
+        xml_escape(&json)
+    );
+    match svg
+        .find("<svg")
+        .and_then(|i| svg[i..].find('>').map(|j| i + j + 1))
+    {
         Some(at) => format!("{}\n{tag}{}", &svg[..at], &svg[at..]),
         None => svg.to_string(),
     }
@@ -276,7 +282,11 @@ impl Scale {
                 (178.0, 24.0, 43.0),
             ],
         };
-        let t = if t.is_finite() { t.clamp(0.0, 1.0) } else { 0.5 };
+        let t = if t.is_finite() {
+            t.clamp(0.0, 1.0)
+        } else {
+            0.5
+        };
         let f = t * (stops.len() - 1) as f64;
         let i = (f.floor() as usize).min(stops.len() - 2);
         let u = f - i as f64;

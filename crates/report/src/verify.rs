@@ -32,11 +32,11 @@ pub fn check(svg: &str) -> Result<FigureMeta, String> {
         return Err(format!("root element is <{}>", root.tag_name().name()));
     }
     let meta = read_meta(svg).ok_or("no hopper-figure metadata")?;
-    let els: Vec<roxmltree::Node<'_, '_>> =
-        root.descendants().filter(|n| n.is_element()).collect();
+    let els: Vec<roxmltree::Node<'_, '_>> = root.descendants().filter(|n| n.is_element()).collect();
     let of = |tag: &'static str| els.iter().filter(move |n| n.tag_name().name() == tag);
     for s in &meta.series {
-        let same = |n: &&roxmltree::Node<'_, '_>, a: &str| attr(n, a).eq_ignore_ascii_case(&s.color);
+        let same =
+            |n: &&roxmltree::Node<'_, '_>, a: &str| attr(n, a).eq_ignore_ascii_case(&s.color);
         let ok = match s.mark {
             Mark::Circles => {
                 let k = of("circle").filter(|n| same(n, "fill")).count();

@@ -40,7 +40,7 @@ fn grid() -> Vec<FlowPoint> {
     out
 }
 
-fn series<'a>(meta: &'a report::FigureMeta, mark: Mark) -> Vec<&'a report::SeriesMeta> {
+fn series(meta: &report::FigureMeta, mark: Mark) -> Vec<&report::SeriesMeta> {
     meta.series.iter().filter(|s| s.mark == mark).collect()
 }
 
@@ -75,7 +75,11 @@ fn profile_figures_draw_measured_points_and_model_lines() {
         let at = radii.iter().find(|g| (g.r_cm - r).abs() < 0.006).unwrap();
         assert_eq!(s.n, at.bins.len(), "{}", s.label);
     }
-    assert_eq!(series(&meta, Mark::Line).len(), 5, "a model line per radius");
+    assert_eq!(
+        series(&meta, Mark::Line).len(),
+        5,
+        "a model line per radius"
+    );
     let total: usize = pts.iter().map(|s| s.n).sum();
     assert_eq!(drawn(&svg).unwrap().circles, total);
     assert!(svg.contains("θ (degrees)") && svg.contains("v_r (cm/s)"));
@@ -165,7 +169,10 @@ fn case_maps_and_mass_flow_series() {
 fn without_a_finished_case_the_figures_say_so() {
     let m = measured();
     let svg = report::mass_flow_grid(&[], 229.0, 0.05).unwrap();
-    assert_eq!(check(&svg).unwrap().note.as_deref(), Some("no case has finished yet"));
+    assert_eq!(
+        check(&svg).unwrap().note.as_deref(),
+        Some("no case has finished yet")
+    );
     let svg = report::vr_theta(&m, None).unwrap();
     // Measured points alone.
     assert_eq!(series(&check(&svg).unwrap(), Mark::Line).len(), 0);
@@ -201,7 +208,12 @@ fn html_report_inlines_every_figure_and_the_tables() {
     };
     let figures: Vec<(String, String)> = report::JOB_FIGURES
         .iter()
-        .map(|f| (f.title.to_string(), report::job_figure(f.key, &inputs).unwrap()))
+        .map(|f| {
+            (
+                f.title.to_string(),
+                report::job_figure(f.key, &inputs).unwrap(),
+            )
+        })
         .collect();
     let ranking: calib::Ranking = serde_json::from_value(serde_json::json!({
         "complete": true, "procedure": "test <&>", "metric": "rmse", "mass_flow_tolerance": 0.05,

@@ -383,8 +383,10 @@ impl Store {
         &self,
         ids: &[String],
     ) -> Result<std::collections::HashMap<String, JobAgg>> {
-        let mut out: std::collections::HashMap<String, JobAgg> =
-            ids.iter().map(|id| (id.clone(), JobAgg::default())).collect();
+        let mut out: std::collections::HashMap<String, JobAgg> = ids
+            .iter()
+            .map(|id| (id.clone(), JobAgg::default()))
+            .collect();
         if ids.is_empty() {
             return Ok(out);
         }

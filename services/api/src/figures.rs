@@ -47,8 +47,8 @@ pub async fn job_inputs(
     let preset = scheduler::preset_of(&req);
     let rows = state.store.job_cases(job_id).await?;
     let theta_w = theta_w_of(&rows);
-    let measured = profile::Profile::from_csv_str(&job.measured_csv, theta_w)
-        .map_err(ApiError::internal)?;
+    let measured =
+        profile::Profile::from_csv_str(&job.measured_csv, theta_w).map_err(ApiError::internal)?;
     let flow_points = rows
         .iter()
         .filter(|r| r.state == "done")

@@ -453,9 +453,13 @@ async fn job_figure(
     Query(q): Query<JobFigureQuery>,
 ) -> Result<Response, ApiError> {
     let key = figure_key(&figure)?;
-    Ok(svg(
-        crate::figures::job_figure(&s, &id, key, q.case.as_deref()).await?,
-    ))
+    Ok(svg(crate::figures::job_figure(
+        &s,
+        &id,
+        key,
+        q.case.as_deref(),
+    )
+    .await?))
 }
 
 #[derive(Deserialize)]
@@ -470,9 +474,13 @@ async fn case_figure(
     Query(q): Query<CaseFigureQuery>,
 ) -> Result<Response, ApiError> {
     let key = figure_key(&figure)?;
-    Ok(svg(
-        crate::figures::case_figure(&s, &id, key, q.job.as_deref()).await?,
-    ))
+    Ok(svg(crate::figures::case_figure(
+        &s,
+        &id,
+        key,
+        q.job.as_deref(),
+    )
+    .await?))
 }
 
 async fn job_report(

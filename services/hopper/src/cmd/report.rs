@@ -15,7 +15,12 @@ pub struct ReportArgs {
     /// Job id.
     pub job: String,
     /// Base URL of the API to read the job from.
-    #[arg(long, env = "HOPPER_API", required_unless_present = "db", conflicts_with = "db")]
+    #[arg(
+        long,
+        env = "HOPPER_API",
+        required_unless_present = "db",
+        conflicts_with = "db"
+    )]
     pub api: Option<String>,
     /// Read the job from this SQLite database instead (read-only).
     #[arg(long)]
