@@ -36,6 +36,12 @@ async fn text(c: &reqwest::Client, url: &str) -> (u16, String, String) {
     (status, ct, r.text().await.unwrap())
 }
 
+async fn json(c: &reqwest::Client, url: &str) -> Value {
+    let (status, _, body) = text(c, url).await;
+    assert_eq!(status, 200, "{url}: {body}");
+    serde_json::from_str(&body).unwrap()
+}
+
 async fn svg(c: &reqwest::Client, url: &str) -> (String, report::FigureMeta) {
     let (status, ct, body) = text(c, url).await;
     assert_eq!(status, 200, "{url}: {body}");
@@ -101,14 +107,7 @@ async fn dashboard_pages_figures_and_report() {
     .unwrap()
     .unwrap();
     assert_eq!(ids.len(), 6);
-    let job: Value = c
-        .get(format!("{base}/v1/jobs/{id}"))
-        .send()
-        .await
-        .unwrap()
-        .json()
-        .await
-        .unwrap();
+    let job: Value = json(&c, &format!("{base}/v1/jobs/{id}")).await;
     assert_eq!(job["state"], "done");
 
     let measured = profile::datasets::gs15_d25_smooth().unwrap();
@@ -154,14 +153,7 @@ async fn dashboard_pages_figures_and_report() {
         }
     }
     let job_figures_ms = t0.elapsed().as_millis();
-    let ranking: Value = c
-        .get(format!("{base}/v1/jobs/{id}/ranking?limit=2"))
-        .send()
-        .await
-        .unwrap()
-        .json()
-        .await
-        .unwrap();
+    let ranking: Value = json(&c, &format!("{base}/v1/jobs/{id}/ranking?limit=2")).await;
     assert_eq!(ranking["entries"].as_array().unwrap().len(), 2);
     let best = ranking["entries"][0]["case_id"]
         .as_str()
@@ -196,25 +188,11 @@ async fn dashboard_pages_figures_and_report() {
     }
 
     // Pages: cases and jobs.
-    let page: Value = c
-        .get(format!("{base}/v1/jobs/{id}/cases?limit=4&offset=4"))
-        .send()
-        .await
-        .unwrap()
-        .json()
-        .await
-        .unwrap();
+    let page: Value = json(&c, &format!("{base}/v1/jobs/{id}/cases?limit=4&offset=4")).await;
     assert_eq!(page["total"], 6);
     assert_eq!(page["cases"].as_array().unwrap().len(), 2);
     assert_eq!(page["cases"][0]["ord"], 4);
-    let jobs: Value = c
-        .get(format!("{base}/v1/jobs?limit=1&offset=0"))
-        .send()
-        .await
-        .unwrap()
-        .json()
-        .await
-        .unwrap();
+    let jobs: Value = json(&c, &format!("{base}/v1/jobs?limit=1&offset=0")).await;
     assert_eq!(jobs["total"], 1);
     assert_eq!(jobs["jobs"][0]["progress"], 1.0);
     assert_eq!(jobs["jobs"][0]["counts"]["done"], 6);

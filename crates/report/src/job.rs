@@ -9,8 +9,8 @@ use profile::compare::{compare, CompareOptions};
 use profile::{FieldFit, FitOptions, Profile};
 
 use crate::plot::{
-    color, colorbar, legend, mesh, message, render, span, swatch, Mark, Scale, FONT, MEASURED,
-    MODEL, SIZE,
+    color, colorbar, legend, mesh, message, render, span, swatch, DrawResult, Mark, Scale, FONT,
+    MEASURED, MODEL, SIZE,
 };
 use crate::Result;
 
@@ -189,28 +189,71 @@ fn bins_at(p: &Profile, r: f64) -> Vec<&profile::Bin> {
 /// How many radii figures 23 and 24a show.
 const RADII_SHOWN: usize = 5;
 
+/// The top of the v_r axis at `radii`: the measured v_r + se and the model's v_r.
+fn vr_top(m: &Profile, model: Option<&Model>, radii: &[f64]) -> f64 {
+    let values = radii.iter().flat_map(|r| {
+        let mut v: Vec<f64> = bins_at(m, *r)
+            .iter()
+            .map(|b| b.vr_cm_s + b.vr_se_cm_s.unwrap_or(0.0))
+            .collect();
+        if let Some(x) = model {
+            v.extend(bins_at(&x.profile, *r).iter().map(|b| b.vr_cm_s));
+        }
+        v
+    });
+    span(values.chain([0.0]), 0.06).end
+}
+
+type Chart<'a> = ChartContext<
+    'a,
+    SVGBackend<'a>,
+    Cartesian2d<plotters::coord::types::RangedCoordf64, plotters::coord::types::RangedCoordf64>,
+>;
+
+/// The measured bins of radius `r` at x = `x_of(bin)`: filled circles with ±se bars, in the
+/// legend as "r = … cm".
+fn measured_points(
+    chart: &mut Chart<'_>,
+    meta: &mut crate::FigureMeta,
+    bins: &[&profile::Bin],
+    x_of: impl Fn(&profile::Bin) -> f64,
+    c: RGBColor,
+    r: f64,
+) -> DrawResult {
+    chart
+        .draw_series(bins.iter().map(|b| {
+            let e = b.vr_se_cm_s.unwrap_or(0.0);
+            ErrorBar::new_vertical(
+                x_of(b),
+                b.vr_cm_s - e,
+                b.vr_cm_s,
+                b.vr_cm_s + e,
+                c.stroke_width(1),
+                5,
+            )
+        }))?
+        .label(format!("r = {r:.2} cm"))
+        .legend(swatch(c));
+    chart.draw_series(
+        bins.iter()
+            .map(|b| Circle::new((x_of(b), b.vr_cm_s), 3, c.filled())),
+    )?;
+    meta.push(
+        format!("measured r = {r:.2} cm"),
+        Mark::Circles,
+        c,
+        bins.len(),
+    );
+    Ok(())
+}
+
 /// Figure 23: measured v_r (points with error bars) and the model (lines) against θ at
 /// several r.
 pub fn vr_theta(measured: &Measured, model: Option<&Model>) -> Result<String> {
     let m = &measured.profile;
     let radii = pick_radii(m, model.map(|x| &x.profile), RADII_SHOWN);
     let theta_w = m.theta_w_deg;
-    let ys = span(
-        radii
-            .iter()
-            .flat_map(|r| {
-                let mut v: Vec<f64> = bins_at(m, *r)
-                    .iter()
-                    .map(|b| b.vr_cm_s + b.vr_se_cm_s.unwrap_or(0.0))
-                    .collect();
-                if let Some(x) = model {
-                    v.extend(bins_at(&x.profile, *r).iter().map(|b| b.vr_cm_s));
-                }
-                v
-            })
-            .chain([0.0]),
-        0.06,
-    );
+    let top = vr_top(m, model, &radii);
     let caption = match model {
         Some(x) => format!("v_r against θ: measured (points), {} (lines)", x.label),
         None => "v_r against θ: measured".into(),
@@ -221,35 +264,12 @@ pub fn vr_theta(measured: &Measured, model: Option<&Model>) -> Result<String> {
             .margin(12)
             .x_label_area_size(44)
             .y_label_area_size(60)
-            .build_cartesian_2d(0.0..theta_w, 0.0..ys.end)?;
+            .build_cartesian_2d(0.0..theta_w, 0.0..top)?;
         mesh(&mut chart, "θ (degrees)", "v_r (cm/s)")?;
         for (k, r) in radii.iter().enumerate() {
             let c = color(k);
             let ours = bins_at(m, *r);
-            chart
-                .draw_series(ours.iter().map(|b| {
-                    let e = b.vr_se_cm_s.unwrap_or(0.0);
-                    ErrorBar::new_vertical(
-                        b.theta_deg,
-                        b.vr_cm_s - e,
-                        b.vr_cm_s,
-                        b.vr_cm_s + e,
-                        c.stroke_width(1),
-                        5,
-                    )
-                }))?
-                .label(format!("r = {r:.2} cm"))
-                .legend(swatch(c));
-            chart.draw_series(
-                ours.iter()
-                    .map(|b| Circle::new((b.theta_deg, b.vr_cm_s), 3, c.filled())),
-            )?;
-            meta.push(
-                format!("measured r = {r:.2} cm"),
-                Mark::Circles,
-                c,
-                ours.len(),
-            );
+            measured_points(&mut chart, meta, &ours, |b| b.theta_deg, c, *r)?;
             if let Some(x) = model {
                 let theirs = bins_at(&x.profile, *r);
                 if !theirs.is_empty() {
@@ -288,22 +308,7 @@ pub fn vr_x2(measured: &Measured, model: Option<&Model>) -> Result<String> {
     let m = &measured.profile;
     let tw = m.theta_w_deg;
     let radii = pick_radii(m, model.map(|x| &x.profile), RADII_SHOWN);
-    let ys = span(
-        radii
-            .iter()
-            .flat_map(|r| {
-                let mut v: Vec<f64> = bins_at(m, *r)
-                    .iter()
-                    .map(|b| b.vr_cm_s + b.vr_se_cm_s.unwrap_or(0.0))
-                    .collect();
-                if let Some(x) = model {
-                    v.extend(bins_at(&x.profile, *r).iter().map(|b| b.vr_cm_s));
-                }
-                v
-            })
-            .chain([0.0]),
-        0.06,
-    );
+    let top = vr_top(m, model, &radii);
     let caption = match model {
         Some(x) => format!(
             "v_r against (θ/θw)²: measured (●), {} (▲), eq 4.1 fits",
@@ -317,36 +322,12 @@ pub fn vr_x2(measured: &Measured, model: Option<&Model>) -> Result<String> {
             .margin(12)
             .x_label_area_size(44)
             .y_label_area_size(60)
-            .build_cartesian_2d(0.0..1.0, 0.0..ys.end)?;
+            .build_cartesian_2d(0.0..1.0, 0.0..top)?;
         mesh(&mut chart, "(θ/θw)² (dimensionless)", "v_r (cm/s)")?;
         for (k, r) in radii.iter().enumerate() {
             let c = color(k);
             let ours = bins_at(m, *r);
-            chart
-                .draw_series(ours.iter().map(|b| {
-                    let e = b.vr_se_cm_s.unwrap_or(0.0);
-                    let x = b.x2(tw);
-                    ErrorBar::new_vertical(
-                        x,
-                        b.vr_cm_s - e,
-                        b.vr_cm_s,
-                        b.vr_cm_s + e,
-                        c.stroke_width(1),
-                        5,
-                    )
-                }))?
-                .label(format!("r = {r:.2} cm"))
-                .legend(swatch(c));
-            chart.draw_series(
-                ours.iter()
-                    .map(|b| Circle::new((b.x2(tw), b.vr_cm_s), 3, c.filled())),
-            )?;
-            meta.push(
-                format!("measured r = {r:.2} cm"),
-                Mark::Circles,
-                c,
-                ours.len(),
-            );
+            measured_points(&mut chart, meta, &ours, |b| b.x2(tw), c, *r)?;
             let x2_max = ours.iter().map(|b| b.x2(tw)).fold(0.0, f64::max);
             if let Some(rf) = radius_fit(measured.fit.as_ref(), *r) {
                 let line = eq41_line(rf.vr0_stage1_cm_s, rf.f_stage1, x2_max);

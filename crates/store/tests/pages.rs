@@ -2,24 +2,12 @@
 //! a profile without its result, and a read-only store that reads but cannot write.
 #![allow(clippy::unwrap_used)]
 
-use store::{DoneResult, NewJob, NewJobCase, Outcome, Store};
+mod common;
 
-fn job(id: &str, cases: &[&str]) -> NewJob {
-    NewJob {
-        id: id.into(),
-        spec_json: "{}".into(),
-        measured_csv: "r_cm,theta_deg,vr_cm_s\n".into(),
-        measured_mass_flow_g_s: 229.0,
-        max_attempts: 3,
-        cases: cases
-            .iter()
-            .map(|c| NewJobCase {
-                case_id: (*c).into(),
-                spec_json: format!("{{\"c\":\"{c}\"}}"),
-                params_json: "{}".into(),
-            })
-            .collect(),
-    }
+use store::{DoneResult, Outcome, Store};
+
+fn job(id: &str, cases: &[&str]) -> store::NewJob {
+    common::job(id, cases, 3)
 }
 
 fn done(wall: f64) -> Outcome {
