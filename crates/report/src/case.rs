@@ -5,7 +5,8 @@ use hopper::measure::CartesianMaps;
 use plotters::prelude::*;
 
 use crate::plot::{
-    colorbar, legend, mesh, message, render, span, swatch, Mark, Scale, FONT, MEASURED, MODEL, SIZE,
+    chart, colorbar, legend, mesh, message, render, span, swatch, Mark, Scale, MEASURED, MODEL,
+    SIZE,
 };
 use crate::Result;
 
@@ -115,12 +116,7 @@ pub fn cartesian_map(
     };
     render(figure, size, |root, meta| {
         let (left, right) = root.split_horizontally(size.0 - 96);
-        let mut chart = ChartBuilder::on(&left)
-            .caption(title, (FONT, 16))
-            .margin(12)
-            .x_label_area_size(44)
-            .y_label_area_size(60)
-            .build_cartesian_2d(x0..x1, y0..y1)?;
+        let mut chart = chart(&left, &title, 16, x0..x1, y0..y1)?;
         mesh(&mut chart, "x (cm)", "y above the orifice (cm)")?;
         let t = |v: f64| (v - range.start) / (range.end - range.start);
         chart.draw_series(cells.iter().map(|&(i, j, v)| {
@@ -164,15 +160,8 @@ pub fn mass_flow_time(
     let t_end = pts.last().map_or(warmup_s, |p| p.0);
     let window = RGBColor(0x2c, 0xa0, 0x2c);
     render("mass-flow-t", SIZE, |root, meta| {
-        let mut chart = ChartBuilder::on(root)
-            .caption(
-                format!("ṁ(t): mean over the window {mean_g_s:.1} ± {se_g_s:.1} g/s"),
-                (FONT, 16),
-            )
-            .margin(12)
-            .x_label_area_size(44)
-            .y_label_area_size(60)
-            .build_cartesian_2d(xs.clone(), ys.clone())?;
+        let caption = format!("ṁ(t): mean over the window {mean_g_s:.1} ± {se_g_s:.1} g/s");
+        let mut chart = chart(root, &caption, 16, xs.clone(), ys.clone())?;
         mesh(&mut chart, "t after opening (s)", "ṁ (g/s)")?;
         chart
             .draw_series([Rectangle::new(

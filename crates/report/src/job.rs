@@ -9,8 +9,8 @@ use profile::compare::{compare, CompareOptions};
 use profile::{FieldFit, FitOptions, Profile};
 
 use crate::plot::{
-    color, colorbar, legend, mesh, message, render, span, swatch, DrawResult, Mark, Scale, FONT,
-    MEASURED, MODEL, SIZE,
+    chart, color, colorbar, legend, mesh, message, render, span, swatch, Chart, DrawResult, Mark,
+    Scale, FONT, MEASURED, MODEL, SIZE,
 };
 use crate::Result;
 
@@ -98,12 +98,13 @@ pub fn mass_flow_grid(points: &[FlowPoint], measured_g_s: f64, tolerance: f64) -
         0.12,
     );
     render("mass-flow", SIZE, |root, meta| {
-        let mut chart = ChartBuilder::on(root)
-            .caption("ṁ against μw per (μg, μp)", (FONT, 17))
-            .margin(12)
-            .x_label_area_size(44)
-            .y_label_area_size(60)
-            .build_cartesian_2d(xs.clone(), ys.clone())?;
+        let mut chart = chart(
+            root,
+            "ṁ against μw per (μg, μp)",
+            17,
+            xs.clone(),
+            ys.clone(),
+        )?;
         mesh(&mut chart, "μw (particle–sidewall friction)", "ṁ (g/s)")?;
         let grey = RGBColor(0x88, 0x88, 0x88);
         chart
@@ -204,16 +205,10 @@ fn vr_top(m: &Profile, model: Option<&Model>, radii: &[f64]) -> f64 {
     span(values.chain([0.0]), 0.06).end
 }
 
-type Chart<'a> = ChartContext<
-    'a,
-    SVGBackend<'a>,
-    Cartesian2d<plotters::coord::types::RangedCoordf64, plotters::coord::types::RangedCoordf64>,
->;
-
 /// The measured bins of radius `r` at x = `x_of(bin)`: filled circles with ±se bars, in the
 /// legend as "r = … cm".
 fn measured_points(
-    chart: &mut Chart<'_>,
+    chart: &mut Chart<'_, '_>,
     meta: &mut crate::FigureMeta,
     bins: &[&profile::Bin],
     x_of: impl Fn(&profile::Bin) -> f64,
@@ -259,12 +254,7 @@ pub fn vr_theta(measured: &Measured, model: Option<&Model>) -> Result<String> {
         None => "v_r against θ: measured".into(),
     };
     render("vr-theta", SIZE, |root, meta| {
-        let mut chart = ChartBuilder::on(root)
-            .caption(caption, (FONT, 15))
-            .margin(12)
-            .x_label_area_size(44)
-            .y_label_area_size(60)
-            .build_cartesian_2d(0.0..theta_w, 0.0..top)?;
+        let mut chart = chart(root, &caption, 15, 0.0..theta_w, 0.0..top)?;
         mesh(&mut chart, "θ (degrees)", "v_r (cm/s)")?;
         for (k, r) in radii.iter().enumerate() {
             let c = color(k);
@@ -317,12 +307,7 @@ pub fn vr_x2(measured: &Measured, model: Option<&Model>) -> Result<String> {
         None => "v_r against (θ/θw)² with the eq 4.1 fits".into(),
     };
     render("vr-x2", SIZE, |root, meta| {
-        let mut chart = ChartBuilder::on(root)
-            .caption(caption, (FONT, 14))
-            .margin(12)
-            .x_label_area_size(44)
-            .y_label_area_size(60)
-            .build_cartesian_2d(0.0..1.0, 0.0..top)?;
+        let mut chart = chart(root, &caption, 14, 0.0..1.0, 0.0..top)?;
         mesh(&mut chart, "(θ/θw)² (dimensionless)", "v_r (cm/s)")?;
         for (k, r) in radii.iter().enumerate() {
             let c = color(k);
@@ -429,12 +414,7 @@ fn draw_constants(
         0.08,
     );
     render(figure, SIZE, |root, meta| {
-        let mut chart = ChartBuilder::on(root)
-            .caption(caption, (FONT, 16))
-            .margin(12)
-            .x_label_area_size(44)
-            .y_label_area_size(60)
-            .build_cartesian_2d(xs.clone(), ys.clone())?;
+        let mut chart = chart(root, &caption, 16, xs.clone(), ys.clone())?;
         mesh(&mut chart, x_desc, y_desc)?;
         for s in sets {
             let c = s.color;

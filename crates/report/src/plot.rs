@@ -127,6 +127,28 @@ pub fn render(
     Ok(with_meta(&buf, &meta))
 }
 
+pub type Chart<'a, 'b> = ChartContext<
+    'a,
+    SVGBackend<'b>,
+    Cartesian2d<plotters::coord::types::RangedCoordf64, plotters::coord::types::RangedCoordf64>,
+>;
+
+/// The chart every x–y figure uses: a caption of `caption_px`, room for the axis labels.
+pub fn chart<'a, 'b>(
+    area: &'a Area<'b>,
+    caption: &str,
+    caption_px: u32,
+    xs: Range<f64>,
+    ys: Range<f64>,
+) -> std::result::Result<Chart<'a, 'b>, Box<dyn std::error::Error>> {
+    Ok(ChartBuilder::on(area)
+        .caption(caption, (FONT, caption_px))
+        .margin(12)
+        .x_label_area_size(44)
+        .y_label_area_size(60)
+        .build_cartesian_2d(xs, ys)?)
+}
+
 /// A figure with nothing to plot: the reason, centred, and metadata without series.
 pub fn message(figure: &'static str, title: &str, note: &str) -> Result<String> {
     let lines = wrap(note, 80);
@@ -219,8 +241,8 @@ pub fn swatch(c: RGBColor) -> impl Fn((i32, i32)) -> Rectangle<(i32, i32)> {
 }
 
 /// Standard look of a chart's mesh: faint major grid lines only, labelled axes.
-pub fn mesh<'a, X, Y>(
-    chart: &mut ChartContext<'a, SVGBackend<'a>, Cartesian2d<X, Y>>,
+pub fn mesh<X, Y>(
+    chart: &mut ChartContext<'_, SVGBackend<'_>, Cartesian2d<X, Y>>,
     x_desc: &str,
     y_desc: &str,
 ) -> DrawResult
@@ -241,8 +263,8 @@ where
 }
 
 /// The legend box, where the series were labelled.
-pub fn legend<'a, X: Ranged, Y: Ranged>(
-    chart: &mut ChartContext<'a, SVGBackend<'a>, Cartesian2d<X, Y>>,
+pub fn legend<'a, 'b: 'a, X: Ranged, Y: Ranged>(
+    chart: &mut ChartContext<'a, SVGBackend<'b>, Cartesian2d<X, Y>>,
     pos: SeriesLabelPosition,
 ) -> DrawResult {
     chart
