@@ -448,97 +448,94 @@ fn draw_constants(
     })
 }
 
-fn finite_se(v: f64) -> f64 {
-    if v.is_finite() {
-        v
-    } else {
-        0.0
+/// One of figures 9b, 9c: per-radius values `point(radius) = (x, y, se)` of the measured
+/// field and the model, each with its line `line(fit, x)` over its own x range.
+struct ConstantsFigure<'a> {
+    figure: &'static str,
+    title: &'a str,
+    caption: &'a str,
+    x_desc: &'a str,
+    y_desc: &'a str,
+}
+
+fn constants_figure(
+    spec: ConstantsFigure<'_>,
+    measured: &Measured,
+    model: Option<&Model>,
+    point: impl Fn(&profile::fit::RadiusFit) -> (f64, f64, f64),
+    line: impl Fn(&FieldFit, f64) -> f64,
+) -> Result<String> {
+    let fits = both_fits(measured, model);
+    if fits.is_empty() {
+        return message(spec.figure, spec.title, &fits_missing(measured, model));
     }
+    let sets: Vec<Constants> = fits
+        .into_iter()
+        .map(|(label, color, mark, f)| {
+            let points: Vec<(f64, f64, f64)> = f
+                .radii
+                .iter()
+                .map(|r| {
+                    let (x, y, se) = point(r);
+                    (x, y, if se.is_finite() { se } else { 0.0 })
+                })
+                .collect();
+            let (lo, hi) = points
+                .iter()
+                .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), p| {
+                    (a.min(p.0), b.max(p.0))
+                });
+            let line = (0..=10)
+                .map(|i| {
+                    let x = lo + (hi - lo) * i as f64 / 10.0;
+                    (x, line(f, x))
+                })
+                .collect();
+            Constants {
+                label,
+                color,
+                mark,
+                points,
+                line,
+            }
+        })
+        .collect();
+    draw_constants(spec.figure, spec.caption, spec.x_desc, spec.y_desc, &sets)
 }
 
 /// Figures 9b / 24b: the centreline speed v_r0 (stage 2) at each radius against 1/r, with the
 /// eq 4.2 line v_r0 = a0 (1/r) + a1, measured and model.
 pub fn vr0_inverse_r(measured: &Measured, model: Option<&Model>) -> Result<String> {
-    let fits = both_fits(measured, model);
-    if fits.is_empty() {
-        return message("vr0-r", "v_r0 against 1/r", &fits_missing(measured, model));
-    }
-    let sets: Vec<Constants> = fits
-        .into_iter()
-        .map(|(label, color, mark, f)| {
-            let inv: Vec<f64> = f.radii.iter().map(|r| 1.0 / r.r_cm).collect();
-            let (lo, hi) = inv
-                .iter()
-                .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
-                    (a.min(*v), b.max(*v))
-                });
-            Constants {
-                label,
-                color,
-                mark,
-                points: f
-                    .radii
-                    .iter()
-                    .map(|r| (1.0 / r.r_cm, r.vr0_cm_s, finite_se(r.vr0_se_cm_s)))
-                    .collect(),
-                line: (0..=10)
-                    .map(|i| {
-                        let x = lo + (hi - lo) * i as f64 / 10.0;
-                        (x, f.a0 * x + f.a1)
-                    })
-                    .collect(),
-            }
-        })
-        .collect();
-    draw_constants(
-        "vr0-r",
-        "v_r0 against 1/r with eq 4.2, v_r0 = a0/r + a1",
-        "1/r (1/cm)",
-        "v_r0 (cm/s)",
-        &sets,
+    constants_figure(
+        ConstantsFigure {
+            figure: "vr0-r",
+            title: "v_r0 against 1/r",
+            caption: "v_r0 against 1/r with eq 4.2, v_r0 = a0/r + a1",
+            x_desc: "1/r (1/cm)",
+            y_desc: "v_r0 (cm/s)",
+        },
+        measured,
+        model,
+        |r| (1.0 / r.r_cm, r.vr0_cm_s, r.vr0_se_cm_s),
+        |f, x| f.a0 * x + f.a1,
     )
 }
 
 /// Figures 9c / 24c: F (stage 1) at each radius against r, with the eq 4.3 line
 /// F = b0 + b1 r, measured and model.
 pub fn f_r(measured: &Measured, model: Option<&Model>) -> Result<String> {
-    let fits = both_fits(measured, model);
-    if fits.is_empty() {
-        return message("f-r", "F against r", &fits_missing(measured, model));
-    }
-    let sets: Vec<Constants> = fits
-        .into_iter()
-        .map(|(label, color, mark, f)| {
-            let (lo, hi) = f
-                .radii
-                .iter()
-                .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), r| {
-                    (a.min(r.r_cm), b.max(r.r_cm))
-                });
-            Constants {
-                label,
-                color,
-                mark,
-                points: f
-                    .radii
-                    .iter()
-                    .map(|r| (r.r_cm, r.f_stage1, finite_se(r.f_stage1_se)))
-                    .collect(),
-                line: (0..=10)
-                    .map(|i| {
-                        let x = lo + (hi - lo) * i as f64 / 10.0;
-                        (x, f.b0 + f.b1 * x)
-                    })
-                    .collect(),
-            }
-        })
-        .collect();
-    draw_constants(
-        "f-r",
-        "F against r with eq 4.3, F = b0 + b1 r",
-        "r (cm)",
-        "F (dimensionless)",
-        &sets,
+    constants_figure(
+        ConstantsFigure {
+            figure: "f-r",
+            title: "F against r",
+            caption: "F against r with eq 4.3, F = b0 + b1 r",
+            x_desc: "r (cm)",
+            y_desc: "F (dimensionless)",
+        },
+        measured,
+        model,
+        |r| (r.r_cm, r.f_stage1, r.f_stage1_se),
+        |f, x| f.b0 + f.b1 * x,
     )
 }
 
