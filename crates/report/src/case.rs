@@ -116,7 +116,7 @@ pub fn cartesian_map(
     };
     render(figure, size, |root, meta| {
         let (left, right) = root.split_horizontally(size.0 - 96);
-        let mut chart = chart(&left, &title, 16, x0..x1, y0..y1)?;
+        let mut chart = chart(&left, title, 16, x0..x1, y0..y1)?;
         mesh(&mut chart, "x (cm)", "y above the orifice (cm)")?;
         let t = |v: f64| (v - range.start) / (range.end - range.start);
         chart.draw_series(cells.iter().map(|&(i, j, v)| {

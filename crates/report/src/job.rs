@@ -414,7 +414,7 @@ fn draw_constants(
         0.08,
     );
     render(figure, SIZE, |root, meta| {
-        let mut chart = chart(root, &caption, 16, xs.clone(), ys.clone())?;
+        let mut chart = chart(root, caption, 16, xs.clone(), ys.clone())?;
         mesh(&mut chart, x_desc, y_desc)?;
         for s in sets {
             let c = s.color;
