@@ -41,6 +41,8 @@ enum Command {
     /// Close the loop on a finished job: find the missing effect behind the best case's
     /// residual, add it, recalibrate, report the error before and after.
     Diagnose(cmd::diagnose::DiagnoseArgs),
+    /// Write a job's self-contained HTML report (figures, ranking, a0…b1 per case).
+    Report(cmd::report::ReportArgs),
 }
 
 fn main() -> std::process::ExitCode {
@@ -61,6 +63,7 @@ fn main() -> std::process::ExitCode {
         Command::Status(args) => cmd::status::run(args),
         Command::Ranking(args) => cmd::ranking::run(args),
         Command::Diagnose(args) => cmd::diagnose::run(args),
+        Command::Report(args) => cmd::report::run(args),
     };
     match result {
         Ok(code) => code,

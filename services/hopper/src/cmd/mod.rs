@@ -5,6 +5,7 @@ pub mod compare;
 pub mod diagnose;
 pub mod fit;
 pub mod ranking;
+pub mod report;
 pub mod serve;
 pub mod simulate;
 pub mod status;
