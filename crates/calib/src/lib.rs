@@ -845,11 +845,66 @@ pub mod wire {
     use serde::{Deserialize, Serialize};
     use serde_json::Value;
 
+    /// Where a worker runs: its host and, under Slurm, its job and array index. Sent with
+    /// every lease, heartbeat and result so the views can say where each attempt ran.
+    #[derive(Clone, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+    #[serde(deny_unknown_fields)]
+    pub struct Placement {
+        #[serde(default)]
+        pub host: Option<String>,
+        /// `SLURM_ARRAY_JOB_ID` for an array task (what `sbatch` printed), else `SLURM_JOB_ID`.
+        #[serde(default)]
+        pub slurm_job_id: Option<String>,
+        /// `SLURM_ARRAY_TASK_ID`.
+        #[serde(default)]
+        pub slurm_array_task_id: Option<i64>,
+    }
+
     #[derive(Clone, Debug, Serialize, Deserialize)]
     #[serde(deny_unknown_fields)]
     pub struct LeaseRequest {
         /// A name for the worker (host:pid), shown on the case while it runs.
         pub worker: String,
+        /// Lease only this job's cases (the Slurm launcher's workers serve one job each).
+        #[serde(default)]
+        pub job_id: Option<String>,
+        /// Seconds of walltime the worker has left for a case: a case of a job whose finished
+        /// cases took longer is not leased (it would be killed mid-run and burn an attempt).
+        #[serde(default)]
+        pub time_left_s: Option<f64>,
+        #[serde(default)]
+        pub placement: Option<Placement>,
+    }
+
+    /// Set on a `204` lease answer when queued cases exist but none fits the worker's
+    /// `time_left_s`: the longest finished case of the job, in seconds.
+    pub const EXPECTED_CASE_SECS_HEADER: &str = "hopper-expected-case-secs";
+
+    /// Seconds in a Slurm duration: `--time` values (`MM`, `MM:SS`, `HH:MM:SS`, `D-HH`,
+    /// `D-HH:MM`, `D-HH:MM:SS`) and squeue's time left (`%L`). `None` for `UNLIMITED`,
+    /// `INFINITE`, `NOT_SET`, `INVALID` or text that is not a duration.
+    pub fn slurm_duration_secs(text: &str) -> Option<f64> {
+        let text = text.trim();
+        let num = |s: &str| -> Option<f64> {
+            (!s.is_empty() && s.bytes().all(|b| b.is_ascii_digit()))
+                .then(|| s.parse::<f64>().ok())
+                .flatten()
+        };
+        let (days, rest) = match text.split_once('-') {
+            Some((d, r)) => (Some(num(d)?), r),
+            None => (None, text),
+        };
+        let parts: Vec<f64> = rest.split(':').map(num).collect::<Option<_>>()?;
+        let secs = match (days, parts.as_slice()) {
+            (None, [m]) => m * 60.0,
+            (None, [m, s]) => m * 60.0 + s,
+            (None, [h, m, s]) => h * 3600.0 + m * 60.0 + s,
+            (Some(d), [h]) => d * 86400.0 + h * 3600.0,
+            (Some(d), [h, m]) => d * 86400.0 + h * 3600.0 + m * 60.0,
+            (Some(d), [h, m, s]) => d * 86400.0 + h * 3600.0 + m * 60.0 + s,
+            _ => return None,
+        };
+        Some(secs)
     }
 
     #[derive(Clone, Debug, Serialize, Deserialize)]
@@ -872,6 +927,8 @@ pub mod wire {
         pub progress: Option<f64>,
         #[serde(default)]
         pub phase: Option<String>,
+        #[serde(default)]
+        pub placement: Option<Placement>,
     }
 
     #[derive(Clone, Debug, Serialize, Deserialize)]
@@ -911,11 +968,40 @@ pub mod wire {
         /// Failed: retrying would fail the same way.
         #[serde(default)]
         pub permanent: bool,
+        #[serde(default)]
+        pub placement: Option<Placement>,
     }
 
     #[derive(Clone, Debug, Serialize, Deserialize)]
     pub struct ResultResponse {
         /// `accepted`, `requeued` or `duplicate`.
         pub status: String,
+    }
+
+    #[cfg(test)]
+    mod tests {
+        use super::slurm_duration_secs as d;
+
+        #[test]
+        fn slurm_durations() {
+            assert_eq!(d("30"), Some(1800.0));
+            assert_eq!(d("1:59"), Some(119.0));
+            assert_eq!(d("01:00:00"), Some(3600.0));
+            assert_eq!(d("2-12"), Some(2.0 * 86400.0 + 12.0 * 3600.0));
+            assert_eq!(d("1-00:30"), Some(86400.0 + 1800.0));
+            assert_eq!(d("1-02:03:04"), Some(86400.0 + 7384.0));
+            for bad in [
+                "UNLIMITED",
+                "INVALID",
+                "NOT_SET",
+                "",
+                "1:2:3:4",
+                "-5",
+                "1-",
+                "a:00",
+            ] {
+                assert_eq!(d(bad), None, "{bad}");
+            }
+        }
     }
 }

@@ -5,6 +5,12 @@
 //! Times are seconds since the Unix epoch (f64). The store takes plain strings and numbers:
 //! it knows nothing of specs or profiles beyond their JSON/CSV text.
 
+mod attempts;
+mod slurm;
+
+pub use attempts::{AttemptRow, LeaseQuery, Placement};
+pub use slurm::{OpenCase, SlurmArrayRow};
+
 use std::path::Path;
 use std::str::FromStr;
 use std::time::{Duration, SystemTime, UNIX_EPOCH};
@@ -447,33 +453,59 @@ impl Store {
 
     /// Leases the next queued case of a live job (oldest job first, grid order) to `worker`.
     pub async fn lease(&self, worker: &str, lease_secs: f64) -> Result<Option<Lease>> {
+        self.lease_with(&LeaseQuery {
+            worker,
+            lease_secs,
+            ..LeaseQuery::default()
+        })
+        .await
+    }
+
+    /// Leases the next queued case of a live job (oldest job first, grid order) that fits the
+    /// query — of one job only, and no longer than the worker's time left judging by the
+    /// longest finished case of its job — and records the attempt with its placement.
+    pub async fn lease_with(&self, q: &LeaseQuery<'_>) -> Result<Option<Lease>> {
         let t = now();
         self.reap(t).await?;
         let token = random_token();
-        let expires = t + lease_secs;
+        let expires = t + q.lease_secs;
+        let mut tx = self.pool.begin().await?;
         let row = sqlx::query(&format!(
             "UPDATE cases SET state = 'running', attempts = attempts + 1, lease_token = ?, lease_expires_at = ?, \
              worker = ?, progress = 0, phase = NULL, started_at = ? \
              WHERE id = (SELECT cases.id FROM cases \
                  JOIN job_cases jc ON jc.case_id = cases.id JOIN jobs j ON j.id = jc.job_id \
                  WHERE cases.state = 'queued' AND j.cancelled = 0 \
+                 AND (? IS NULL OR j.id = ?) \
+                 AND (? IS NULL OR COALESCE(({}), 0) <= ?) \
                  ORDER BY j.created_at, jc.ord LIMIT 1) \
              AND state = 'queued' AND {LIVE_CASE} \
-             RETURNING id, spec_json, attempts"
+             RETURNING id, spec_json, attempts",
+            attempts::LONGEST_DONE_CASE_OF_J
         ))
         .bind(&token)
         .bind(expires)
-        .bind(worker)
+        .bind(q.worker)
         .bind(t)
-        .fetch_optional(&self.pool)
+        .bind(q.job_id)
+        .bind(q.job_id)
+        .bind(q.time_left_s)
+        .bind(q.time_left_s)
+        .fetch_optional(&mut *tx)
         .await?;
-        Ok(row.map(|r| Lease {
-            case_id: r.get("id"),
+        let Some(row) = row else {
+            return Ok(None);
+        };
+        let lease = Lease {
+            case_id: row.get("id"),
             lease_token: token,
-            spec_json: r.get("spec_json"),
-            attempt: r.get("attempts"),
+            spec_json: row.get("spec_json"),
+            attempt: row.get("attempts"),
             expires_at: expires,
-        }))
+        };
+        attempts::insert(&mut tx, &lease, q.worker, q.placement, t).await?;
+        tx.commit().await?;
+        Ok(Some(lease))
     }
 
     /// Renews a lease and records the case's progress.

@@ -2,35 +2,10 @@
 //! are accepted once.
 #![allow(clippy::unwrap_used)]
 
-use store::{CompleteOutcome, DoneResult, HeartbeatOutcome, NewJob, NewJobCase, Outcome, Store};
+mod common;
 
-fn job(id: &str, cases: &[&str], max_attempts: i64) -> NewJob {
-    NewJob {
-        id: id.into(),
-        spec_json: "{}".into(),
-        measured_csv: "r_cm,theta_deg,vr_cm_s\n".into(),
-        measured_mass_flow_g_s: 229.0,
-        max_attempts,
-        cases: cases
-            .iter()
-            .map(|c| NewJobCase {
-                case_id: (*c).into(),
-                spec_json: format!("{{\"c\":\"{c}\"}}"),
-                params_json: "{}".into(),
-            })
-            .collect(),
-    }
-}
-
-fn done() -> Outcome {
-    Outcome::Done(DoneResult {
-        result_json: "{}".into(),
-        profile_csv: "x".into(),
-        mass_flow_g_s: 200.0,
-        fit: Some([1.0, 2.0, 3.0, 4.0]),
-        ..Default::default()
-    })
-}
+use common::{done, job};
+use store::{CompleteOutcome, HeartbeatOutcome, Outcome, Store};
 
 #[tokio::test]
 async fn file_store_is_wal_and_migrated() {
