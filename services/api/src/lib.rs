@@ -1,10 +1,12 @@
 //! The calibration service's HTTP API (axum, under `/v1`) and its scheduler: jobs fan out to
 //! cases in the store, workers lease them over HTTP, results are ranked against the measured
 //! data as they arrive. Only this crate knows HTTP; the scheduler's state lives in the store.
+//! Workers come from a launcher: local processes next to the API, or Slurm job arrays.
 
 mod error;
 mod routes;
 pub mod scheduler;
+pub mod slurm;
 
 use std::net::SocketAddr;
 use std::path::PathBuf;
@@ -17,6 +19,7 @@ use tokio::sync::watch;
 pub use error::ApiError;
 pub use routes::{router, ROUTES};
 pub use scheduler::{job_view, ranking_of, submit, JobView};
+pub use slurm::{SlurmConfig, SlurmError};
 
 /// Settings of the API.
 #[derive(Clone, Debug)]
@@ -65,13 +68,42 @@ pub struct AppState {
     pub store: store::Store,
     pub config: Config,
     pub metrics: Metrics,
+    pub launcher_state: LauncherState,
+}
+
+/// What the routes tell the launcher.
+#[derive(Debug, Default)]
+pub struct LauncherState {
+    /// Poked when a job is created, cancelled or deleted, so a launcher that sizes its
+    /// capacity per job (Slurm) acts now rather than at its next periodic check.
+    pub wake: tokio::sync::Notify,
+    /// Slurm job ids whose workers asked for a lease (since this API started): an array that
+    /// ends without ever asking had workers that could not start or reach the API.
+    pub slurm_contacts: std::sync::Mutex<std::collections::HashSet<String>>,
 }
 
 pub type SharedState = Arc<AppState>;
 
+/// Where the workers of the API come from.
+#[derive(Clone, Debug)]
+pub enum Launcher {
+    /// Worker processes on this machine, restarted when they exit.
+    Local(LocalLauncher),
+    /// Slurm job arrays of workers, one per job, sized by its open cases, topped up when
+    /// capacity is lost and scancelled with the job.
+    Slurm(SlurmConfig),
+}
+
+impl Launcher {
+    /// `workers` local copies of this executable's `worker` subcommand.
+    pub fn current_exe(workers: usize, threads: usize, bed_dir: PathBuf) -> anyhow::Result<Self> {
+        Ok(Self::Local(LocalLauncher::current_exe(workers, threads, bed_dir)?))
+    }
+}
+
 /// How to start local worker processes next to the API.
 #[derive(Clone, Debug)]
-pub struct Launcher {
+pub struct LocalLauncher {
     /// How many worker processes.
     pub workers: usize,
     /// Threads per case.
@@ -83,7 +115,7 @@ pub struct Launcher {
     pub bed_dir: PathBuf,
 }
 
-impl Launcher {
+impl LocalLauncher {
     /// `workers` copies of this executable's `worker` subcommand.
     pub fn current_exe(workers: usize, threads: usize, bed_dir: PathBuf) -> anyhow::Result<Self> {
         Ok(Self {
@@ -120,13 +152,16 @@ impl Server {
 }
 
 /// Opens the store at `db`, binds `bind` (port 0: any free port), serves the API and, with a
-/// launcher, starts and supervises local worker processes.
+/// launcher, starts and supervises its workers (local processes or Slurm arrays).
 pub async fn start(
     db: &std::path::Path,
     bind: SocketAddr,
     config: Config,
     launcher: Option<Launcher>,
 ) -> anyhow::Result<Server> {
+    if let Some(Launcher::Slurm(cfg)) = &launcher {
+        cfg.validate()?;
+    }
     let store = store::Store::open(db)
         .await
         .with_context(|| format!("opening {}", db.display()))?;
@@ -134,6 +169,7 @@ pub async fn start(
         store,
         config,
         metrics: Metrics::default(),
+        launcher_state: LauncherState::default(),
     });
     let listener = tokio::net::TcpListener::bind(bind)
         .await
@@ -157,19 +193,32 @@ pub async fn start(
         state.clone(),
         stop_rx.clone(),
     )));
-    if let Some(l) = launcher {
-        if l.workers > 0 {
+    let token = state
+        .config
+        .worker_token
+        .clone()
+        .or(state.config.user_token.clone());
+    match launcher {
+        Some(Launcher::Local(l)) if l.workers > 0 => {
             tasks.push(tokio::spawn(scheduler::launch_local_workers(
                 l,
                 format!("http://{addr}"),
-                state
-                    .config
-                    .worker_token
-                    .clone()
-                    .or(state.config.user_token.clone()),
+                token,
                 stop_rx.clone(),
             )));
         }
+        Some(Launcher::Slurm(cfg)) => {
+            let url = cfg.api_url.clone().unwrap_or_else(|| slurm::reachable_url(addr));
+            tracing::info!(api = %url, "Slurm launcher");
+            tasks.push(tokio::spawn(slurm::run(
+                state.clone(),
+                cfg,
+                url,
+                token,
+                stop_rx.clone(),
+            )));
+        }
+        _ => {}
     }
     tracing::info!(%addr, "listening");
     Ok(Server {

@@ -12,13 +12,14 @@ use axum::response::{IntoResponse, Response};
 use axum::routing::{get, post};
 use axum::{Json, Router};
 use calib::wire::{
-    HeartbeatRequest, HeartbeatResponse, LeaseRequest, LeaseResponse, ResultRequest, ResultResponse,
+    HeartbeatRequest, HeartbeatResponse, LeaseRequest, LeaseResponse, Placement, ResultRequest,
+    ResultResponse, EXPECTED_CASE_SECS_HEADER,
 };
 use calib::JobRequest;
 use http_body_util::BodyExt;
 use serde::Deserialize;
 use serde_json::{json, Value};
-use store::{CompleteOutcome, DoneResult, HeartbeatOutcome, Outcome};
+use store::{AttemptRow, CompleteOutcome, DoneResult, HeartbeatOutcome, LeaseQuery, Outcome};
 use tower_http::trace::TraceLayer;
 
 use crate::error::parse_json;
@@ -303,6 +304,7 @@ async fn create_job(
     let body = body_of(body, s.config.body_limit)?;
     let req: JobRequest = parse_json(&body)?;
     let sub = scheduler::submit(&s, &req).await?;
+    s.launcher_state.wake.notify_one();
     Ok((StatusCode::CREATED, Json(sub)).into_response())
 }
 
@@ -339,6 +341,7 @@ async fn cancel_job(
     Path(id): Path<String>,
 ) -> Result<Json<scheduler::JobView>, ApiError> {
     s.store.cancel_job(&id).await?;
+    s.launcher_state.wake.notify_one();
     Ok(Json(job_view(&s, &id).await?))
 }
 
@@ -347,6 +350,7 @@ async fn delete_job(
     Path(id): Path<String>,
 ) -> Result<StatusCode, ApiError> {
     s.store.delete_job(&id).await?;
+    s.launcher_state.wake.notify_one();
     Ok(StatusCode::NO_CONTENT)
 }
 
@@ -356,10 +360,12 @@ async fn job_cases(
 ) -> Result<Json<Value>, ApiError> {
     s.store.get_job(&id).await?;
     let rows = s.store.job_cases(&id).await?;
+    let attempts = s.store.job_attempts(&id).await?;
     let cases: Vec<Value> = rows
         .iter()
         .map(|r| {
-            json!({
+            let runs: Vec<&AttemptRow> = attempts.iter().filter(|a| a.case_id == r.case_id).collect();
+            let mut v = json!({
                 "case_id": r.case_id, "ord": r.ord,
                 "params": serde_json::from_str::<Value>(&r.params_json).unwrap_or(Value::Null),
                 "state": r.state, "attempts": r.attempts, "max_attempts": r.max_attempts,
@@ -369,7 +375,9 @@ async fn job_cases(
                 "a0": r.a0, "a1": r.a1, "b0": r.b0, "b1": r.b1, "fit_error": r.fit_error,
                 "objectives": r.objectives_json.as_deref().and_then(|t| serde_json::from_str::<Value>(t).ok()),
                 "error_kind": r.error_kind, "error": r.error,
-            })
+            });
+            add_placement(&mut v, &runs);
+            v
         })
         .collect();
     Ok(Json(json!({"job_id": id, "cases": cases})))
@@ -387,14 +395,40 @@ async fn get_case(
     Path(id): Path<String>,
 ) -> Result<Json<Value>, ApiError> {
     let c = s.store.get_case(&id).await?;
-    Ok(Json(json!({
+    let attempts = s.store.case_attempts(&id).await?;
+    let mut v = json!({
         "case_id": c.id, "state": c.state, "attempts": c.attempts, "max_attempts": c.max_attempts,
         "completions": c.completions,
         "spec": serde_json::from_str::<Value>(&c.spec_json).unwrap_or(Value::Null),
         "mass_flow_g_s": c.mass_flow_g_s, "a0": c.a0, "a1": c.a1, "b0": c.b0, "b1": c.b1, "fit_error": c.fit_error,
         "error_kind": c.error_kind, "error": c.error,
         "result": c.result_json.as_deref().and_then(|t| serde_json::from_str::<Value>(t).ok()),
-    })))
+    });
+    add_placement(&mut v, &attempts.iter().collect::<Vec<_>>());
+    Ok(Json(v))
+}
+
+/// Where a case ran: `host`, `slurm_job_id` and `slurm_array_task_id` of the attempt whose
+/// result was taken (else the latest), and `runs`, every attempt with its outcome.
+fn add_placement(v: &mut Value, runs: &[&AttemptRow]) {
+    let main = runs
+        .iter()
+        .rev()
+        .find(|a| a.outcome == "done" || a.outcome == "failed")
+        .or(runs.last());
+    v["host"] = json!(main.and_then(|a| a.host.clone()));
+    v["slurm_job_id"] = json!(main.and_then(|a| a.slurm_job_id.clone()));
+    v["slurm_array_task_id"] = json!(main.and_then(|a| a.slurm_array_task_id));
+    v["runs"] = json!(runs);
+}
+
+fn store_placement(p: Option<Placement>) -> store::Placement {
+    let p = p.unwrap_or_default();
+    store::Placement {
+        host: p.host,
+        slurm_job_id: p.slurm_job_id,
+        slurm_array_task_id: p.slurm_array_task_id,
+    }
 }
 
 async fn case_profile(
@@ -418,11 +452,50 @@ async fn lease(
     let body = body_of(body, s.config.result_body_limit)?;
     let req: LeaseRequest = parse_json(&body)?;
     let lease_secs = s.config.lease_secs;
-    match s.store.lease(&req.worker, lease_secs).await? {
-        None => Ok(StatusCode::NO_CONTENT.into_response()),
+    if let Some(t) = req.time_left_s.filter(|t| !t.is_finite()) {
+        return Err(ApiError::invalid(
+            "time_left_s",
+            format!("must be a number, got {t}"),
+        ));
+    }
+    let placement = store_placement(req.placement);
+    if let Some(j) = &placement.slurm_job_id {
+        if let Ok(mut seen) = s.launcher_state.slurm_contacts.lock() {
+            seen.insert(j.clone());
+        }
+    }
+    let query = LeaseQuery {
+        worker: &req.worker,
+        lease_secs,
+        job_id: req.job_id.as_deref(),
+        time_left_s: req.time_left_s,
+        placement: &placement,
+    };
+    match s.store.lease_with(&query).await? {
+        None => {
+            // Queued cases that do not fit the worker's walltime: say so, so it stops.
+            let expected = match req.time_left_s {
+                Some(left) => s
+                    .store
+                    .next_case_expected_secs(req.job_id.as_deref())
+                    .await?
+                    .filter(|e| *e > left),
+                None => None,
+            };
+            Ok(match expected {
+                Some(e) => (
+                    StatusCode::NO_CONTENT,
+                    [(EXPECTED_CASE_SECS_HEADER, format!("{e:.1}"))],
+                )
+                    .into_response(),
+                None => StatusCode::NO_CONTENT.into_response(),
+            })
+        }
         Some(l) => {
             s.metrics.leases.fetch_add(1, Ordering::Relaxed);
-            tracing::info!(case = %l.case_id, worker = %req.worker, attempt = l.attempt, "leased");
+            tracing::info!(case = %l.case_id, worker = %req.worker, attempt = l.attempt,
+                host = ?placement.host, slurm_job = ?placement.slurm_job_id,
+                slurm_task = ?placement.slurm_array_task_id, "leased");
             let spec: Value = serde_json::from_str(&l.spec_json).map_err(ApiError::internal)?;
             Ok(Json(LeaseResponse {
                 case_id: l.case_id,
@@ -455,6 +528,11 @@ async fn heartbeat(
             req.phase.as_deref(),
         )
         .await?;
+    if out == HeartbeatOutcome::Renewed {
+        s.store
+            .touch_attempt(&req.lease_token, &store_placement(req.placement))
+            .await?;
+    }
     let status = match out {
         HeartbeatOutcome::Renewed => "renewed",
         HeartbeatOutcome::Lost => "lost",
@@ -472,6 +550,7 @@ async fn post_result(
 ) -> Result<Json<ResultResponse>, ApiError> {
     let body = body_of(body, s.config.result_body_limit)?;
     let req: ResultRequest = parse_json(&body)?;
+    let placement = store_placement(req.placement.clone());
     let outcome = match req.outcome.as_str() {
         "done" => {
             let result = req
@@ -522,6 +601,14 @@ async fn post_result(
             "duplicate"
         }
     };
+    let ended = match (out, &outcome) {
+        (CompleteOutcome::Accepted, Outcome::Done(_)) => "done",
+        (CompleteOutcome::Accepted, Outcome::Failed { .. }) => "failed",
+        _ => status,
+    };
+    s.store
+        .end_attempt(&req.lease_token, ended, &placement)
+        .await?;
     tracing::info!(case = %id, status, "result");
     Ok(Json(ResultResponse {
         status: status.into(),

@@ -11,7 +11,7 @@ use serde_json::{Map, Value};
 use store::{Counts, JobCaseRow, JobRow, NewJob, NewJobCase, ObjectiveCols};
 use tokio::sync::watch;
 
-use crate::{ApiError, Launcher, SharedState};
+use crate::{ApiError, LocalLauncher, SharedState};
 
 /// A job as the API shows it.
 #[derive(Clone, Debug, Serialize)]
@@ -29,6 +29,9 @@ pub struct JobView {
     pub eta_s: Option<f64>,
     pub preset: String,
     pub request: Value,
+    /// The Slurm job arrays submitted for the job (single-job views; none with local workers).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub slurm_arrays: Vec<store::SlurmArrayRow>,
 }
 
 /// The state of a job from its counts.
@@ -62,7 +65,9 @@ fn preset_of(req: &JobRequest) -> Preset {
 pub async fn job_view(state: &SharedState, id: &str) -> Result<JobView, ApiError> {
     let job = state.store.get_job(id).await?;
     let rows = state.store.job_cases(id).await?;
-    Ok(view_of(&job, &rows))
+    let mut view = view_of(&job, &rows);
+    view.slurm_arrays = state.store.job_slurm_arrays(id).await?;
+    Ok(view)
 }
 
 pub fn view_of(job: &JobRow, rows: &[JobCaseRow]) -> JobView {
@@ -123,6 +128,7 @@ pub fn view_of(job: &JobRow, rows: &[JobCaseRow]) -> JobView {
             .unwrap_or("quick")
             .into(),
         request: req,
+        slurm_arrays: Vec::new(),
     }
 }
 
@@ -339,7 +345,7 @@ async fn tick(state: &SharedState) -> Result<(), ApiError> {
 /// Starts `launcher.workers` worker processes against `api` and restarts any that exits, until
 /// `stop`.
 pub async fn launch_local_workers(
-    launcher: Launcher,
+    launcher: LocalLauncher,
     api: String,
     token: Option<String>,
     mut stop: watch::Receiver<bool>,

@@ -9,8 +9,8 @@ use std::time::{Duration, Instant};
 
 use anyhow::Context;
 use calib::wire::{
-    Fit, HeartbeatRequest, HeartbeatResponse, LeaseRequest, LeaseResponse, ResultRequest,
-    ResultResponse,
+    Fit, HeartbeatRequest, HeartbeatResponse, LeaseRequest, LeaseResponse, Placement,
+    ResultRequest, ResultResponse, EXPECTED_CASE_SECS_HEADER,
 };
 use hopper::{CaseSpec, RunOptions};
 use reqwest::blocking::Client;
@@ -42,12 +42,93 @@ pub struct WorkerArgs {
     /// Seconds between lease requests while the queue is empty or the API is unreachable.
     #[arg(long, default_value_t = 1.0)]
     pub poll_secs: f64,
+    /// Lease only this job's cases (the Slurm launcher starts one array per job).
+    #[arg(long)]
+    pub job: Option<String>,
+    /// Exit once the queue has been empty for this many seconds (a batch worker: long enough
+    /// for a lost lease to expire and its case to come back to the queue).
+    #[arg(long)]
+    pub idle_secs: Option<f64>,
+    /// When this worker must be done, in seconds since the epoch (default: from
+    /// `SLURM_JOB_END_TIME`, else from `squeue` under Slurm, else none).
+    #[arg(long)]
+    pub deadline: Option<f64>,
+    /// Seconds kept free at the end of the walltime for posting a result.
+    #[arg(long, default_value_t = 60.0)]
+    pub walltime_margin_secs: f64,
+}
+
+/// Where this worker runs: the Slurm node name (or the host name) and, under Slurm, its job
+/// and array index.
+pub fn placement() -> Placement {
+    let env = |k: &str| std::env::var(k).ok().filter(|v| !v.trim().is_empty());
+    let host = env("SLURMD_NODENAME")
+        .or_else(|| {
+            std::fs::read_to_string("/proc/sys/kernel/hostname")
+                .ok()
+                .map(|h| h.trim().to_string())
+                .filter(|h| !h.is_empty())
+        })
+        .or_else(|| env("HOSTNAME"));
+    Placement {
+        host,
+        slurm_job_id: env("SLURM_ARRAY_JOB_ID").or_else(|| env("SLURM_JOB_ID")),
+        slurm_array_task_id: env("SLURM_ARRAY_TASK_ID").and_then(|v| v.parse().ok()),
+    }
+}
+
+/// The walltime deadline (seconds since the epoch): the flag, else `SLURM_JOB_END_TIME`
+/// (newer Slurm sets it), else the job's time left as squeue tells it.
+fn deadline(args: &WorkerArgs) -> Option<f64> {
+    if args.deadline.is_some() {
+        return args.deadline;
+    }
+    if let Some(end) = std::env::var("SLURM_JOB_END_TIME")
+        .ok()
+        .and_then(|v| v.trim().parse::<f64>().ok())
+        .filter(|v| *v > 0.0)
+    {
+        return Some(end);
+    }
+    let job = std::env::var("SLURM_JOB_ID").ok()?;
+    let out = std::process::Command::new("squeue")
+        .args(["-h", "-j", &job, "-o", "%L"])
+        .stdin(std::process::Stdio::null())
+        .output();
+    match out {
+        Ok(o) if o.status.success() => {
+            let text = String::from_utf8_lossy(&o.stdout);
+            let left = text.lines().next().and_then(calib::wire::slurm_duration_secs);
+            if left.is_none() {
+                tracing::info!("squeue gives no time limit ({:?})", text.trim());
+            }
+            left.map(|l| now() + l)
+        }
+        Ok(o) => {
+            tracing::warn!(
+                "squeue -j {job}: {}; running without a deadline",
+                String::from_utf8_lossy(&o.stderr).trim()
+            );
+            None
+        }
+        Err(e) => {
+            tracing::warn!("squeue: {e}; running without a deadline");
+            None
+        }
+    }
+}
+
+fn now() -> f64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0.0, |d| d.as_secs_f64())
 }
 
 struct Api {
     client: Client,
     base: String,
     token: Option<String>,
+    placement: Placement,
 }
 
 impl Api {
@@ -64,12 +145,22 @@ impl Api {
     }
 }
 
-/// Runs the worker loop until it is told to stop (idle exit or case cap).
+/// Runs the worker loop until it is told to stop: idle exit, case cap, or too little
+/// walltime left for another case.
 pub fn run(args: WorkerArgs) -> anyhow::Result<()> {
+    let here = placement();
     let name = args.name.clone().unwrap_or_else(|| {
-        let host = std::env::var("HOSTNAME").unwrap_or_else(|_| "worker".into());
-        format!("{host}-{}", std::process::id())
+        let host = here.host.clone().unwrap_or_else(|| "worker".into());
+        match (&here.slurm_job_id, here.slurm_array_task_id) {
+            (Some(j), Some(t)) => format!("{host}-{j}_{t}"),
+            (Some(j), None) => format!("{host}-{j}"),
+            _ => format!("{host}-{}", std::process::id()),
+        }
     });
+    let deadline = deadline(&args);
+    if let Some(d) = deadline {
+        tracing::info!("walltime: {:.0} s left", d - now());
+    }
     let api = Api {
         client: Client::builder()
             .timeout(Duration::from_secs(60))
@@ -77,19 +168,48 @@ pub fn run(args: WorkerArgs) -> anyhow::Result<()> {
             .context("HTTP client")?,
         base: args.api.trim_end_matches('/').to_string(),
         token: args.token.clone().filter(|t| !t.is_empty()),
+        placement: here,
     };
     let mut done = 0usize;
+    // The longest case this worker ran: it stops before one more would overrun its walltime.
+    let mut longest = 0.0f64;
+    let mut idle_since = Instant::now();
     loop {
         if args.max_cases.is_some_and(|m| done >= m) {
             return Ok(());
+        }
+        let time_left_s = deadline.map(|d| d - now() - args.walltime_margin_secs);
+        if let Some(left) = time_left_s {
+            if left <= 0.0 || left < longest {
+                tracing::info!(
+                    "stopping: {left:.0} s of walltime left, a case took {longest:.0} s here"
+                );
+                return Ok(());
+            }
         }
         let lease = match api.post(
             "/v1/worker/lease",
             &LeaseRequest {
                 worker: name.clone(),
+                job_id: args.job.clone(),
+                time_left_s,
+                placement: Some(api.placement.clone()),
             },
         ) {
-            Ok(r) if r.status() == StatusCode::NO_CONTENT => None,
+            Ok(r) if r.status() == StatusCode::NO_CONTENT => {
+                if let Some(expected) = r
+                    .headers()
+                    .get(EXPECTED_CASE_SECS_HEADER)
+                    .and_then(|v| v.to_str().ok())
+                {
+                    tracing::info!(
+                        "stopping: {:.0} s of walltime left, the job's cases take {expected} s",
+                        time_left_s.unwrap_or(f64::NAN)
+                    );
+                    return Ok(());
+                }
+                None
+            }
             Ok(r) if r.status().is_success() => {
                 Some(r.json::<LeaseResponse>().context("lease response")?)
             }
@@ -111,14 +231,18 @@ pub fn run(args: WorkerArgs) -> anyhow::Result<()> {
         };
         match lease {
             None => {
-                if args.exit_when_idle {
+                let idle = idle_since.elapsed().as_secs_f64();
+                if args.exit_when_idle || args.idle_secs.is_some_and(|s| idle >= s) {
                     return Ok(());
                 }
                 std::thread::sleep(Duration::from_secs_f64(args.poll_secs));
             }
             Some(l) => {
+                let t0 = Instant::now();
                 run_one(&api, &args, l);
+                longest = longest.max(t0.elapsed().as_secs_f64());
                 done += 1;
+                idle_since = Instant::now();
             }
         }
     }
@@ -139,6 +263,7 @@ fn run_one(api: &Api, args: &WorkerArgs, lease: LeaseResponse) {
         let url = format!("{}/v1/worker/cases/{case_id}/heartbeat", api.base);
         let token = api.token.clone();
         let lease_token = lease.lease_token.clone();
+        let placement = api.placement.clone();
         let every = Duration::from_secs_f64(lease.heartbeat_secs.max(0.05));
         std::thread::spawn(move || {
             let mut last = Instant::now();
@@ -156,6 +281,7 @@ fn run_one(api: &Api, args: &WorkerArgs, lease: LeaseResponse) {
                     lease_token: lease_token.clone(),
                     progress: Some(p),
                     phase: Some(phase),
+                    placement: Some(placement.clone()),
                 };
                 let mut r = client.post(&url).json(&body);
                 if let Some(t) = &token {
@@ -176,7 +302,10 @@ fn run_one(api: &Api, args: &WorkerArgs, lease: LeaseResponse) {
     finished.store(true, Ordering::Relaxed);
     let _ = hb.join();
     match body {
-        Some(body) => post_result(api, &case_id, &body),
+        Some(mut body) => {
+            body.placement = Some(api.placement.clone());
+            post_result(api, &case_id, &body)
+        }
         None => tracing::info!(case = %case_id, "stopped: the lease is no longer ours"),
     }
 }
@@ -192,6 +321,7 @@ fn failed(lease: &LeaseResponse, kind: &str, error: String, permanent: bool) -> 
         error_kind: Some(kind.into()),
         error: Some(error),
         permanent,
+        placement: None,
     }
 }
 
@@ -287,6 +417,7 @@ fn execute(
         error_kind: None,
         error: None,
         permanent: false,
+        placement: None,
     })
 }
 

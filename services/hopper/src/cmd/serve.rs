@@ -1,7 +1,8 @@
-//! `hopper serve`: the calibration API with its local worker processes.
+//! `hopper serve`: the calibration API with its workers: local processes, or Slurm job
+//! arrays (`--launcher slurm`).
 
 use std::net::SocketAddr;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use anyhow::Context;
 
@@ -15,6 +16,136 @@ pub struct ServeArgs {
     pub db: PathBuf,
     #[command(flatten)]
     pub service: ServiceArgs,
+    /// Where workers come from: `local` processes, or `slurm` job arrays (one per job).
+    #[arg(long, value_enum, default_value_t = LauncherKind::Local)]
+    pub launcher: LauncherKind,
+    #[command(flatten)]
+    pub slurm: SlurmArgs,
+}
+
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum LauncherKind {
+    Local,
+    Slurm,
+}
+
+/// The Slurm launcher's settings: a `[slurm]` table in `--slurm-config FILE` (every field of
+/// `api::SlurmConfig`), and flags that override it.
+#[derive(clap::Args, Clone, Debug)]
+pub struct SlurmArgs {
+    /// TOML file with a `[slurm]` table (array_size, cpus_per_task, time, partition, account,
+    /// extra_sbatch, setup, api_url, worker_command, bed_dir, script_dir, poll_secs, …).
+    #[arg(long, value_name = "FILE")]
+    pub slurm_config: Option<PathBuf>,
+    /// Most array tasks live at once per job.
+    #[arg(long)]
+    pub slurm_array_size: Option<usize>,
+    /// CPUs per task (the threads of each worker's case).
+    #[arg(long)]
+    pub slurm_cpus_per_task: Option<usize>,
+    /// Walltime per task (`--time`), e.g. 04:00:00.
+    #[arg(long)]
+    pub slurm_time: Option<String>,
+    #[arg(long)]
+    pub slurm_partition: Option<String>,
+    #[arg(long)]
+    pub slurm_account: Option<String>,
+    /// One more `#SBATCH` line, e.g. `--mem=4G` (repeatable).
+    #[arg(long = "slurm-extra", value_name = "SBATCH_OPTION")]
+    pub slurm_extra: Vec<String>,
+    /// A shell line run before the worker, e.g. `module load gcc` (repeatable).
+    #[arg(long = "slurm-setup", value_name = "LINE")]
+    pub slurm_setup: Vec<String>,
+    /// The URL compute nodes reach this API at (default: the bound address).
+    #[arg(long)]
+    pub slurm_api_url: Option<String>,
+    /// The worker program on the compute nodes (default: this executable), then `worker`.
+    #[arg(long)]
+    pub slurm_worker_bin: Option<PathBuf>,
+    /// Batch scripts and task logs (default: `slurm/` next to the database).
+    #[arg(long)]
+    pub slurm_script_dir: Option<PathBuf>,
+    /// Seconds between checks of squeue against the open cases.
+    #[arg(long)]
+    pub slurm_poll_secs: Option<f64>,
+    /// Seconds a worker waits for a case before it exits.
+    #[arg(long)]
+    pub slurm_idle_secs: Option<f64>,
+    /// Seconds kept free at the end of a task's walltime.
+    #[arg(long)]
+    pub slurm_walltime_margin_secs: Option<f64>,
+}
+
+#[derive(serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+struct SlurmFile {
+    #[serde(default)]
+    slurm: api::SlurmConfig,
+}
+
+impl SlurmArgs {
+    /// The file's settings with the flags on top; relative paths made absolute (the batch
+    /// scripts run elsewhere), the bed cache and script directory defaulted next to `db`.
+    pub fn config(&self, db: &Path, bed_dir: PathBuf) -> anyhow::Result<api::SlurmConfig> {
+        let mut c = match &self.slurm_config {
+            Some(p) => {
+                let text = std::fs::read_to_string(p)
+                    .with_context(|| format!("reading {}", p.display()))?;
+                toml::from_str::<SlurmFile>(&text)
+                    .with_context(|| format!("Slurm settings {}", p.display()))?
+                    .slurm
+            }
+            None => api::SlurmConfig {
+                script_dir: PathBuf::new(),
+                ..Default::default()
+            },
+        };
+        macro_rules! flag {
+            ($flag:ident => $field:ident) => {
+                if let Some(v) = &self.$flag {
+                    c.$field = v.clone();
+                }
+            };
+            ($flag:ident => Some $field:ident) => {
+                if let Some(v) = &self.$flag {
+                    c.$field = Some(v.clone());
+                }
+            };
+        }
+        flag!(slurm_array_size => array_size);
+        flag!(slurm_cpus_per_task => cpus_per_task);
+        flag!(slurm_time => time);
+        flag!(slurm_partition => Some partition);
+        flag!(slurm_account => Some account);
+        flag!(slurm_api_url => Some api_url);
+        flag!(slurm_script_dir => script_dir);
+        flag!(slurm_poll_secs => poll_secs);
+        flag!(slurm_idle_secs => Some idle_secs);
+        flag!(slurm_walltime_margin_secs => walltime_margin_secs);
+        c.extra_sbatch.extend(self.slurm_extra.iter().cloned());
+        c.setup.extend(self.slurm_setup.iter().cloned());
+        if let Some(bin) = &self.slurm_worker_bin {
+            c.worker_command = vec![absolute(bin)?.display().to_string(), "worker".into()];
+        }
+        if c.script_dir.as_os_str().is_empty() {
+            c.script_dir = db_dir(db).join("slurm");
+        }
+        c.script_dir = absolute(&c.script_dir)?;
+        c.bed_dir = Some(absolute(c.bed_dir.as_deref().unwrap_or(&bed_dir))?);
+        c.validate()?;
+        Ok(c)
+    }
+}
+
+fn absolute(p: &Path) -> anyhow::Result<PathBuf> {
+    std::path::absolute(p).with_context(|| format!("resolving {}", p.display()))
+}
+
+/// The folder of the database file (`.` for a bare name).
+fn db_dir(db: &Path) -> PathBuf {
+    db.parent()
+        .filter(|p| !p.as_os_str().is_empty())
+        .map_or_else(|| PathBuf::from("."), Path::to_path_buf)
 }
 
 /// Settings shared by `serve` and `calibrate`.
@@ -60,37 +191,52 @@ impl ServiceArgs {
         }
     }
 
-    pub fn launcher(&self, db: &std::path::Path) -> anyhow::Result<api::Launcher> {
+    pub fn launcher(&self, db: &Path) -> anyhow::Result<api::Launcher> {
         let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
         let threads = self.threads.max(1);
         let workers = self.workers.unwrap_or((cores / threads).max(1));
-        // As `simulate`: $HOPPER_BED_DIR, else `.hopper-beds` next to the database.
-        let bed_dir = self.bed_dir.clone().unwrap_or_else(|| {
-            std::env::var_os("HOPPER_BED_DIR").map_or_else(
-                || {
-                    db.parent()
-                        .filter(|p| !p.as_os_str().is_empty())
-                        .map_or_else(|| PathBuf::from(".hopper-beds"), |p| p.join(".hopper-beds"))
-                },
-                PathBuf::from,
-            )
-        });
-        api::Launcher::current_exe(workers, threads, bed_dir)
+        api::Launcher::current_exe(workers, threads, self.bed_dir(db))
+    }
+
+    /// As `simulate`: `--bed-dir`, else $HOPPER_BED_DIR, else `.hopper-beds` next to the
+    /// database.
+    pub fn bed_dir(&self, db: &Path) -> PathBuf {
+        self.bed_dir.clone().unwrap_or_else(|| {
+            std::env::var_os("HOPPER_BED_DIR")
+                .map_or_else(|| db_dir(db).join(".hopper-beds"), PathBuf::from)
+        })
     }
 }
 
 pub fn run(args: ServeArgs) -> anyhow::Result<std::process::ExitCode> {
     let rt = tokio::runtime::Runtime::new().context("tokio runtime")?;
     rt.block_on(async move {
-        let launcher = args.service.launcher(&args.db)?;
-        let workers = launcher.workers;
+        let (launcher, what) = match args.launcher {
+            LauncherKind::Local => {
+                let l = args.service.launcher(&args.db)?;
+                let n = match &l {
+                    api::Launcher::Local(l) => l.workers,
+                    api::Launcher::Slurm(_) => 0,
+                };
+                (l, format!("{n} local worker(s)"))
+            }
+            LauncherKind::Slurm => {
+                let c = args
+                    .slurm
+                    .config(&args.db, args.service.bed_dir(&args.db))?;
+                let what = format!(
+                    "Slurm arrays of up to {} task(s) per job, {} CPU(s) and {} each, scripts in {}",
+                    c.array_size,
+                    c.cpus_per_task,
+                    c.time,
+                    c.script_dir.display()
+                );
+                (api::Launcher::Slurm(c), what)
+            }
+        };
         let server = api::start(&args.db, args.bind, args.service.config(), Some(launcher)).await?;
         println!("listening on {}", server.url());
-        eprintln!(
-            "hopper serve: {} local worker(s), database {}",
-            workers,
-            args.db.display()
-        );
+        eprintln!("hopper serve: {what}, database {}", args.db.display());
         shutdown_signal().await;
         eprintln!("hopper serve: shutting down");
         server.shutdown().await;
