@@ -6,114 +6,14 @@
 // The DEM lock is held on purpose across awaits: it serialises the DEM tests.
 #![allow(clippy::await_holding_lock)]
 
-use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
-use std::time::{Duration, Instant};
+use std::path::Path;
+use std::time::Duration;
 
 use serde_json::{json, Value};
 
-static DEM_LOCK: std::sync::Mutex<()> = std::sync::Mutex::new(());
+mod common;
 
-fn dem_lock() -> std::sync::MutexGuard<'static, ()> {
-    DEM_LOCK.lock().unwrap_or_else(|e| e.into_inner())
-}
-
-/// Beds settle once per test run and are shared by every test.
-fn bed_dir() -> PathBuf {
-    Path::new(env!("CARGO_TARGET_TMPDIR")).join("e2e-beds")
-}
-
-async fn spawn_app(db: &Path, config: api::Config) -> api::Server {
-    api::start(db, "127.0.0.1:0".parse().unwrap(), config, None)
-        .await
-        .expect("server starts")
-}
-
-fn spawn_worker(url: &str) -> Child {
-    Command::new(env!("CARGO_BIN_EXE_e2e-worker"))
-        .args([
-            "--api",
-            url,
-            "--threads",
-            "2",
-            "--poll-secs",
-            "0.2",
-            "--bed-dir",
-        ])
-        .arg(bed_dir())
-        .stdin(Stdio::null())
-        .stdout(Stdio::null())
-        .spawn()
-        .expect("worker starts")
-}
-
-struct Reaper(Vec<Child>);
-impl Drop for Reaper {
-    fn drop(&mut self) {
-        for c in &mut self.0 {
-            let _ = c.kill();
-            let _ = c.wait();
-        }
-    }
-}
-
-/// The smallest job of the issue, with a short warm-up and measurement.
-fn smoke_job(mu_g: &[f64]) -> Value {
-    json!({"preset": "smoke",
-           "grid": {"mu_g": mu_g, "mu_p": [0.4], "mu_w": [0.4]},
-           "overrides": {"warmup_s": 0.15, "measure_s": 0.2},
-           "measured": {"dataset": "gs15-d25-smooth", "mass_flow_g_s": 229}})
-}
-
-async fn get(c: &reqwest::Client, url: &str) -> Value {
-    let r = c.get(url).send().await.expect("GET");
-    assert!(r.status().is_success(), "GET {url}: {}", r.status());
-    r.json().await.expect("json")
-}
-
-async fn post_job(c: &reqwest::Client, base: &str, job: &Value) -> Value {
-    let r = c
-        .post(format!("{base}/v1/jobs"))
-        .json(job)
-        .send()
-        .await
-        .expect("POST");
-    assert_eq!(r.status(), 201);
-    r.json().await.expect("json")
-}
-
-/// Polls the job until `pred` holds.
-async fn wait_job(
-    c: &reqwest::Client,
-    base: &str,
-    id: &str,
-    secs: u64,
-    pred: impl Fn(&Value) -> bool,
-) -> Value {
-    let t0 = Instant::now();
-    loop {
-        if let Ok(r) = c.get(format!("{base}/v1/jobs/{id}")).send().await {
-            if let Ok(v) = r.json::<Value>().await {
-                if pred(&v) {
-                    return v;
-                }
-                assert!(
-                    t0.elapsed() < Duration::from_secs(secs),
-                    "timed out; job is {v}"
-                );
-            }
-        }
-        assert!(
-            t0.elapsed() < Duration::from_secs(secs),
-            "timed out waiting for job {id}"
-        );
-        tokio::time::sleep(Duration::from_millis(200)).await;
-    }
-}
-
-fn done(v: &Value) -> bool {
-    v["state"] == "done"
-}
+use common::{dem_lock, done, get, post_job, smoke_job, spawn_app, spawn_worker, wait_job, Reaper};
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn smoke_job_runs_to_done_and_is_reused() {

@@ -1,0 +1,113 @@
+//! Helpers shared by the end-to-end test files: the API on port 0, worker processes that
+//! are killed when the test ends, the smoke job, HTTP polling.
+#![allow(dead_code)]
+#![allow(clippy::unwrap_used)]
+
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+use serde_json::{json, Value};
+
+static DEM_LOCK: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+pub fn dem_lock() -> std::sync::MutexGuard<'static, ()> {
+    DEM_LOCK.lock().unwrap_or_else(|e| e.into_inner())
+}
+
+/// Beds settle once per test run and are shared by every test.
+pub fn bed_dir() -> PathBuf {
+    Path::new(env!("CARGO_TARGET_TMPDIR")).join("e2e-beds")
+}
+
+pub async fn spawn_app(db: &Path, config: api::Config) -> api::Server {
+    api::start(db, "127.0.0.1:0".parse().unwrap(), config, None)
+        .await
+        .expect("server starts")
+}
+
+pub fn spawn_worker(url: &str) -> Child {
+    Command::new(env!("CARGO_BIN_EXE_e2e-worker"))
+        .args([
+            "--api",
+            url,
+            "--threads",
+            "2",
+            "--poll-secs",
+            "0.2",
+            "--bed-dir",
+        ])
+        .arg(bed_dir())
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .spawn()
+        .expect("worker starts")
+}
+
+pub struct Reaper(pub Vec<Child>);
+impl Drop for Reaper {
+    fn drop(&mut self) {
+        for c in &mut self.0 {
+            let _ = c.kill();
+            let _ = c.wait();
+        }
+    }
+}
+
+/// The smallest job of the issue, with a short warm-up and measurement.
+pub fn smoke_job(mu_g: &[f64]) -> Value {
+    json!({"preset": "smoke",
+           "grid": {"mu_g": mu_g, "mu_p": [0.4], "mu_w": [0.4]},
+           "overrides": {"warmup_s": 0.15, "measure_s": 0.2},
+           "measured": {"dataset": "gs15-d25-smooth", "mass_flow_g_s": 229}})
+}
+
+pub async fn get(c: &reqwest::Client, url: &str) -> Value {
+    let r = c.get(url).send().await.expect("GET");
+    assert!(r.status().is_success(), "GET {url}: {}", r.status());
+    r.json().await.expect("json")
+}
+
+pub async fn post_job(c: &reqwest::Client, base: &str, job: &Value) -> Value {
+    let r = c
+        .post(format!("{base}/v1/jobs"))
+        .json(job)
+        .send()
+        .await
+        .expect("POST");
+    assert_eq!(r.status(), 201);
+    r.json().await.expect("json")
+}
+
+/// Polls the job until `pred` holds.
+pub async fn wait_job(
+    c: &reqwest::Client,
+    base: &str,
+    id: &str,
+    secs: u64,
+    pred: impl Fn(&Value) -> bool,
+) -> Value {
+    let t0 = Instant::now();
+    loop {
+        if let Ok(r) = c.get(format!("{base}/v1/jobs/{id}")).send().await {
+            if let Ok(v) = r.json::<Value>().await {
+                if pred(&v) {
+                    return v;
+                }
+                assert!(
+                    t0.elapsed() < Duration::from_secs(secs),
+                    "timed out; job is {v}"
+                );
+            }
+        }
+        assert!(
+            t0.elapsed() < Duration::from_secs(secs),
+            "timed out waiting for job {id}"
+        );
+        tokio::time::sleep(Duration::from_millis(200)).await;
+    }
+}
+
+pub fn done(v: &Value) -> bool {
+    v["state"] == "done"
+}
