@@ -880,6 +880,11 @@ pub mod wire {
     /// `time_left_s`: the longest finished case of the job, in seconds.
     pub const EXPECTED_CASE_SECS_HEADER: &str = "hopper-expected-case-secs";
 
+    /// Set on a `204` lease answer to a worker bound to a job (`job_id`) that has nothing
+    /// queued or running any more (done, cancelled or deleted): the worker exits now rather
+    /// than wait out its idle time on a batch allocation.
+    pub const JOB_FINISHED_HEADER: &str = "hopper-job-finished";
+
     /// Seconds in a Slurm duration: `--time` values (`MM`, `MM:SS`, `HH:MM:SS`, `D-HH`,
     /// `D-HH:MM`, `D-HH:MM:SS`) and squeue's time left (`%L`). `None` for `UNLIMITED`,
     /// `INFINITE`, `NOT_SET`, `INVALID` or text that is not a duration.

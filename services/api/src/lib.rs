@@ -97,7 +97,9 @@ pub enum Launcher {
 impl Launcher {
     /// `workers` local copies of this executable's `worker` subcommand.
     pub fn current_exe(workers: usize, threads: usize, bed_dir: PathBuf) -> anyhow::Result<Self> {
-        Ok(Self::Local(LocalLauncher::current_exe(workers, threads, bed_dir)?))
+        Ok(Self::Local(LocalLauncher::current_exe(
+            workers, threads, bed_dir,
+        )?))
     }
 }
 
@@ -208,7 +210,10 @@ pub async fn start(
             )));
         }
         Some(Launcher::Slurm(cfg)) => {
-            let url = cfg.api_url.clone().unwrap_or_else(|| slurm::reachable_url(addr));
+            let url = cfg
+                .api_url
+                .clone()
+                .unwrap_or_else(|| slurm::reachable_url(addr));
             tracing::info!(api = %url, "Slurm launcher");
             tasks.push(tokio::spawn(slurm::run(
                 state.clone(),

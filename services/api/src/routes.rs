@@ -13,7 +13,7 @@ use axum::routing::{get, post};
 use axum::{Json, Router};
 use calib::wire::{
     HeartbeatRequest, HeartbeatResponse, LeaseRequest, LeaseResponse, Placement, ResultRequest,
-    ResultResponse, EXPECTED_CASE_SECS_HEADER,
+    ResultResponse, EXPECTED_CASE_SECS_HEADER, JOB_FINISHED_HEADER,
 };
 use calib::JobRequest;
 use http_body_util::BodyExt;
@@ -482,13 +482,25 @@ async fn lease(
                     .filter(|e| *e > left),
                 None => None,
             };
-            Ok(match expected {
-                Some(e) => (
+            if let Some(e) = expected {
+                return Ok((
                     StatusCode::NO_CONTENT,
                     [(EXPECTED_CASE_SECS_HEADER, format!("{e:.1}"))],
                 )
-                    .into_response(),
-                None => StatusCode::NO_CONTENT.into_response(),
+                    .into_response());
+            }
+            let finished = match req.job_id.as_deref() {
+                Some(job) => match s.store.job_counts(job).await {
+                    Ok(c) => c.queued + c.running == 0,
+                    Err(store::Error::NotFound(_)) => true,
+                    Err(e) => return Err(e.into()),
+                },
+                None => false,
+            };
+            Ok(if finished {
+                (StatusCode::NO_CONTENT, [(JOB_FINISHED_HEADER, "true")]).into_response()
+            } else {
+                StatusCode::NO_CONTENT.into_response()
             })
         }
         Some(l) => {

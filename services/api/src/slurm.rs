@@ -143,7 +143,9 @@ impl SlurmConfig {
             return Err(invalid("idle_secs", "must be ≥ 0"));
         }
         for (field, v) in [("partition", &self.partition), ("account", &self.account)] {
-            if v.as_deref().is_some_and(|v| v.is_empty() || v.contains(char::is_whitespace)) {
+            if v.as_deref()
+                .is_some_and(|v| v.is_empty() || v.contains(char::is_whitespace))
+            {
                 return Err(invalid(field, "must be one word"));
             }
         }
@@ -181,8 +183,7 @@ pub fn reachable_url(addr: SocketAddr) -> String {
 /// Quotes a word for a POSIX shell.
 fn sh_quote(s: &str) -> String {
     if !s.is_empty()
-        && s
-            .bytes()
+        && s.bytes()
             .all(|b| b.is_ascii_alphanumeric() || b"-_./:=@,+".contains(&b))
     {
         s.to_string()
@@ -235,7 +236,7 @@ pub fn batch_script(cfg: &SlurmConfig, p: &ScriptParams<'_>) -> String {
         "# hopper-calib job {}: workers that lease its cases until none remain.\n",
         p.job_id
     ));
-    s.push_str("set -e\nexport RUST_LOG=\"${RUST_LOG:-info}\"\n");
+    s.push_str("set -e\nexport RUST_LOG=\"${RUST_LOG:-info}\" NO_COLOR=1\n");
     for line in &cfg.setup {
         s.push_str(line);
         s.push('\n');
@@ -246,7 +247,7 @@ pub fn batch_script(cfg: &SlurmConfig, p: &ScriptParams<'_>) -> String {
         ("--api", p.api_url.to_string()),
         ("--job", p.job_id.to_string()),
         ("--idle-secs", format!("{}", cfg.idle_secs(p.lease_secs))),
-        ("--poll-secs", format!("{poll}")),
+        ("--poll-secs", format!("{poll:.2}")),
         (
             "--walltime-margin-secs",
             format!("{}", cfg.walltime_margin_secs),
@@ -256,7 +257,10 @@ pub fn batch_script(cfg: &SlurmConfig, p: &ScriptParams<'_>) -> String {
         cmd.push(sh_quote(&v));
     }
     cmd.push("--threads".into());
-    cmd.push(format!("\"${{SLURM_CPUS_PER_TASK:-{}}}\"", cfg.cpus_per_task));
+    cmd.push(format!(
+        "\"${{SLURM_CPUS_PER_TASK:-{}}}\"",
+        cfg.cpus_per_task
+    ));
     if let Some(b) = &cfg.bed_dir {
         cmd.push("--bed-dir".into());
         cmd.push(sh_quote(&b.display().to_string()));
@@ -676,15 +680,39 @@ mod tests {
             other => panic!("{other:?}"),
         };
         let d = SlurmConfig::default;
-        assert_eq!(bad(SlurmConfig { array_size: 0, ..d() }), "array_size");
-        assert_eq!(bad(SlurmConfig { time: "soon".into(), ..d() }), "time");
-        assert_eq!(bad(SlurmConfig { time: "1".into(), ..d() }), "time");
         assert_eq!(
-            bad(SlurmConfig { partition: Some("a b".into()), ..d() }),
+            bad(SlurmConfig {
+                array_size: 0,
+                ..d()
+            }),
+            "array_size"
+        );
+        assert_eq!(
+            bad(SlurmConfig {
+                time: "soon".into(),
+                ..d()
+            }),
+            "time"
+        );
+        assert_eq!(
+            bad(SlurmConfig {
+                time: "1".into(),
+                ..d()
+            }),
+            "time"
+        );
+        assert_eq!(
+            bad(SlurmConfig {
+                partition: Some("a b".into()),
+                ..d()
+            }),
             "partition"
         );
         assert_eq!(
-            bad(SlurmConfig { extra_sbatch: vec!["--a\n--b".into()], ..d() }),
+            bad(SlurmConfig {
+                extra_sbatch: vec!["--a\n--b".into()],
+                ..d()
+            }),
             "extra_sbatch"
         );
         assert!(d().validate().is_ok());

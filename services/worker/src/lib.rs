@@ -10,7 +10,7 @@ use std::time::{Duration, Instant};
 use anyhow::Context;
 use calib::wire::{
     Fit, HeartbeatRequest, HeartbeatResponse, LeaseRequest, LeaseResponse, Placement,
-    ResultRequest, ResultResponse, EXPECTED_CASE_SECS_HEADER,
+    ResultRequest, ResultResponse, EXPECTED_CASE_SECS_HEADER, JOB_FINISHED_HEADER,
 };
 use hopper::{CaseSpec, RunOptions};
 use reqwest::blocking::Client;
@@ -98,7 +98,10 @@ fn deadline(args: &WorkerArgs) -> Option<f64> {
     match out {
         Ok(o) if o.status.success() => {
             let text = String::from_utf8_lossy(&o.stdout);
-            let left = text.lines().next().and_then(calib::wire::slurm_duration_secs);
+            let left = text
+                .lines()
+                .next()
+                .and_then(calib::wire::slurm_duration_secs);
             if left.is_none() {
                 tracing::info!("squeue gives no time limit ({:?})", text.trim());
             }
@@ -206,6 +209,10 @@ pub fn run(args: WorkerArgs) -> anyhow::Result<()> {
                         "stopping: {:.0} s of walltime left, the job's cases take {expected} s",
                         time_left_s.unwrap_or(f64::NAN)
                     );
+                    return Ok(());
+                }
+                if r.headers().contains_key(JOB_FINISHED_HEADER) {
+                    tracing::info!("stopping: the job has no case left to run");
                     return Ok(());
                 }
                 None
