@@ -189,6 +189,12 @@ paths:
                   error_kind: {type: [string, "null"]}
                   error: {type: [string, "null"]}
                   result: {type: [object, "null"], description: hopper RunResult}
+                  host: {type: [string, "null"], description: where the attempt whose result was taken ran (else the latest)}
+                  slurm_job_id: {type: [string, "null"]}
+                  slurm_array_task_id: {type: [integer, "null"]}
+                  runs:
+                    type: array
+                    items: {$ref: "#/components/schemas/Run"}
         "404": {$ref: "#/components/responses/Error"}
   /v1/cases/{id}/profile:
     parameters:
@@ -217,6 +223,13 @@ paths:
               required: [worker]
               properties:
                 worker: {type: string}
+                job_id: {type: string, description: lease only this job's cases (the Slurm launcher's workers serve one job each)}
+                time_left_s:
+                  type: number
+                  description: >-
+                    seconds of walltime the worker has left; cases of a job whose longest
+                    finished case took longer are not leased
+                placement: {$ref: "#/components/schemas/Placement"}
       responses:
         "200":
           description: A lease
@@ -231,7 +244,17 @@ paths:
                   attempt: {type: integer}
                   lease_secs: {type: number}
                   heartbeat_secs: {type: number}
-        "204": {description: Nothing queued}
+        "204":
+          description: Nothing queued for this worker
+          headers:
+            hopper-expected-case-secs:
+              description: >-
+                queued cases exist but none fits the worker's time_left_s: the longest
+                finished case of the job, in seconds (the worker stops)
+              schema: {type: number}
+            hopper-job-finished:
+              description: the worker's job_id has nothing queued or running (done, cancelled or deleted; the worker exits)
+              schema: {type: string, enum: ["true"]}
         "401": {$ref: "#/components/responses/Error"}
         "422": {$ref: "#/components/responses/Error"}
   /v1/worker/cases/{id}/heartbeat:
@@ -251,6 +274,7 @@ paths:
                 lease_token: {type: string}
                 progress: {type: number, minimum: 0, maximum: 1}
                 phase: {type: string, enum: [filling, warmup, measuring]}
+                placement: {$ref: "#/components/schemas/Placement"}
       responses:
         "200":
           description: Outcome
@@ -290,6 +314,7 @@ paths:
                 error_kind: {type: string, description: "non_finite, blown_up_overlap, not_settled, no_flow, invalid_spec, io, …"}
                 error: {type: string}
                 permanent: {type: boolean, description: retrying would fail the same way}
+                placement: {$ref: "#/components/schemas/Placement"}
       responses:
         "200":
           description: Outcome
@@ -396,6 +421,46 @@ components:
         eta_s: {type: [number, "null"]}
         preset: {type: string}
         request: {$ref: "#/components/schemas/JobRequest"}
+        slurm_arrays:
+          type: array
+          description: the Slurm job arrays submitted for the job (GET /v1/jobs/{id}; absent when none)
+          items: {$ref: "#/components/schemas/SlurmArray"}
+    SlurmArray:
+      type: object
+      properties:
+        job_id: {type: string}
+        slurm_job_id: {type: string}
+        tasks: {type: integer}
+        submitted_at: {type: number}
+        state: {type: string, enum: [active, ended, cancelled]}
+        ended_at: {type: [number, "null"]}
+        live_tasks: {type: [integer, "null"], description: tasks pending or running at the launcher's last check}
+        checked_at: {type: [number, "null"]}
+    Placement:
+      type: object
+      additionalProperties: false
+      description: where a worker runs
+      properties:
+        host: {type: [string, "null"]}
+        slurm_job_id: {type: [string, "null"], description: "SLURM_ARRAY_JOB_ID for an array task, else SLURM_JOB_ID"}
+        slurm_array_task_id: {type: [integer, "null"]}
+    Run:
+      type: object
+      description: one attempt at a case (one lease)
+      properties:
+        case_id: {type: string}
+        attempt: {type: integer}
+        worker: {type: string}
+        host: {type: [string, "null"]}
+        slurm_job_id: {type: [string, "null"]}
+        slurm_array_task_id: {type: [integer, "null"]}
+        started_at: {type: number}
+        last_seen_at: {type: number}
+        ended_at: {type: [number, "null"]}
+        outcome:
+          type: string
+          enum: [running, done, failed, requeued, duplicate, lost]
+          description: lost = the lease expired or was given up without a result (killed, node failure, preemption)
     Objectives:
       type: object
       properties:
@@ -441,6 +506,12 @@ components:
             - type: "null"
         error_kind: {type: [string, "null"]}
         error: {type: [string, "null"]}
+        host: {type: [string, "null"], description: where the attempt whose result was taken ran (else the latest)}
+        slurm_job_id: {type: [string, "null"]}
+        slurm_array_task_id: {type: [integer, "null"]}
+        runs:
+          type: array
+          items: {$ref: "#/components/schemas/Run"}
     RankEntry:
       type: object
       properties:
