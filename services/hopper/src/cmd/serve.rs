@@ -51,10 +51,14 @@ pub struct SlurmArgs {
     #[arg(long)]
     pub slurm_account: Option<String>,
     /// One more `#SBATCH` line, e.g. `--mem=4G` (repeatable).
-    #[arg(long = "slurm-extra", value_name = "SBATCH_OPTION")]
+    #[arg(
+        long = "slurm-extra",
+        value_name = "SBATCH_OPTION",
+        allow_hyphen_values = true
+    )]
     pub slurm_extra: Vec<String>,
     /// A shell line run before the worker, e.g. `module load gcc` (repeatable).
-    #[arg(long = "slurm-setup", value_name = "LINE")]
+    #[arg(long = "slurm-setup", value_name = "LINE", allow_hyphen_values = true)]
     pub slurm_setup: Vec<String>,
     /// The URL compute nodes reach this API at (default: the bound address).
     #[arg(long)]
@@ -263,5 +267,66 @@ async fn shutdown_signal() {
     #[cfg(not(unix))]
     {
         let _ = tokio::signal::ctrl_c().await;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+    use super::*;
+    use clap::Parser;
+
+    #[derive(Parser)]
+    struct Cli {
+        #[command(flatten)]
+        slurm: SlurmArgs,
+    }
+
+    /// The deploy example parses and validates, and flags override it.
+    #[test]
+    fn deploy_example_and_flags() {
+        let file = concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../../deploy/slurm/hopper-slurm.toml"
+        );
+        let cli = Cli::try_parse_from([
+            "t",
+            "--slurm-config",
+            file,
+            "--slurm-time",
+            "02:00:00",
+            "--slurm-extra",
+            "--gres=gpu:0",
+        ])
+        .unwrap();
+        let c = cli
+            .slurm
+            .config(Path::new("/data/h.db"), "/beds".into())
+            .unwrap();
+        assert_eq!(c.array_size, 27);
+        assert_eq!(c.cpus_per_task, 8);
+        assert_eq!(c.time, "02:00:00");
+        assert_eq!(c.partition.as_deref(), Some("compute"));
+        assert_eq!(
+            c.extra_sbatch.last().map(String::as_str),
+            Some("--gres=gpu:0")
+        );
+        assert_eq!(c.bed_dir, Some(PathBuf::from("/shared/hopper/beds")));
+        assert_eq!(c.script_dir, PathBuf::from("/shared/hopper/slurm"));
+        // Without a file: defaults, the script directory next to the database.
+        let c = Cli::try_parse_from(["t"])
+            .unwrap()
+            .slurm
+            .config(Path::new("/data/h.db"), "/beds".into())
+            .unwrap();
+        assert_eq!(c.script_dir, PathBuf::from("/data/slurm"));
+        assert_eq!(c.bed_dir, Some(PathBuf::from("/beds")));
+        // A bad value names its field.
+        let err = Cli::try_parse_from(["t", "--slurm-time", "soon"])
+            .unwrap()
+            .slurm
+            .config(Path::new("h.db"), "/beds".into())
+            .unwrap_err();
+        assert!(format!("{err:#}").contains("slurm.time"), "{err:#}");
     }
 }
