@@ -108,7 +108,9 @@ async fn spawn_slurm_app(db: &Path, dir: &Path, lease_secs: f64, array_size: usi
         db,
         "127.0.0.1:0".parse().unwrap(),
         config,
-        Some(api::Launcher::Slurm(slurm_config(dir, array_size))),
+        Some(api::Launcher::Slurm(Box::new(slurm_config(
+            dir, array_size,
+        )))),
     )
     .await
     .expect("server starts")

@@ -91,7 +91,7 @@ pub enum Launcher {
     Local(LocalLauncher),
     /// Slurm job arrays of workers, one per job, sized by its open cases, topped up when
     /// capacity is lost and scancelled with the job.
-    Slurm(SlurmConfig),
+    Slurm(Box<SlurmConfig>),
 }
 
 impl Launcher {
@@ -217,7 +217,7 @@ pub async fn start(
             tracing::info!(api = %url, "Slurm launcher");
             tasks.push(tokio::spawn(slurm::run(
                 state.clone(),
-                cfg,
+                *cfg,
                 url,
                 token,
                 stop_rx.clone(),

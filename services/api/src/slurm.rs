@@ -521,7 +521,13 @@ impl Reconciler {
         let store = &self.state.store;
         let cancelled = !matches!(store.job_cancelled(&a.job_id).await?, Some(false));
         if tasks > 0 || cancelled {
-            slurm_cmd(&self.cfg.scancel, &[a.slurm_job_id.clone()], None, None).await?;
+            slurm_cmd(
+                &self.cfg.scancel,
+                std::slice::from_ref(&a.slurm_job_id),
+                None,
+                None,
+            )
+            .await?;
             tracing::info!(job = %a.job_id, slurm_job = %a.slurm_job_id, cancelled, "scancelled");
         }
         let end = if cancelled { "cancelled" } else { "ended" };

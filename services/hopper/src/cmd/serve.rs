@@ -235,7 +235,7 @@ pub fn run(args: ServeArgs) -> anyhow::Result<std::process::ExitCode> {
                     c.time,
                     c.script_dir.display()
                 );
-                (api::Launcher::Slurm(c), what)
+                (api::Launcher::Slurm(Box::new(c)), what)
             }
         };
         let server = api::start(&args.db, args.bind, args.service.config(), Some(launcher)).await?;
