@@ -13,7 +13,10 @@ use serde_json::{json, Value};
 
 mod common;
 
-use common::{dem_lock, done, get, post_job, smoke_job, spawn_app, spawn_worker, wait_job, Reaper};
+use common::{
+    dem_lock, done, get, post_job, smoke_job, spawn_app, spawn_worker, start_with_job, wait_job,
+    Reaper, Started,
+};
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn smoke_job_runs_to_done_and_is_reused() {
@@ -381,12 +384,20 @@ async fn router_and_openapi_agree() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn cancel_and_delete_over_http() {
-    let dir = tempfile::tempdir().unwrap();
-    let server = spawn_app(&dir.path().join("hopper.db"), api::Config::default()).await;
-    let base = server.url();
-    let c = reqwest::Client::new();
-    let sub = post_job(&c, &base, &smoke_job(&[0.15])).await;
-    let id = sub["id"].as_str().unwrap().to_string();
+    let Started {
+        dir: _dir,
+        server,
+        base,
+        c,
+        sub,
+        id,
+    } = start_with_job(
+        api::Config::default(),
+        |_| None,
+        reqwest::Client::new(),
+        &[0.15],
+    )
+    .await;
     assert_eq!(sub["state"], "queued");
     let r = c
         .post(format!("{base}/v1/jobs/{id}/cancel"))

@@ -15,7 +15,7 @@ use std::path::Path;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-use common::{bed_dir, dem_lock, done, get, post_job, smoke_job, spawn_app, wait_job};
+use common::{bed_dir, dem_lock, done, get, start_with_job, wait_job, Started};
 use serde_json::{json, Value};
 
 const USER: &str = "e2e-user-secret";
@@ -97,23 +97,17 @@ fn slurm_config(dir: &Path, array_size: usize) -> api::SlurmConfig {
     }
 }
 
-async fn spawn_slurm_app(db: &Path, dir: &Path, lease_secs: f64, array_size: usize) -> api::Server {
+/// The API with the Slurm launcher (arrays of up to 2 tasks) and tokens, one smoke job
+/// submitted over `mu_g`.
+async fn slurm_job(lease_secs: f64, mu_g: &[f64]) -> Started {
     let config = api::Config {
         lease_secs,
         user_token: Some(USER.into()),
         worker_token: Some(WORKER.into()),
         ..Default::default()
     };
-    api::start(
-        db,
-        "127.0.0.1:0".parse().unwrap(),
-        config,
-        Some(api::Launcher::Slurm(Box::new(slurm_config(
-            dir, array_size,
-        )))),
-    )
-    .await
-    .expect("server starts")
+    let slurm = |dir: &Path| Some(api::Launcher::Slurm(Box::new(slurm_config(dir, 2))));
+    start_with_job(config, slurm, client(), mu_g).await
 }
 
 fn client() -> reqwest::Client {
@@ -167,13 +161,15 @@ fn hostname() -> String {
 async fn smoke_job_runs_through_slurm_to_done() {
     slurm_partition();
     let _g = dem_lock();
-    let dir = tempfile::tempdir().unwrap();
-    let server = spawn_slurm_app(&dir.path().join("hopper.db"), dir.path(), 30.0, 2).await;
-    let base = server.url();
-    let c = client();
     let t0 = Instant::now();
-    let sub = post_job(&c, &base, &smoke_job(&[0.10, 0.20])).await;
-    let id = sub["id"].as_str().unwrap().to_string();
+    let Started {
+        dir,
+        server,
+        base,
+        c,
+        id,
+        ..
+    } = slurm_job(30.0, &[0.10, 0.20]).await;
     let job = wait_job(&c, &base, &id, 400, done).await;
     eprintln!(
         "smoke job through Slurm: done in {:.1} s",
@@ -261,14 +257,16 @@ async fn smoke_job_runs_through_slurm_to_done() {
 async fn scancel_of_one_task_mid_case_still_completes_the_job() {
     slurm_partition();
     let _g = dem_lock();
-    let dir = tempfile::tempdir().unwrap();
-    // Short leases so that the killed task's case comes back quickly.
-    let server = spawn_slurm_app(&dir.path().join("hopper.db"), dir.path(), 3.0, 2).await;
-    let base = server.url();
-    let c = client();
     let t0 = Instant::now();
-    let sub = post_job(&c, &base, &smoke_job(&[0.12, 0.18])).await;
-    let id = sub["id"].as_str().unwrap().to_string();
+    // Short leases so that the killed task's case comes back quickly.
+    let Started {
+        dir: _dir,
+        server,
+        base,
+        c,
+        id,
+        ..
+    } = slurm_job(3.0, &[0.12, 0.18]).await;
     // A case running on a Slurm task that has reported progress.
     let victim = {
         let t = Instant::now();
@@ -340,12 +338,14 @@ async fn scancel_of_one_task_mid_case_still_completes_the_job() {
 async fn cancelling_a_job_scancels_its_arrays() {
     slurm_partition();
     let _g = dem_lock();
-    let dir = tempfile::tempdir().unwrap();
-    let server = spawn_slurm_app(&dir.path().join("hopper.db"), dir.path(), 30.0, 2).await;
-    let base = server.url();
-    let c = client();
-    let sub = post_job(&c, &base, &smoke_job(&[0.13, 0.17])).await;
-    let id = sub["id"].as_str().unwrap().to_string();
+    let Started {
+        dir: _dir,
+        server,
+        base,
+        c,
+        id,
+        ..
+    } = slurm_job(30.0, &[0.13, 0.17]).await;
     let job = wait_job(&c, &base, &id, 60, |v| !array_ids(v).is_empty()).await;
     let arrays = array_ids(&job);
     assert!(
@@ -373,12 +373,20 @@ async fn cancelling_a_job_scancels_its_arrays() {
 /// `204` that says why) and stops, leaving the case queued for a worker with more time.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_worker_short_of_walltime_gets_no_case_and_stops() {
-    let dir = tempfile::tempdir().unwrap();
-    let server = spawn_app(&dir.path().join("hopper.db"), api::Config::default()).await;
-    let base = server.url();
-    let c = reqwest::Client::new();
-    let sub = post_job(&c, &base, &smoke_job(&[0.14, 0.16])).await;
-    let id = sub["id"].as_str().unwrap().to_string();
+    let Started {
+        dir: _dir,
+        server,
+        base,
+        c,
+        id,
+        ..
+    } = start_with_job(
+        api::Config::default(),
+        |_| None,
+        reqwest::Client::new(),
+        &[0.14, 0.16],
+    )
+    .await;
     // The first case "ran" for 100 s, on task 3 of Slurm job 77.
     let placement = json!({"host": "node7", "slurm_job_id": "77", "slurm_array_task_id": 3});
     let lease: Value = c

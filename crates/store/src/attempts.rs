@@ -110,32 +110,31 @@ impl Store {
     /// A heartbeat of the attempt with this lease token: when it was last seen, and where it
     /// runs if the lease did not say.
     pub async fn touch_attempt(&self, lease_token: &str, p: &Placement) -> Result<()> {
-        sqlx::query(
-            "UPDATE case_attempts SET last_seen_at = ?, host = COALESCE(host, ?), \
-             slurm_job_id = COALESCE(slurm_job_id, ?), \
-             slurm_array_task_id = COALESCE(slurm_array_task_id, ?) WHERE lease_token = ?",
-        )
-        .bind(now())
-        .bind(&p.host)
-        .bind(&p.slurm_job_id)
-        .bind(p.slurm_array_task_id)
-        .bind(lease_token)
-        .execute(&self.pool)
-        .await?;
-        Ok(())
+        self.update_attempt(lease_token, None, p).await
     }
 
     /// Ends the attempt with this lease token with how its result was taken (`done`,
     /// `failed`, `requeued`, `duplicate`). An attempt ends once.
     pub async fn end_attempt(&self, lease_token: &str, outcome: &str, p: &Placement) -> Result<()> {
+        self.update_attempt(lease_token, Some(outcome), p).await
+    }
+
+    async fn update_attempt(
+        &self,
+        lease_token: &str,
+        outcome: Option<&str>,
+        p: &Placement,
+    ) -> Result<()> {
         let t = now();
         sqlx::query(
-            "UPDATE case_attempts SET ended_at = ?, last_seen_at = ?, outcome = ?, \
+            "UPDATE case_attempts SET last_seen_at = ?, \
+             ended_at = CASE WHEN ? IS NULL THEN ended_at ELSE ? END, outcome = ?, \
              host = COALESCE(host, ?), slurm_job_id = COALESCE(slurm_job_id, ?), \
              slurm_array_task_id = COALESCE(slurm_array_task_id, ?) \
              WHERE lease_token = ? AND outcome IS NULL",
         )
         .bind(t)
+        .bind(outcome)
         .bind(t)
         .bind(outcome)
         .bind(&p.host)

@@ -1,6 +1,11 @@
 //! The calibration worker: lease a case from the API over HTTP, run the DEM core on it while a
 //! heartbeat thread renews the lease, fit the paper's field model to the profile, post the
 //! result, ask for the next. Survives the API going away: it waits and retries.
+//!
+//! As a Slurm array task it serves one job (`--job`), says where it runs (host, Slurm job id
+//! and array index) with every message, stops leasing when its walltime left is shorter than
+//! the job's cases take, and exits when its job is finished or no case came for
+//! `--idle-secs`.
 
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -90,7 +95,15 @@ fn deadline(args: &WorkerArgs) -> Option<f64> {
     {
         return Some(end);
     }
-    let job = std::env::var("SLURM_JOB_ID").ok()?;
+    // An array task by its array id and index: `-j` with the array's id alone (which is also
+    // the job id of one of its tasks) lists every task of the array.
+    let job = match (
+        std::env::var("SLURM_ARRAY_JOB_ID"),
+        std::env::var("SLURM_ARRAY_TASK_ID"),
+    ) {
+        (Ok(a), Ok(t)) => format!("{a}_{t}"),
+        _ => std::env::var("SLURM_JOB_ID").ok()?,
+    };
     let out = std::process::Command::new("squeue")
         .args(["-h", "-j", &job, "-o", "%L"])
         .stdin(std::process::Stdio::null())

@@ -79,6 +79,47 @@ pub async fn post_job(c: &reqwest::Client, base: &str, job: &Value) -> Value {
     r.json().await.expect("json")
 }
 
+/// An API on port 0 over a fresh SQLite file, with one smoke job submitted.
+pub struct Started {
+    pub dir: tempfile::TempDir,
+    pub server: api::Server,
+    pub base: String,
+    pub c: reqwest::Client,
+    /// The answer to `POST /v1/jobs`, and the job's id.
+    pub sub: Value,
+    pub id: String,
+}
+
+/// Starts the API with `config` and the launcher `launcher` makes for the test's folder,
+/// and submits the smoke job over `mu_g` with client `c`.
+pub async fn start_with_job(
+    config: api::Config,
+    launcher: impl FnOnce(&Path) -> Option<api::Launcher>,
+    c: reqwest::Client,
+    mu_g: &[f64],
+) -> Started {
+    let dir = tempfile::tempdir().unwrap();
+    let server = api::start(
+        &dir.path().join("hopper.db"),
+        "127.0.0.1:0".parse().unwrap(),
+        config,
+        launcher(dir.path()),
+    )
+    .await
+    .expect("server starts");
+    let base = server.url();
+    let sub = post_job(&c, &base, &smoke_job(mu_g)).await;
+    let id = sub["id"].as_str().unwrap().to_string();
+    Started {
+        dir,
+        server,
+        base,
+        c,
+        sub,
+        id,
+    }
+}
+
 /// Polls the job until `pred` holds.
 pub async fn wait_job(
     c: &reqwest::Client,
