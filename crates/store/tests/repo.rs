@@ -4,18 +4,8 @@
 
 mod common;
 
-use common::job;
-use store::{CompleteOutcome, DoneResult, HeartbeatOutcome, Outcome, Store};
-
-fn done() -> Outcome {
-    Outcome::Done(DoneResult {
-        result_json: "{}".into(),
-        profile_csv: "x".into(),
-        mass_flow_g_s: 200.0,
-        fit: Some([1.0, 2.0, 3.0, 4.0]),
-        ..Default::default()
-    })
-}
+use common::{done, job};
+use store::{CompleteOutcome, HeartbeatOutcome, Outcome, Store};
 
 #[tokio::test]
 async fn file_store_is_wal_and_migrated() {

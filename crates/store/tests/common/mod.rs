@@ -1,8 +1,8 @@
-//! What the store's test suites share.
+//! Helpers shared by the store's test files: a job of named cases, a done outcome.
+#![allow(dead_code)]
 
-use store::{NewJob, NewJobCase};
+use store::{DoneResult, NewJob, NewJobCase, Outcome};
 
-/// A job `id` over the cases `cases` (ids; the spec of each names it).
 pub fn job(id: &str, cases: &[&str], max_attempts: i64) -> NewJob {
     NewJob {
         id: id.into(),
@@ -19,4 +19,14 @@ pub fn job(id: &str, cases: &[&str], max_attempts: i64) -> NewJob {
             })
             .collect(),
     }
+}
+
+pub fn done() -> Outcome {
+    Outcome::Done(DoneResult {
+        result_json: "{}".into(),
+        profile_csv: "x".into(),
+        mass_flow_g_s: 200.0,
+        fit: Some([1.0, 2.0, 3.0, 4.0]),
+        ..Default::default()
+    })
 }
