@@ -54,6 +54,7 @@ pub fn post_fake_results(
             error_kind: None,
             error: None,
             permanent: false,
+            placement: None,
         };
         auth(client.post(format!("{base}/v1/worker/cases/{}/result", lease.case_id)))
             .json(&body)

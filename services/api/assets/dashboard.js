@@ -77,10 +77,13 @@ function showTokenPrompt(reason) {
   };
 }
 
-async function api(path, opts = {}) {
-  const headers = Object.assign({}, opts.headers || {});
+function authHeaders() {
   const token = localStorage.getItem("hopperToken");
-  if (token) headers.Authorization = `Bearer ${token}`;
+  return token ? { Authorization: `Bearer ${token}` } : {};
+}
+
+async function api(path, opts = {}) {
+  const headers = Object.assign({}, opts.headers || {}, authHeaders());
   const r = await fetch(path, Object.assign({}, opts, { headers }));
   if (r.status === 401 || r.status === 403) showTokenPrompt(`HTTP ${r.status}: a valid user token is needed`);
   if (!r.ok) {
@@ -219,7 +222,59 @@ function jobView(id) {
     <div class="pager"><button id="cases-prev">‹ previous</button><button id="cases-next">next ›</button><span id="cases-range"></span></div>
     <h2>Figures</h2>
     <p class="muted">Drawn on the server from the stored results; redrawn as cases finish.</p>
-    ${figureGrid(JOB_FIGURES, "job-figures")}`;
+    ${figureGrid(JOB_FIGURES, "job-figures")}
+    <h2>Diagnosis: what the best case still gets wrong</h2>
+    <div id="diagnosis"><p class="muted">Available when the job is done.</p></div>`;
+
+  // The closing-the-loop panel: start a diagnosis, follow it, show the answer, the candidate
+  // table and the residual map before and after adding the effect.
+  let diagShown = null;
+  const loadDiagnosis = async (jobState) => {
+    const el = $("#diagnosis");
+    const r = await fetch(`/v1/jobs/${id}/diagnosis`, { headers: authHeaders() });
+    if (r.status === 404) {
+      if (jobState === "done" && diagShown !== "start") {
+        diagShown = "start";
+        el.innerHTML = `<p><button id="diagnose">Diagnose this job</button>
+          <span class="muted">probes each missing effect around the best case, then recalibrates with the one the residual points to</span></p>`;
+        $("#diagnose").onclick = async () => {
+          $("#diagnose").disabled = true;
+          await api(`/v1/jobs/${id}/diagnosis`, { method: "POST", headers: { "content-type": "application/json" }, body: "{}" });
+          diagShown = null;
+        };
+      }
+      return false;
+    }
+    if (!r.ok) throw new Error(`diagnosis: HTTP ${r.status}`);
+    const d = await r.json();
+    const key = `${d.id}:${d.state}:${d.cases_finished}`;
+    if (key === diagShown) return d.state === "done" || d.state === "failed";
+    diagShown = key;
+    if (d.state !== "done") {
+      el.innerHTML = `<p id="diagnosis-state">${badge(d.state)} ${d.cases_finished} of ${d.cases_total} probe and recalibration cases finished
+        ${d.error ? `<span class="error">${esc(d.error)}</span>` : ""}</p>`;
+      return d.state === "failed";
+    }
+    const rows = (d.candidates || []).map((c) => `<tr data-effect="${esc(c.effect)}"><td class="l">${esc(c.effect)}</td><td class="l">${esc(c.param)}</td>
+      <td>${num(c.probe_value, 3)}</td><td>${num(c.delta_chi2, 1)}</td><td>${num(100 * c.explained_fraction, 0)} %</td><td>${num(c.delta_bic, 1)}</td>
+      <td>${c.p_value_adjusted < 1e-3 ? c.p_value_adjusted.toExponential(1) : num(c.p_value_adjusted, 3)}</td><td>${num(c.estimate, 4)}</td>
+      <td>${num(c.chi2_dof_recalibrated, 2)}</td><td class="l">${esc(c.why)}</td></tr>`).join("");
+    const figs = [["before", id, d.before && d.before.case_id]];
+    if (d.after && d.recalibration_job_id) figs.push(["after", d.recalibration_job_id, d.after.case_id]);
+    el.innerHTML = `<p id="diagnosis-effect" data-effect="${esc(d.effect)}"><strong>${esc(d.effect)}</strong>
+      ${d.parameter ? `(${esc(d.parameter.param)} = ${num(d.parameter.value, 4)} ${esc(d.parameter.unit)})` : ""} · v_r χ²/dof
+      ${num(d.chi2_dof_before, 2)} → ${d.chi2_dof_after == null ? "–" : num(d.chi2_dof_after, 2)}</p>
+      <p>${esc(d.conclusion)}</p>
+      <table id="candidates"><thead><tr><th class="l">candidate</th><th class="l">parameter</th><th>probe</th><th>Δχ²</th><th>explains</th>
+        <th>ΔBIC</th><th>p (adj.)</th><th>estimate</th><th>recal. χ²/dof</th><th class="l">verdict</th></tr></thead><tbody>${rows}</tbody></table>
+      <div class="figures" id="diagnosis-figures">${figs.map(([k]) =>
+        `<figure data-figure="residual-${k}"><div class="svg"><p class="muted">loading…</p></div><figcaption>Residual map ${k} adding the effect</figcaption></figure>`).join("")}</div>`;
+    await Promise.all(figs.map(async ([k, job, c]) => {
+      const box = el.querySelector(`figure[data-figure="residual-${k}"] .svg`);
+      box.innerHTML = await (await api(`/v1/jobs/${encodeURIComponent(job)}/figures/residual.svg?case=${encodeURIComponent(c)}`)).text();
+    }));
+    return true;
+  };
 
   const loadCases = async () => {
     const page = await getJson(`/v1/jobs/${id}/cases?limit=${PAGE}&offset=${offset}`);
@@ -275,7 +330,8 @@ function jobView(id) {
     }
     const stop = finished(j.state) && last !== null && finished(last);
     last = j.state;
-    return !stop;
+    const diagDone = await loadDiagnosis(j.state);
+    return !(stop && diagDone);
   }, $("#job-error"));
 }
 

@@ -64,6 +64,7 @@ fn from_db(db: &std::path::Path, job: &str) -> anyhow::Result<String> {
             store,
             config: api::Config::default(),
             metrics: api::Metrics::default(),
+            launcher_state: Default::default(),
         });
         let report = api::figures::job_report(&state, job)
             .await
