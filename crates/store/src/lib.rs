@@ -5,8 +5,8 @@
 //! Times are seconds since the Unix epoch (f64). The store takes plain strings and numbers:
 //! it knows nothing of specs or profiles beyond their JSON/CSV text.
 
-mod diagnoses;
 mod attempts;
+mod diagnoses;
 mod slurm;
 
 pub use attempts::{AttemptRow, LeaseQuery, Placement};

@@ -429,6 +429,9 @@ async fn finished(state: &SharedState, job_id: &str) -> Result<bool, ApiError> {
     Ok(state.store.get_job(job_id).await?.ranking_json.is_some())
 }
 
+/// A recalibration case: its grid point and its observation.
+type RecalCase = (Map<String, Value>, CaseObs);
+
 /// A done case's profile and ṁ.
 struct CaseObs {
     case_id: String,
@@ -523,7 +526,7 @@ async fn advance(state: &SharedState, row: &DiagnosisRow) -> Result<(), ApiError
         probes.push((c, p.base_value, p.probe_value, o));
     }
     // Every done case of each contender's recalibration, with its grid point.
-    let mut recal: Vec<(Effect, Vec<(Map<String, Value>, CaseObs)>)> = Vec::new();
+    let mut recal: Vec<(Effect, Vec<RecalCase>)> = Vec::new();
     for r in &plan.recalibrations {
         let mut cases = Vec::new();
         for jc in state.store.job_cases(&r.job_id).await? {

@@ -4,8 +4,8 @@
 //! It also serves the dashboard at `/` and the figures as SVG (drawn by the report crate).
 //! Workers come from a launcher: local processes next to the API, or Slurm job arrays.
 
-pub mod diagnosis;
 mod dashboard;
+pub mod diagnosis;
 mod error;
 pub mod figures;
 mod routes;
