@@ -5,47 +5,15 @@
 //! made without a hidden effect.
 #![allow(clippy::unwrap_used)]
 
-use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
+mod common;
+
 use std::time::{Duration, Instant};
+
+use common::{bed_dir, spawn_worker_with, Reaper};
 
 use rand::SeedableRng;
 use rand_distr::{Distribution, Normal};
 use serde_json::{json, Map, Value};
-
-fn bed_dir() -> PathBuf {
-    Path::new(env!("CARGO_TARGET_TMPDIR")).join("e2e-beds")
-}
-
-struct Reaper(Vec<Child>);
-impl Drop for Reaper {
-    fn drop(&mut self) {
-        for c in &mut self.0 {
-            let _ = c.kill();
-            let _ = c.wait();
-        }
-    }
-}
-
-fn spawn_worker(url: &str, name: &str) -> Child {
-    Command::new(env!("CARGO_BIN_EXE_e2e-worker"))
-        .args([
-            "--api",
-            url,
-            "--threads",
-            "1",
-            "--poll-secs",
-            "0.2",
-            "--name",
-            name,
-            "--bed-dir",
-        ])
-        .arg(bed_dir())
-        .stdin(Stdio::null())
-        .stdout(Stdio::null())
-        .spawn()
-        .expect("worker starts")
-}
 
 /// The friction the "measured" data were made with (on the job's grid).
 const TRUTH: (f64, f64, f64) = (0.15, 0.4, 0.4);
@@ -175,7 +143,10 @@ async fn diagnosis_names_the_hidden_effect_and_nothing_for_a_control() {
     .await
     .unwrap();
     let base = server.url();
-    let _workers = Reaper(vec![spawn_worker(&base, "w1"), spawn_worker(&base, "w2")]);
+    let _workers = Reaper(vec![
+        spawn_worker_with(&base, 1, Some("w1")),
+        spawn_worker_with(&base, 1, Some("w2")),
+    ]);
     let c = reqwest::Client::new();
     let limit = Duration::from_secs(900);
 

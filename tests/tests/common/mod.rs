@@ -27,16 +27,24 @@ pub async fn spawn_app(db: &Path, config: api::Config) -> api::Server {
 }
 
 pub fn spawn_worker(url: &str) -> Child {
-    Command::new(env!("CARGO_BIN_EXE_e2e-worker"))
-        .args([
-            "--api",
-            url,
-            "--threads",
-            "2",
-            "--poll-secs",
-            "0.2",
-            "--bed-dir",
-        ])
+    spawn_worker_with(url, 2, None)
+}
+
+/// A worker with `threads` per case and, optionally, a name of its own.
+pub fn spawn_worker_with(url: &str, threads: usize, name: Option<&str>) -> Child {
+    let mut cmd = Command::new(env!("CARGO_BIN_EXE_e2e-worker"));
+    cmd.args([
+        "--api",
+        url,
+        "--threads",
+        &threads.to_string(),
+        "--poll-secs",
+        "0.2",
+    ]);
+    if let Some(n) = name {
+        cmd.args(["--name", n]);
+    }
+    cmd.arg("--bed-dir")
         .arg(bed_dir())
         .stdin(Stdio::null())
         .stdout(Stdio::null())
