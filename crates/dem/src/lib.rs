@@ -9,11 +9,13 @@
 //! tangential spring with history, capped by Coulomb friction), as in LAMMPS
 //! `gran/hooke/history` and `fix wall/gran`, plus optional rolling resistance and adhesion.
 //!
-//! Determinism: pair forces are written to a per-pair buffer and gathered per particle in a
-//! fixed order, so a system gives bit-identical trajectories on any number of threads.
+//! Determinism: the pair pass runs fixed blocks of rows in a fixed order whatever the number
+//! of threads (see `forces`), so a system gives bit-identical trajectories on any number of
+//! threads.
 
 mod contact;
 mod error;
+mod forces;
 mod neighbor;
 mod params;
 mod particles;
@@ -24,7 +26,7 @@ pub use contact::{collision_time, damping_for_restitution, kn_for_collision_time
 pub use error::{Error, Result};
 pub use params::{Adhesion, ContactLaw, Friction, RollingModel};
 pub use particles::{Particles, SPHERE_INERTIA_FACTOR};
-pub use system::{Domain, FluxPlane, StageTimes, StepStats, System, SystemConfig};
+pub use system::{Domain, MAX_WALLS, FluxPlane, StageTimes, StepStats, System, SystemConfig};
 pub use walls::{Wall, WallShape};
 
 /// Three-vector used throughout (SI units).

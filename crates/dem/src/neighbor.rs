@@ -19,9 +19,14 @@ pub(crate) struct NeighborList {
     pub shear: Vec<Vec3>,
     /// Rolling-spring history, empty unless the rolling model keeps one.
     pub roll: Vec<Vec3>,
-    /// Transpose: for particle `j`, the pair indices in which it is the second member.
-    pub t_offsets: Vec<u32>,
-    pub t_pairs: Vec<u32>,
+    /// Per row, where its far entries start: `j > i + reach cap` (pairs across the periodic
+    /// boundary). Entries before it are near; they may be processed block-parallel.
+    pub split: Vec<u32>,
+    /// Rows that have far entries, ascending.
+    pub far_rows: Vec<u32>,
+    /// Boundaries of the blocks of rows for the pair pass (see `forces`): every near entry
+    /// of a row in block b has its `j` below the end of block b + 1.
+    pub blocks: Vec<usize>,
     /// Positions at the last build, for the half-skin rebuild criterion.
     pub x_ref: Vec<Vec3>,
 }
@@ -154,10 +159,13 @@ impl CellGrid {
         c
     }
 
+    /// Cells are numbered with y (the hopper's long axis) slowest, then z, then x, so that
+    /// after a sort along the grid a particle's neighbours lie within about one horizontal
+    /// slab of it in index: the pair pass reads nearby memory and can be cut into blocks.
     #[inline]
     fn cell_index(&self, p: &Vec3) -> usize {
         let [x, y, z] = self.coords(p);
-        (z * self.dims[1] + y) * self.dims[0] + x
+        (y * self.dims[2] + z) * self.dims[0] + x
     }
 
     /// The (up to 3) neighbouring cell coordinates along one axis.
@@ -179,12 +187,12 @@ impl CellGrid {
     #[inline]
     pub fn for_each_near(&self, p: &Vec3, mut f: impl FnMut(u32)) {
         let [cx, cy, cz] = self.coords(p);
-        let [nx, ny, _] = self.dims;
+        let [nx, _, nz] = self.dims;
         let x_lo = cx.saturating_sub(1);
         let x_hi = (cx + 1).min(nx - 1);
-        for z in self.around(2, cz).into_iter().flatten() {
-            for y in self.around(1, cy).into_iter().flatten() {
-                let row = (z * ny + y) * nx;
+        for y in self.around(1, cy).into_iter().flatten() {
+            for z in self.around(2, cz).into_iter().flatten() {
+                let row = (y * nz + z) * nx;
                 let (s, e) = (
                     self.start[row + x_lo] as usize,
                     self.start[row + x_hi + 1] as usize,
@@ -275,6 +283,7 @@ pub(crate) fn rebuild(
     let n = bp.pos.len();
     let hist = OldHistory::collect(old, n, inv_perm, bp.has_roll);
     let nchunks = n.div_ceil(CHUNK);
+    let cap = reach_cap(n);
     type Rows = (Vec<u32>, Vec<u32>, Vec<Vec3>, Vec<Vec3>);
     let chunks: Vec<Rows> = pool.install(|| {
         (0..nchunks)
@@ -355,34 +364,56 @@ pub(crate) fn rebuild(
         nl.shear.extend_from_slice(&shear);
         nl.roll.extend_from_slice(&roll);
     }
-    // Transpose, in ascending pair order so the gather sums in a fixed order.
-    let mut t_off = vec![0u32; n + 1];
-    for &j in &nl.j {
-        t_off[j as usize + 1] += 1;
+    // Near/far split of each (ascending) row, and how far each row's near entries write.
+    nl.split = Vec::with_capacity(n);
+    let mut writes_below = Vec::with_capacity(n);
+    for i in 0..n {
+        let (s, e) = (nl.offsets[i] as usize, nl.offsets[i + 1] as usize);
+        let row = &nl.j[s..e];
+        let near = row.partition_point(|&j| (j as usize) <= i + cap);
+        nl.split.push((s + near) as u32);
+        if near < row.len() {
+            nl.far_rows.push(i as u32);
+        }
+        let top = row[..near]
+            .iter()
+            .rev()
+            .map(|&j| j as usize)
+            .find(|&j| j > i && bp.inv_mass[j] != 0.0)
+            .unwrap_or(i);
+        writes_below.push(top + 1);
     }
-    for a in 0..n {
-        t_off[a + 1] += t_off[a];
-    }
-    let mut fill = t_off.clone();
-    let mut t_pairs = vec![0u32; nl.j.len()];
-    for (k, &j) in nl.j.iter().enumerate() {
-        let slot = &mut fill[j as usize];
-        t_pairs[*slot as usize] = k as u32;
-        *slot += 1;
-    }
-    nl.t_offsets = t_off;
-    nl.t_pairs = t_pairs;
+    nl.blocks = block_bounds(&writes_below, MIN_BLOCK);
     nl.x_ref = bp.pos.to_vec();
     nl
 }
 
-/// Splits `data` into the consecutive pieces `[bounds[k], bounds[k+1])`.
-pub(crate) fn split_by<'a, T>(mut data: &'a mut [T], bounds: &[usize]) -> Vec<&'a mut [T]> {
-    let mut out = Vec::with_capacity(bounds.len().saturating_sub(1));
-    for w in bounds.windows(2) {
-        let (head, tail) = data.split_at_mut(w[1] - w[0]);
-        out.push(head);
-        data = tail;
+/// Entries with `j − i` beyond this are "far": after a sort along the grid only pairs across
+/// the periodic boundary are, and they are few.
+fn reach_cap(n: usize) -> usize {
+    (n / 8).max(64)
+}
+
+/// Rows per block at least (less work than that is not worth a task).
+const MIN_BLOCK: usize = 64;
+
+/// Cuts the rows `0..n` into blocks, each as short as allowed: a block must reach at least
+/// as far as every row of the block before it writes (`writes_below[i]`: one past the
+/// highest mobile `j` of row i's near entries), so that a row of block b writes only into
+/// blocks b and b + 1.
+pub(crate) fn block_bounds(writes_below: &[usize], min_len: usize) -> Vec<usize> {
+    let n = writes_below.len();
+    let mut bounds = vec![0];
+    let mut need = 0;
+    let mut start = 0;
+    while start < n {
+        let end = need.max(start + min_len.max(1)).min(n);
+        need = writes_below[start..end].iter().copied().max().unwrap_or(end);
+        bounds.push(end);
+        start = end;
     }
-    out
+    if n == 0 {
+        bounds.push(0);
+    }
+    bounds
 }

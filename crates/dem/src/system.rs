@@ -9,12 +9,16 @@ use serde::{Deserialize, Serialize};
 use crate::contact::{hooke_history, ContactInput};
 use crate::error::{invalid, Result};
 use crate::neighbor::{
-    self, min_image, split_by, BuildParams, CellGrid, NeighborList, Periods, CHUNK,
+    self, min_image, BuildParams, CellGrid, NeighborList, Periods, CHUNK,
 };
 use crate::params::{Adhesion, ContactLaw, Friction, RollingModel};
-use crate::particles::{Particles, SPHERE_INERTIA_FACTOR};
+use crate::forces::{self, Acc, Body};
+use crate::particles::Particles;
 use crate::walls::Wall;
 use crate::Vec3;
+
+/// Walls per system (each particle keeps a bit mask of those within reach).
+pub const MAX_WALLS: usize = 16;
 
 /// Boundaries that are not walls.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
@@ -71,14 +75,6 @@ pub struct StepStats {
     pub times: StageTimes,
 }
 
-/// Per-pair result of the pair kernel, gathered per particle afterwards: the force on i and
-/// c = n × F_t, from which the friction torques are −r_i c on i and −r_j c on j.
-#[derive(Clone, Copy, Default)]
-struct PairOut {
-    f: Vec3,
-    c: Vec3,
-}
-
 /// A plane y = `y` through which the mass flux of particles with x in [x_min, x_max] is
 /// counted every step (the orifice), in bins of `bin_s` seconds.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
@@ -97,11 +93,11 @@ pub struct System {
     wall_shear: Vec<Vec3>,
     wall_roll: Vec<Vec3>,
     nl: NeighborList,
-    buf: Vec<PairOut>,
-    /// Rolling torque on i per pair (empty unless rolling resistance is on).
-    roll_out: Vec<Vec3>,
-    /// 1 where the pair touched at the last force evaluation (buffered path).
-    active: Vec<u8>,
+    /// The pair kernel's packed copy of the particles, and the forces it sums.
+    bodies: Vec<Body>,
+    acc: Vec<Acc>,
+    /// Per particle, bit w set when wall w was within reach at the last rebuild.
+    wall_mask: Vec<u16>,
     /// Pairs in contact at the last force evaluation.
     contacts: usize,
     /// Mass (kg) through the flux plane per time bin.
@@ -130,6 +126,12 @@ impl System {
         }
         if cfg.threads == 0 {
             return Err(invalid("threads", "must be at least 1"));
+        }
+        if walls.len() > MAX_WALLS {
+            return Err(invalid(
+                "walls",
+                format!("at most {MAX_WALLS} walls, got {}", walls.len()),
+            ));
         }
         for w in &walls {
             if !(w.mu >= 0.0 && w.mu.is_finite()) {
@@ -197,9 +199,9 @@ impl System {
             },
             cfg,
             nl: NeighborList::default(),
-            buf: Vec::new(),
-            roll_out: Vec::new(),
-            active: Vec::new(),
+            bodies: Vec::new(),
+            acc: Vec::new(),
+            wall_mask: Vec::new(),
             contacts: 0,
             flux_kg: Vec::new(),
             pool: std::sync::Arc::new(pool),
@@ -266,6 +268,7 @@ impl System {
                     }
                 }
             }
+            self.rebuild_wall_masks();
         }
     }
 
@@ -319,13 +322,16 @@ impl System {
         let flux = self.cfg.flux_plane;
         let p = &mut self.p;
         let x_ref = &self.nl.x_ref;
+        let nchunks = p.len().div_ceil(CHUNK);
+        let body_parts = chunks_or_empty(&mut self.bodies, CHUNK, nchunks);
         let results: Vec<(f64, bool, f64)> = p
             .pos
             .par_chunks_mut(CHUNK)
             .zip(p.vel.par_chunks_mut(CHUNK))
             .zip(p.omega.par_chunks_mut(CHUNK))
+            .zip(body_parts)
             .enumerate()
-            .map(|(c, ((pos, vel), omega))| {
+            .map(|(c, (((pos, vel), omega), bodies))| {
                 let base = c * CHUNK;
                 let mut md2: f64 = 0.0;
                 let mut bad = false;
@@ -345,6 +351,10 @@ impl System {
                         if yo != yn && pos[k].x >= fp.x_min && pos[k].x <= fp.x_max {
                             through += if yo { 1.0 / im } else { -1.0 / im };
                         }
+                    }
+                    // The pair kernel's copy (radius and masses change only at a rebuild).
+                    if let Some(b) = bodies.get_mut(k) {
+                        (b.x, b.v, b.w) = (pos[k], vel[k], omega[k]);
                     }
                     let d2 = (pos[k] - x_ref[i]).norm_squared();
                     if d2.is_nan() || !pos[k].iter().all(|v| v.is_finite()) {
@@ -439,143 +449,48 @@ impl System {
             has_roll: matches!(self.cfg.rolling, RollingModel::Epsd { .. }),
         };
         self.nl = neighbor::rebuild(&bp, &grid, &self.nl, inv_perm.as_deref(), &self.pool);
-        let np = self.nl.j.len();
-        self.buf.clear();
-        self.buf.resize(np, PairOut::default());
-        self.buf.shrink_to(np + np / 8);
-        self.active.clear();
-        self.active.resize(np, 0);
+        self.rebuild_wall_masks();
+        self.refill_bodies();
     }
 
-    /// Pair forces, then per particle: the gathered pair forces, the walls and the second half
-    /// kick. On one thread the pair forces are scattered straight onto both particles; on more
-    /// they go through a per-pair buffer that each particle gathers. Both add the same terms in
-    /// the same order (pairs where the particle is second, by pair index, then its own row), so
-    /// the results are bit-identical.
+    /// Copies the particles into the pair kernel's records (after a rebuild has moved or
+    /// reordered them; between rebuilds the kick–drift keeps them current) and zeroes the
+    /// force sums.
+    fn refill_bodies(&mut self) {
+        let p = &self.p;
+        self.bodies.clear();
+        self.bodies.extend((0..p.len()).map(|i| Body {
+            x: p.pos[i],
+            r: p.radius[i],
+            v: p.vel[i],
+            im: p.inv_mass[i],
+            w: p.omega[i],
+            ii: p.inv_inertia[i],
+        }));
+        self.acc.clear();
+        self.acc.resize(p.len(), Acc::default());
+    }
+
+    /// Pair forces ([`forces::pair_pass`]), then per particle: the walls and the second half
+    /// kick. Every step runs the same blocks in the same order on any number of threads.
     fn compute_forces(&mut self) {
         let t0 = Instant::now();
         let periods = self.periods();
         let n = self.p.len();
-        let nchunks = n.div_ceil(CHUNK);
-        let has_roll_hist = !self.nl.roll.is_empty();
-        let rolling_on = self.cfg.rolling.is_on();
-        let scatter = self.cfg.threads == 1;
-        let mut pair_max: Vec<f64> = Vec::new();
-        self.contacts = 0;
-        if scatter {
-            let p = &mut self.p;
-            p.force.iter_mut().for_each(|f| *f = Vec3::zeros());
-            p.torque.iter_mut().for_each(|t| *t = Vec3::zeros());
-            let cfg = &self.cfg;
-            let nl = &mut self.nl;
-            let mut max_ov: f64 = 0.0;
-            let mut touching = 0usize;
-            for i in 0..n {
-                let ri = p.radius[i];
-                // i's sums so far (from the rows before it) continue in registers.
-                let (mut fi, mut ti) = (p.force[i], p.torque[i]);
-                for k in nl.offsets[i] as usize..nl.offsets[i + 1] as usize {
-                    let j = nl.j[k] as usize;
-                    let roll = if has_roll_hist {
-                        Some(&mut nl.roll[k])
-                    } else {
-                        None
-                    };
-                    let Some((out, m_roll, ov)) =
-                        pair_contact(p, cfg, &periods, i, j, &mut nl.shear[k], roll)
-                    else {
-                        continue;
-                    };
-                    touching += 1;
-                    max_ov = max_ov.max(ov);
-                    let rj = p.radius[j];
-                    fi += out.f;
-                    ti -= ri * out.c;
-                    p.force[j] -= out.f;
-                    p.torque[j] -= rj * out.c;
-                    if rolling_on {
-                        ti += m_roll;
-                        p.torque[j] -= m_roll;
-                    }
-                }
-                p.force[i] = fi;
-                p.torque[i] = ti;
-            }
-            self.contacts = touching;
-            pair_max.push(max_ov);
-        } else {
-            let bounds: Vec<usize> = (0..=nchunks)
-                .map(|c| self.nl.offsets[(c * CHUNK).min(n)] as usize)
-                .collect();
-            let npairs = self.nl.j.len();
-            self.roll_out
-                .resize(if rolling_on { npairs } else { 0 }, Vec3::zeros());
-            let shear_parts = split_by(&mut self.nl.shear, &bounds);
-            let buf_parts = split_by(&mut self.buf, &bounds);
-            let active_parts = split_by(&mut self.active, &bounds);
-            let roll_parts = split_or_empty(&mut self.nl.roll, &bounds, nchunks);
-            let rout_parts = split_or_empty(&mut self.roll_out, &bounds, nchunks);
-            let p = &self.p;
-            let nl_off = &self.nl.offsets;
-            let nl_j = &self.nl.j;
-            let cfg = &self.cfg;
-            pair_max = shear_parts
-                .into_par_iter()
-                .zip(buf_parts)
-                .zip(active_parts)
-                .zip(roll_parts)
-                .zip(rout_parts)
-                .enumerate()
-                .map(|(c, ((((shear, buf), active), roll), rout))| {
-                    let (i0, i1) = (c * CHUNK, ((c + 1) * CHUNK).min(n));
-                    let k0 = nl_off[i0] as usize;
-                    let mut max_ov: f64 = 0.0;
-                    let mut touching = 0usize;
-                    for i in i0..i1 {
-                        for k in nl_off[i] as usize..nl_off[i + 1] as usize {
-                            let j = nl_j[k] as usize;
-                            let local = k - k0;
-                            let r = if has_roll_hist {
-                                Some(&mut roll[local])
-                            } else {
-                                None
-                            };
-                            match pair_contact(p, cfg, &periods, i, j, &mut shear[local], r) {
-                                Some((out, m_roll, ov)) => {
-                                    max_ov = max_ov.max(ov);
-                                    buf[local] = out;
-                                    if rolling_on {
-                                        rout[local] = m_roll;
-                                    }
-                                    active[local] = 1;
-                                    touching += 1;
-                                }
-                                None => active[local] = 0,
-                            }
-                        }
-                    }
-                    (max_ov, touching)
-                })
-                .collect::<Vec<(f64, usize)>>()
-                .into_iter()
-                .map(|(m, t)| {
-                    self.contacts += t;
-                    m
-                })
-                .collect();
+        if self.bodies.len() != n || self.acc.len() != n {
+            self.refill_bodies();
         }
-        let cfg = &self.cfg;
-        let nl_off = &self.nl.offsets;
+        let pass = forces::pair_pass(&self.bodies, &mut self.acc, &mut self.nl, &self.cfg, periods);
+        self.contacts = pass.contacts;
         let t1 = Instant::now();
+        let cfg = &self.cfg;
         let walls = &self.walls;
         let nw = walls.len();
-        let buf = &self.buf;
-        let active = &self.active;
-        let roll_out = &self.roll_out;
-        let (t_off, t_pairs) = (&self.nl.t_offsets, &self.nl.t_pairs);
+        let wall_mask = &self.wall_mask;
         let dt = cfg.dt;
         let g = cfg.gravity;
         let wall_roll_on = !self.wall_roll.is_empty();
+        let nchunks = n.div_ceil(CHUNK);
         let pp = &mut self.p;
         let (pos, radius, inv_mass, inv_inertia) =
             (&pp.pos, &pp.radius, &pp.inv_mass, &pp.inv_inertia);
@@ -589,90 +504,65 @@ impl System {
             .zip(pp.omega.par_chunks_mut(CHUNK))
             .zip(wall_shear_parts)
             .zip(wall_roll_parts)
+            .zip(self.acc.par_chunks_mut(CHUNK))
             .enumerate()
-            .map(|(c, (((((force, torque), vel), omega), wshear), wroll))| {
+            .map(|(c, ((((((force, torque), vel), omega), wshear), wroll), acc))| {
                 let base = c * CHUNK;
                 let mut max_ov: f64 = 0.0;
                 for k in 0..force.len() {
                     let i = base + k;
                     let ri = radius[i];
-                    let (mut f, mut t) = if scatter {
-                        (force[k], torque[k])
-                    } else {
-                        let mut f = Vec3::zeros();
-                        let mut t = Vec3::zeros();
-                        for &q in &t_pairs[t_off[i] as usize..t_off[i + 1] as usize] {
-                            let q = q as usize;
-                            if active[q] != 0 {
-                                f -= buf[q].f;
-                                t -= ri * buf[q].c;
-                                if rolling_on {
-                                    t -= roll_out[q];
-                                }
-                            }
-                        }
-                        for q in nl_off[i] as usize..nl_off[i + 1] as usize {
-                            if active[q] != 0 {
-                                f += buf[q].f;
-                                t -= ri * buf[q].c;
-                                if rolling_on {
-                                    t += roll_out[q];
-                                }
-                            }
-                        }
-                        (f, t)
-                    };
+                    // Taken, and zeroed for the next pass.
+                    let Acc { mut f, mut t } = std::mem::take(&mut acc[k]);
                     let im = inv_mass[i];
-                    if im > 0.0 && nw > 0 {
-                        let xi = pos[i];
-                        for (w, wall) in walls.iter().enumerate() {
-                            let hs = &mut wshear[k * nw + w];
-                            let sep = if wall.enabled {
-                                wall.separation_within(&xi, ri)
+                    // Only the walls that were within reach at the last rebuild (the others'
+                    // histories are zero): most beads touch none.
+                    let mut mask = wall_mask.get(i).copied().unwrap_or(0);
+                    while mask != 0 {
+                        let w = mask.trailing_zeros() as usize;
+                        mask &= mask - 1;
+                        let wall = &walls[w];
+                        let hs = &mut wshear[k * nw + w];
+                        let Some((dist, nrm)) = wall.separation_within(&pos[i], ri) else {
+                            if *hs != Vec3::zeros() {
+                                *hs = Vec3::zeros();
+                            }
+                            if wall_roll_on {
+                                wroll[k * nw + w] = Vec3::zeros();
+                            }
+                            continue;
+                        };
+                        let delta = ri - dist;
+                        max_ov = max_ov.max(0.5 * delta / ri);
+                        let ii = inv_inertia[i];
+                        let m = 1.0 / im;
+                        let input = ContactInput {
+                            n: nrm,
+                            delta,
+                            v_rel: vel[k],
+                            w_arm: ri * omega[k],
+                            w_rel: omega[k],
+                            m_eff: m,
+                            r_eff: ri,
+                            i_roll: 1.0 / ii + m * ri * ri,
+                            inv_i_sum: ii,
+                            mu: wall.mu,
+                        };
+                        let out = hooke_history(
+                            &input,
+                            &cfg.law,
+                            &cfg.rolling,
+                            &cfg.adhesion,
+                            dt,
+                            hs,
+                            if wall_roll_on {
+                                Some(&mut wroll[k * nw + w])
                             } else {
                                 None
-                            };
-                            let Some((dist, nrm)) = sep else {
-                                if *hs != Vec3::zeros() {
-                                    *hs = Vec3::zeros();
-                                }
-                                if wall_roll_on {
-                                    wroll[k * nw + w] = Vec3::zeros();
-                                }
-                                continue;
-                            };
-                            let delta = ri - dist;
-                            max_ov = max_ov.max(0.5 * delta / ri);
-                            let ii = inv_inertia[i];
-                            let m = 1.0 / im;
-                            let input = ContactInput {
-                                n: nrm,
-                                delta,
-                                v_rel: vel[k],
-                                w_arm: ri * omega[k],
-                                w_rel: omega[k],
-                                m_eff: m,
-                                r_eff: ri,
-                                i_roll: 1.0 / ii + m * ri * ri,
-                                inv_i_sum: ii,
-                                mu: wall.mu,
-                            };
-                            let out = hooke_history(
-                                &input,
-                                &cfg.law,
-                                &cfg.rolling,
-                                &cfg.adhesion,
-                                dt,
-                                hs,
-                                if wall_roll_on {
-                                    Some(&mut wroll[k * nw + w])
-                                } else {
-                                    None
-                                },
-                            );
-                            f += out.force;
-                            t += -ri * out.n_cross_ft + out.m_roll;
-                        }
+                            },
+                        );
+                        f += out.force;
+                        t += -ri * out.n_cross_ft + out.m_roll;
                     }
                     force[k] = f;
                     torque[k] = t;
@@ -685,11 +575,51 @@ impl System {
             })
             .collect();
         let t2 = Instant::now();
-        for m in pair_max.into_iter().chain(wall_max) {
+        self.stats.max_overlap_over_d = self
+            .stats
+            .max_overlap_over_d
+            .max(pass.max_overlap_over_d);
+        for m in wall_max {
             self.stats.max_overlap_over_d = self.stats.max_overlap_over_d.max(m);
         }
         self.stats.times.pair_force_s += (t1 - t0).as_secs_f64();
         self.stats.times.gather_wall_s += (t2 - t1).as_secs_f64();
+    }
+
+    /// Marks, per mobile particle, the enabled walls within r + skin of it, and clears the
+    /// history of the others. Between rebuilds no particle moves more than half the skin, so
+    /// a wall left out cannot be touched before the next rebuild.
+    fn rebuild_wall_masks(&mut self) {
+        let nw = self.walls.len();
+        let reach = self.cfg.skin;
+        let (walls, p) = (&self.walls, &self.p);
+        self.wall_mask.clear();
+        self.wall_mask.extend((0..p.len()).map(|i| {
+            if p.inv_mass[i] == 0.0 {
+                return 0;
+            }
+            let mut m = 0u16;
+            for (w, wall) in walls.iter().enumerate() {
+                if wall.enabled && wall.separation_within(&p.pos[i], p.radius[i] + reach).is_some()
+                {
+                    m |= 1 << w;
+                }
+            }
+            m
+        }));
+        for (i, &m) in self.wall_mask.iter().enumerate() {
+            for w in 0..nw {
+                if m & (1 << w) == 0 {
+                    let k = i * nw + w;
+                    if self.wall_shear[k] != Vec3::zeros() {
+                        self.wall_shear[k] = Vec3::zeros();
+                    }
+                    if !self.wall_roll.is_empty() {
+                        self.wall_roll[k] = Vec3::zeros();
+                    }
+                }
+            }
+        }
     }
 
     /// Translational plus rotational kinetic energy of the mobile particles (J).
@@ -790,97 +720,13 @@ impl System {
             + self.nl.j.capacity() * 4
             + self.nl.shear.capacity() * v3
             + self.nl.roll.capacity() * v3
-            + self.nl.t_pairs.capacity() * 4
-            + (self.nl.offsets.capacity() + self.nl.t_offsets.capacity()) * 4
+            + (self.nl.offsets.capacity() + self.nl.split.capacity()) * 4
+            + self.nl.far_rows.capacity() * 4
             + self.nl.x_ref.capacity() * v3
-            + self.buf.capacity() * std::mem::size_of::<PairOut>()
-            + self.active.capacity()
-            + self.roll_out.capacity() * v3
+            + self.bodies.capacity() * std::mem::size_of::<Body>()
+            + self.acc.capacity() * std::mem::size_of::<Acc>()
+            + self.wall_mask.capacity() * 2
             + (self.wall_shear.capacity() + self.wall_roll.capacity()) * v3
-    }
-}
-
-/// The contact of pair (i, j) now: its force output, rolling torque on i and overlap / d, or
-/// `None` (and reset history) when the two do not touch.
-#[inline(always)]
-fn pair_contact(
-    p: &Particles,
-    cfg: &SystemConfig,
-    periods: &Periods,
-    i: usize,
-    j: usize,
-    shear: &mut Vec3,
-    roll: Option<&mut Vec3>,
-) -> Option<(PairOut, Vec3, f64)> {
-    let mut d = p.pos[i] - p.pos[j];
-    min_image(&mut d, periods);
-    let (ri, rj) = (p.radius[i], p.radius[j]);
-    let rsum = ri + rj;
-    let dist2 = d.norm_squared();
-    if dist2 >= rsum * rsum {
-        if *shear != Vec3::zeros() {
-            *shear = Vec3::zeros();
-        }
-        if let Some(r) = roll {
-            *r = Vec3::zeros();
-        }
-        return None;
-    }
-    let dist = dist2.sqrt();
-    let delta = rsum - dist;
-    let (imi, iii, imj, iij) = (
-        p.inv_mass[i],
-        p.inv_inertia[i],
-        p.inv_mass[j],
-        p.inv_inertia[j],
-    );
-    let (wi, wj) = (p.omega[i], p.omega[j]);
-    let (i_roll, inv_i_sum) = if cfg.rolling.is_on() {
-        (roll_inertia(imi, iii, ri, imj, iij, rj), iii + iij)
-    } else {
-        (0.0, 0.0)
-    };
-    let input = ContactInput {
-        n: d / dist,
-        delta,
-        v_rel: p.vel[i] - p.vel[j],
-        w_arm: ri * wi + rj * wj,
-        w_rel: wi - wj,
-        m_eff: 1.0 / (imi + imj),
-        r_eff: ri * rj / rsum,
-        i_roll,
-        inv_i_sum,
-        mu: if imi == 0.0 || imj == 0.0 {
-            cfg.friction.fixed
-        } else {
-            cfg.friction.particle
-        },
-    };
-    let out = hooke_history(
-        &input,
-        &cfg.law,
-        &cfg.rolling,
-        &cfg.adhesion,
-        cfg.dt,
-        shear,
-        roll,
-    );
-    Some((
-        PairOut {
-            f: out.force,
-            c: out.n_cross_ft,
-        },
-        out.m_roll,
-        delta / rsum,
-    ))
-}
-
-/// `data` split at `bounds`, or empty pieces when `data` is empty.
-fn split_or_empty<'a, T>(data: &'a mut [T], bounds: &[usize], n: usize) -> Vec<&'a mut [T]> {
-    if data.is_empty() {
-        (0..n).map(|_| <&mut [T]>::default()).collect()
-    } else {
-        split_by(data, bounds)
     }
 }
 
@@ -892,20 +738,3 @@ fn chunks_or_empty<T>(data: &mut [T], size: usize, n: usize) -> Vec<&mut [T]> {
         data.chunks_mut(size).collect()
     }
 }
-
-/// Reduced rolling inertia 1/(1/I'_i + 1/I'_j) with I' = I + m r² (a fixed body counts as
-/// infinitely heavy).
-#[inline(always)]
-fn roll_inertia(imi: f64, iii: f64, ri: f64, imj: f64, iij: f64, rj: f64) -> f64 {
-    let inv = |im: f64, ii: f64, r: f64| {
-        if im == 0.0 {
-            0.0
-        } else {
-            1.0 / (1.0 / ii + r * r / im)
-        }
-    };
-    1.0 / (inv(imi, iii, ri) + inv(imj, iij, rj))
-}
-
-#[allow(dead_code)]
-const _: f64 = SPHERE_INERTIA_FACTOR;

@@ -275,17 +275,22 @@ fn by_id(sys: &System) -> Vec<(u32, [f64; 9])> {
     v
 }
 
+/// Both kernels: the batched plain one and the one with the extensions (here rolling).
 #[test]
 fn bit_identical_on_one_and_two_threads() {
-    let rolling = RollingModel::Epsd {
-        mu_r: 0.1,
-        eta_r: 0.3,
-    };
-    let a = falling_pile(1, rolling, 5);
-    let b = falling_pile(2, rolling, 5);
-    assert!(a.p.len() > 500);
-    assert!(a.stats.sorts > 1, "the run reordered particles");
-    assert_eq!(by_id(&a), by_id(&b));
+    for rolling in [
+        RollingModel::None,
+        RollingModel::Epsd {
+            mu_r: 0.1,
+            eta_r: 0.3,
+        },
+    ] {
+        let a = falling_pile(1, rolling, 5);
+        let b = falling_pile(2, rolling, 5);
+        assert!(a.p.len() > 500);
+        assert!(a.stats.sorts > 1, "the run reordered particles");
+        assert_eq!(by_id(&a), by_id(&b), "{rolling:?}");
+    }
 }
 
 /// Reordering particles permutes the history with them: a run that sorts often and one that

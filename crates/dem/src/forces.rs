@@ -1,0 +1,587 @@
+//! The pair-force pass: every listed pair evaluated once (a half list), its force added to
+//! both particles straight away, in parallel, with no locks and no per-pair buffer.
+//!
+//! Why this shape. A half list halves the contact arithmetic, but the force on the second
+//! particle `j` must be written by whoever evaluates the pair. After the spatial sort the
+//! particles are numbered along the grid, y slowest, so a row's `j` lie within about one
+//! horizontal slab of `i` in index. The rows are cut into blocks at least that reach long
+//! ([`crate::neighbor::block_bounds`]): a row of block b writes only into blocks b and b + 1.
+//! The even blocks then write disjoint memory and run in parallel, then the odd ones; the few
+//! pairs that reach further (across the periodic boundary) are evaluated last, in order. The
+//! same blocks run in the same order on any number of threads — a thread only decides *who*
+//! runs a block — so every sum is taken in one fixed order and trajectories are bit-identical
+//! on 1 and on N threads.
+
+use rayon::prelude::*;
+
+use crate::contact::{hooke_history, ContactInput};
+use crate::neighbor::{min_image, NeighborList, Periods};
+use crate::params::{Adhesion, RollingModel};
+use crate::system::SystemConfig;
+use crate::Vec3;
+
+/// What a contact reads of one body, packed so that a pair touches two records instead of
+/// six arrays per side. Refreshed from [`crate::Particles`] before each force pass.
+#[derive(Clone, Copy, Debug, Default)]
+pub(crate) struct Body {
+    pub x: Vec3,
+    pub r: f64,
+    pub v: Vec3,
+    /// Inverse mass; 0 for fixed grit.
+    pub im: f64,
+    pub w: Vec3,
+    /// Inverse moment of inertia.
+    pub ii: f64,
+}
+
+/// Force and torque summed on one body.
+#[derive(Clone, Copy, Debug, Default)]
+pub(crate) struct Acc {
+    pub f: Vec3,
+    pub t: Vec3,
+}
+
+/// Contacts touched and the largest overlap / d of a piece of the pass.
+#[derive(Clone, Copy, Default)]
+pub(crate) struct PassStats {
+    pub contacts: usize,
+    pub max_overlap_over_d: f64,
+}
+
+impl PassStats {
+    fn merge(self, o: PassStats) -> PassStats {
+        PassStats {
+            contacts: self.contacts + o.contacts,
+            max_overlap_over_d: self.max_overlap_over_d.max(o.max_overlap_over_d),
+        }
+    }
+}
+
+/// The read-only inputs of the pass.
+struct Kernel<'a> {
+    bodies: &'a [Body],
+    offsets: &'a [u32],
+    split: &'a [u32],
+    js: &'a [u32],
+    cfg: &'a SystemConfig,
+    periods: Periods,
+    has_roll_hist: bool,
+}
+
+/// A view of `acc`, `shear` and `roll` that starts at `acc_base` / `entry_base`.
+struct Out<'s> {
+    acc: &'s mut [Acc],
+    acc_base: usize,
+    shear: &'s mut [Vec3],
+    roll: &'s mut [Vec3],
+    entry_base: usize,
+}
+
+/// Pair forces of every listed pair into `acc` (zeroed by the caller), with the history in
+/// `nl` updated. `EXT` is whether rolling resistance or adhesion is on: without them the
+/// kernel compiles to the plain eq 3.1.
+pub(crate) fn pair_pass(
+    bodies: &[Body],
+    acc: &mut [Acc],
+    nl: &mut NeighborList,
+    cfg: &SystemConfig,
+    periods: Periods,
+) -> PassStats {
+    let ext = cfg.rolling.is_on() || cfg.adhesion.surface_energy_j_m2 > 0.0;
+    if ext {
+        pass::<true>(bodies, acc, nl, cfg, periods)
+    } else {
+        pass::<false>(bodies, acc, nl, cfg, periods)
+    }
+}
+
+fn pass<const EXT: bool>(
+    bodies: &[Body],
+    acc: &mut [Acc],
+    nl: &mut NeighborList,
+    cfg: &SystemConfig,
+    periods: Periods,
+) -> PassStats {
+    let NeighborList {
+        offsets,
+        j: js,
+        shear,
+        roll,
+        split,
+        far_rows,
+        blocks,
+        ..
+    } = nl;
+    let k = Kernel {
+        bodies,
+        offsets,
+        split,
+        js,
+        cfg,
+        periods,
+        has_roll_hist: !roll.is_empty(),
+    };
+    let m = blocks.len().saturating_sub(1);
+    let mut stats = PassStats::default();
+    for phase in 0..2 {
+        let tasks: Vec<usize> = (phase..m).step_by(2).collect();
+        if tasks.is_empty() {
+            continue;
+        }
+        // Block b writes bodies [start(b), end(b + 1)) and owns the entries of its rows.
+        let acc_ranges: Vec<(usize, usize)> = tasks
+            .iter()
+            .map(|&b| (blocks[b], blocks[(b + 2).min(m)]))
+            .collect();
+        let entry_ranges: Vec<(usize, usize)> = tasks
+            .iter()
+            .map(|&b| {
+                (
+                    offsets[blocks[b]] as usize,
+                    offsets[blocks[b + 1]] as usize,
+                )
+            })
+            .collect();
+        let acc_parts = split_ranges(acc, &acc_ranges);
+        let shear_parts = split_ranges(shear, &entry_ranges);
+        let roll_parts = if k.has_roll_hist {
+            split_ranges(roll, &entry_ranges)
+        } else {
+            tasks.iter().map(|_| <&mut [Vec3]>::default()).collect()
+        };
+        let kr = &k;
+        let part = tasks
+            .par_iter()
+            .zip(acc_parts)
+            .zip(shear_parts)
+            .zip(roll_parts)
+            .zip(acc_ranges.par_iter().zip(entry_ranges.par_iter()))
+            .map(|((((&b, acc), shear), roll), (&(acc_base, _), &(entry_base, _)))| {
+                let mut out = Out {
+                    acc,
+                    acc_base,
+                    shear,
+                    roll,
+                    entry_base,
+                };
+                let mut s = PassStats::default();
+                if EXT {
+                    for i in blocks[b]..blocks[b + 1] {
+                        let range = kr.offsets[i] as usize..kr.split[i] as usize;
+                        row::<EXT>(kr, i, range, &mut out, &mut s);
+                    }
+                } else {
+                    rows_batched(kr, Rows::Near(blocks[b]..blocks[b + 1]), &mut out, &mut s);
+                }
+                s
+            })
+            .collect::<Vec<PassStats>>();
+        stats = part.into_iter().fold(stats, PassStats::merge);
+    }
+    // The far entries, in row order, on one thread.
+    let mut out = Out {
+        acc,
+        acc_base: 0,
+        shear,
+        roll,
+        entry_base: 0,
+    };
+    if EXT {
+        for &i in far_rows.iter() {
+            let i = i as usize;
+            let range = k.split[i] as usize..k.offsets[i + 1] as usize;
+            row::<EXT>(&k, i, range, &mut out, &mut stats);
+        }
+    } else {
+        rows_batched(&k, Rows::Far(far_rows), &mut out, &mut stats);
+    }
+    stats
+}
+
+/// Contacts evaluated together by [`contact_lanes`]: enough for the widest vector unit.
+const LANES: usize = 8;
+
+/// The contacts of a batch, one array element per contact ("lane").
+#[derive(Clone, Copy, Default)]
+struct Lanes {
+    d: [[f64; LANES]; 3],
+    rsum: [f64; LANES],
+    v: [[f64; LANES]; 3],
+    arm: [[f64; LANES]; 3],
+    m_eff: [f64; LANES],
+    mu: [f64; LANES],
+    shear: [[f64; LANES]; 3],
+}
+
+/// What [`contact_lanes`] gives back per lane.
+#[derive(Clone, Copy, Default)]
+struct LanesOut {
+    f: [[f64; LANES]; 3],
+    c: [[f64; LANES]; 3],
+    shear: [[f64; LANES]; 3],
+    overlap: [f64; LANES],
+}
+
+/// Eq 3.1 without the extensions, for a batch of contacts in overlap, written lane by lane
+/// with no branch so that the compiler evaluates the lanes in vector registers. The same
+/// arithmetic as [`hooke_history`] (the Coulomb cap becomes a select): each lane's result
+/// depends on its own inputs only, so a contact gives the same numbers in any batch.
+#[inline(always)]
+fn contact_lanes(c: &Consts, a: &Lanes, o: &mut LanesOut) {
+    for l in 0..LANES {
+        let (dx, dy, dz) = (a.d[0][l], a.d[1][l], a.d[2][l]);
+        let dist = (dx * dx + dy * dy + dz * dz).sqrt();
+        let inv = 1.0 / dist;
+        let (nx, ny, nz) = (dx * inv, dy * inv, dz * inv);
+        let delta = a.rsum[l] - dist;
+        let (vx, vy, vz) = (a.v[0][l], a.v[1][l], a.v[2][l]);
+        let (ax, ay, az) = (a.arm[0][l], a.arm[1][l], a.arm[2][l]);
+        let m = a.m_eff[l];
+        let vn = vx * nx + vy * ny + vz * nz;
+        let fn_s = c.kn * delta - m * c.gamma_n * vn;
+        // Surface velocity: v − vn n − (arm × n).
+        let vtx = vx - vn * nx - (ay * nz - az * ny);
+        let vty = vy - vn * ny - (az * nx - ax * nz);
+        let vtz = vz - vn * nz - (ax * ny - ay * nx);
+        // History rotated into the tangent plane, then advanced.
+        let (sx, sy, sz) = (a.shear[0][l], a.shear[1][l], a.shear[2][l]);
+        let sn = sx * nx + sy * ny + sz * nz;
+        let sx = sx - sn * nx + vtx * c.dt;
+        let sy = sy - sn * ny + vty * c.dt;
+        let sz = sz - sn * nz + vtz * c.dt;
+        let damp = m * c.gamma_t;
+        let ftx = -c.kt * sx - damp * vtx;
+        let fty = -c.kt * sy - damp * vty;
+        let ftz = -c.kt * sz - damp * vtz;
+        let ft2 = ftx * ftx + fty * fty + ftz * ftz;
+        let ft_max = a.mu[l] * fn_s.abs();
+        let slip = ft2 > ft_max * ft_max;
+        // Coulomb cap: the force scaled to μ|Fn|, the spring set to match (ft2 > 0 here).
+        let scale = if slip { ft_max / ft2.sqrt() } else { 1.0 };
+        let (ftx, fty, ftz) = (ftx * scale, fty * scale, ftz * scale);
+        o.shear[0][l] = if slip { -(ftx + damp * vtx) * c.inv_kt } else { sx };
+        o.shear[1][l] = if slip { -(fty + damp * vty) * c.inv_kt } else { sy };
+        o.shear[2][l] = if slip { -(ftz + damp * vtz) * c.inv_kt } else { sz };
+        o.f[0][l] = fn_s * nx + ftx;
+        o.f[1][l] = fn_s * ny + fty;
+        o.f[2][l] = fn_s * nz + ftz;
+        o.c[0][l] = ny * ftz - nz * fty;
+        o.c[1][l] = nz * ftx - nx * ftz;
+        o.c[2][l] = nx * fty - ny * ftx;
+        o.overlap[l] = delta / a.rsum[l];
+    }
+}
+
+/// The law's constants as the batched kernel reads them.
+struct Consts {
+    kn: f64,
+    kt: f64,
+    inv_kt: f64,
+    gamma_n: f64,
+    gamma_t: f64,
+    dt: f64,
+}
+
+/// Which entries of which rows a call of [`rows_batched`] evaluates.
+enum Rows<'a> {
+    /// The near entries of a block of rows.
+    Near(std::ops::Range<usize>),
+    /// The far entries of these rows.
+    Far(&'a [u32]),
+}
+
+/// The plain kernel over `rows`: pairs apart have their history reset; pairs in overlap are
+/// queued, evaluated [`LANES`] at a time and added to the bodies in queue order.
+///
+/// Compiled for AVX-512, for AVX2 and for the baseline, and chosen at run time by the CPU's
+/// features: the lanes then run 8, 4 or 2 wide. Additions, multiplications, divisions and
+/// square roots round the same in every width (nothing is fused or reassociated), so the
+/// three give bit-identical results.
+#[multiversion::multiversion(targets(
+    "x86_64+avx512f+avx512vl+avx2+fma",
+    "x86_64+avx2+fma",
+))]
+fn rows_batched(k: &Kernel<'_>, rows: Rows<'_>, out: &mut Out<'_>, s: &mut PassStats) {
+    match rows {
+        Rows::Near(r) => rows_batched_in(
+            k,
+            r.map(|i| (i, k.offsets[i] as usize..k.split[i] as usize)),
+            out,
+            s,
+        ),
+        Rows::Far(list) => rows_batched_in(
+            k,
+            list.iter().map(|&i| {
+                let i = i as usize;
+                (i, k.split[i] as usize..k.offsets[i + 1] as usize)
+            }),
+            out,
+            s,
+        ),
+    }
+}
+
+#[inline(always)]
+fn rows_batched_in(
+    k: &Kernel<'_>,
+    rows: impl Iterator<Item = (usize, std::ops::Range<usize>)>,
+    out: &mut Out<'_>,
+    s: &mut PassStats,
+) {
+    let law = &k.cfg.law;
+    let c = Consts {
+        kn: law.kn,
+        kt: law.kt,
+        inv_kt: if law.kt > 0.0 { 1.0 / law.kt } else { 0.0 },
+        gamma_n: law.gamma_n,
+        gamma_t: law.gamma_t,
+        dt: k.cfg.dt,
+    };
+    let (mu_p, mu_fixed) = (k.cfg.friction.particle, k.cfg.friction.fixed);
+    let mut lanes = Lanes::default();
+    let mut res = LanesOut::default();
+    // (entry, i, j) of each queued lane.
+    let mut queued = [(0usize, 0usize, 0usize); LANES];
+    let mut n = 0;
+    for (i, range) in rows {
+        let bi = k.bodies[i];
+        for e in range {
+            let j = k.js[e] as usize;
+            let bj = &k.bodies[j];
+            let mut d = bi.x - bj.x;
+            min_image(&mut d, &k.periods);
+            let rsum = bi.r + bj.r;
+            let local = e - out.entry_base;
+            if d.norm_squared() >= rsum * rsum {
+                let sh = &mut out.shear[local];
+                if *sh != Vec3::zeros() {
+                    *sh = Vec3::zeros();
+                }
+                continue;
+            }
+            let v = bi.v - bj.v;
+            let arm = bi.r * bi.w + bj.r * bj.w;
+            let sh = out.shear[local];
+            for a in 0..3 {
+                lanes.d[a][n] = d[a];
+                lanes.v[a][n] = v[a];
+                lanes.arm[a][n] = arm[a];
+                lanes.shear[a][n] = sh[a];
+            }
+            lanes.rsum[n] = rsum;
+            lanes.m_eff[n] = 1.0 / (bi.im + bj.im);
+            lanes.mu[n] = if bi.im == 0.0 || bj.im == 0.0 {
+                mu_fixed
+            } else {
+                mu_p
+            };
+            queued[n] = (local, i, j);
+            n += 1;
+            if n == LANES {
+                contact_lanes(&c, &lanes, &mut res);
+                scatter(k, &queued[..n], &res, out, s);
+                n = 0;
+            }
+        }
+    }
+    if n > 0 {
+        // Unused lanes repeat lane 0, so they compute something finite; they are dropped.
+        for l in n..LANES {
+            for a in 0..3 {
+                lanes.d[a][l] = lanes.d[a][0];
+                lanes.v[a][l] = lanes.v[a][0];
+                lanes.arm[a][l] = lanes.arm[a][0];
+                lanes.shear[a][l] = lanes.shear[a][0];
+            }
+            lanes.rsum[l] = lanes.rsum[0];
+            lanes.m_eff[l] = lanes.m_eff[0];
+            lanes.mu[l] = lanes.mu[0];
+        }
+        contact_lanes(&c, &lanes, &mut res);
+        scatter(k, &queued[..n], &res, out, s);
+    }
+}
+
+/// Adds a batch's forces and friction torques to both bodies, in queue order, and stores the
+/// new histories.
+#[inline(always)]
+fn scatter(
+    k: &Kernel<'_>,
+    queued: &[(usize, usize, usize)],
+    res: &LanesOut,
+    out: &mut Out<'_>,
+    s: &mut PassStats,
+) {
+    for (l, &(local, i, j)) in queued.iter().enumerate() {
+        let f = Vec3::new(res.f[0][l], res.f[1][l], res.f[2][l]);
+        let c = Vec3::new(res.c[0][l], res.c[1][l], res.c[2][l]);
+        out.shear[local] = Vec3::new(res.shear[0][l], res.shear[1][l], res.shear[2][l]);
+        s.max_overlap_over_d = s.max_overlap_over_d.max(res.overlap[l]);
+        let (ri, bj) = (k.bodies[i].r, &k.bodies[j]);
+        let a = &mut out.acc[i - out.acc_base];
+        a.f += f;
+        a.t -= ri * c;
+        if bj.im != 0.0 {
+            let a = &mut out.acc[j - out.acc_base];
+            a.f -= f;
+            a.t -= bj.r * c;
+        }
+    }
+    s.contacts += queued.len();
+}
+
+/// The entries `range` of row `i`: eq 3.1 for each pair in overlap, the force added to both
+/// bodies (to `j` only if it is mobile), the history of pairs apart reset.
+#[inline(always)]
+fn row<const EXT: bool>(
+    k: &Kernel<'_>,
+    i: usize,
+    range: std::ops::Range<usize>,
+    out: &mut Out<'_>,
+    s: &mut PassStats,
+) {
+    let bi = k.bodies[i];
+    let cfg = k.cfg;
+    let mut fi = Vec3::zeros();
+    let mut ti = Vec3::zeros();
+    let (law, dt) = (&cfg.law, cfg.dt);
+    let (rolling, adhesion) = if EXT {
+        (cfg.rolling, cfg.adhesion)
+    } else {
+        (RollingModel::None, Adhesion::default())
+    };
+    for e in range {
+        let j = k.js[e] as usize;
+        let bj = &k.bodies[j];
+        let mut d = bi.x - bj.x;
+        min_image(&mut d, &k.periods);
+        let rsum = bi.r + bj.r;
+        let dist2 = d.norm_squared();
+        let local = e - out.entry_base;
+        let shear = &mut out.shear[local];
+        if dist2 >= rsum * rsum {
+            if *shear != Vec3::zeros() {
+                *shear = Vec3::zeros();
+            }
+            if EXT && k.has_roll_hist {
+                out.roll[local] = Vec3::zeros();
+            }
+            continue;
+        }
+        let dist = dist2.sqrt();
+        let inv_dist = 1.0 / dist;
+        let delta = rsum - dist;
+        let (i_roll, inv_i_sum) = if EXT && rolling.is_on() {
+            (
+                roll_inertia(bi.im, bi.ii, bi.r, bj.im, bj.ii, bj.r),
+                bi.ii + bj.ii,
+            )
+        } else {
+            (0.0, 0.0)
+        };
+        let input = ContactInput {
+            n: d * inv_dist,
+            delta,
+            v_rel: bi.v - bj.v,
+            w_arm: bi.r * bi.w + bj.r * bj.w,
+            w_rel: bi.w - bj.w,
+            m_eff: 1.0 / (bi.im + bj.im),
+            r_eff: bi.r * bj.r / rsum,
+            i_roll,
+            inv_i_sum,
+            mu: if bi.im == 0.0 || bj.im == 0.0 {
+                cfg.friction.fixed
+            } else {
+                cfg.friction.particle
+            },
+        };
+        let roll = if EXT && k.has_roll_hist {
+            Some(&mut out.roll[local])
+        } else {
+            None
+        };
+        let c = hooke_history(&input, law, &rolling, &adhesion, dt, shear, roll);
+        s.contacts += 1;
+        s.max_overlap_over_d = s.max_overlap_over_d.max(delta / rsum);
+        fi += c.force;
+        ti -= bi.r * c.n_cross_ft;
+        if EXT {
+            ti += c.m_roll;
+        }
+        if bj.im != 0.0 {
+            let a = &mut out.acc[j - out.acc_base];
+            a.f -= c.force;
+            a.t -= bj.r * c.n_cross_ft;
+            if EXT {
+                a.t -= c.m_roll;
+            }
+        }
+    }
+    let a = &mut out.acc[i - out.acc_base];
+    a.f += fi;
+    a.t += ti;
+}
+
+/// Reduced rolling inertia 1/(1/I'_i + 1/I'_j) with I' = I + m r² (a fixed body counts as
+/// infinitely heavy).
+#[inline(always)]
+fn roll_inertia(imi: f64, iii: f64, ri: f64, imj: f64, iij: f64, rj: f64) -> f64 {
+    let inv = |im: f64, ii: f64, r: f64| {
+        if im == 0.0 {
+            0.0
+        } else {
+            1.0 / (1.0 / ii + r * r / im)
+        }
+    };
+    1.0 / (inv(imi, iii, ri) + inv(imj, iij, rj))
+}
+
+/// The disjoint, ascending pieces `ranges` of `data`.
+fn split_ranges<'a, T>(mut data: &'a mut [T], ranges: &[(usize, usize)]) -> Vec<&'a mut [T]> {
+    let mut out = Vec::with_capacity(ranges.len());
+    let mut at = 0;
+    for &(s, e) in ranges {
+        let (_, rest) = data.split_at_mut(s - at);
+        let (piece, rest) = rest.split_at_mut(e - s);
+        out.push(piece);
+        data = rest;
+        at = e;
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::neighbor::block_bounds;
+
+    /// A row of block b writes below the end of block b + 1.
+    #[test]
+    fn rows_write_no_further_than_the_next_block() {
+        let cases: Vec<Vec<usize>> = vec![
+            (0..1000).map(|i| (i + 1 + (i * 37) % 300).min(1000)).collect(),
+            (0..50).map(|i| i + 1).collect(),
+            vec![5, 5, 5, 5, 5],
+            vec![],
+        ];
+        for w in cases {
+            let b = block_bounds(&w, 16);
+            assert_eq!((b[0], *b.last().unwrap_or(&1)), (0, w.len()));
+            assert!(b.windows(2).all(|p| p[1] > p[0] || w.is_empty()), "{b:?}");
+            for k in 0..b.len() - 1 {
+                let limit = b[(k + 2).min(b.len() - 1)];
+                for i in b[k]..b[k + 1] {
+                    assert!(w[i] <= limit, "row {i} of block {k} writes to {}", w[i]);
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn split_ranges_gives_the_pieces_asked_for() {
+        let mut v: Vec<u32> = (0..10).collect();
+        let parts = split_ranges(&mut v, &[(1, 3), (3, 4), (7, 10)]);
+        let got: Vec<Vec<u32>> = parts.into_iter().map(|p| p.to_vec()).collect();
+        assert_eq!(got, vec![vec![1, 2], vec![3], vec![7, 8, 9]]);
+    }
+}
