@@ -12,10 +12,8 @@
 //! runs a block — so every sum is taken in one fixed order and trajectories are bit-identical
 //! on 1 and on N threads.
 
-use rayon::prelude::*;
-
 use crate::contact::{hooke_history, ContactInput};
-use crate::neighbor::{min_image, NeighborList, Periods};
+use crate::neighbor::{MinImage, NeighborList, Periods};
 use crate::params::{Adhesion, RollingModel};
 use crate::system::SystemConfig;
 use crate::Vec3;
@@ -64,7 +62,7 @@ struct Kernel<'a> {
     split: &'a [u32],
     js: &'a [u32],
     cfg: &'a SystemConfig,
-    periods: Periods,
+    image: MinImage,
     has_roll_hist: bool,
 }
 
@@ -118,7 +116,7 @@ fn pass<const EXT: bool>(
         split,
         js,
         cfg,
-        periods,
+        image: MinImage::new(&periods),
         has_roll_hist: !roll.is_empty(),
     };
     let m = blocks.len().saturating_sub(1);
@@ -135,12 +133,7 @@ fn pass<const EXT: bool>(
             .collect();
         let entry_ranges: Vec<(usize, usize)> = tasks
             .iter()
-            .map(|&b| {
-                (
-                    offsets[blocks[b]] as usize,
-                    offsets[blocks[b + 1]] as usize,
-                )
-            })
+            .map(|&b| (offsets[blocks[b]] as usize, offsets[blocks[b + 1]] as usize))
             .collect();
         let acc_parts = split_ranges(acc, &acc_ranges);
         let shear_parts = split_ranges(shear, &entry_ranges);
@@ -150,33 +143,39 @@ fn pass<const EXT: bool>(
             tasks.iter().map(|_| <&mut [Vec3]>::default()).collect()
         };
         let kr = &k;
-        let part = tasks
-            .par_iter()
+        let mut work: Vec<Task<'_>> = tasks
+            .iter()
             .zip(acc_parts)
             .zip(shear_parts)
             .zip(roll_parts)
-            .zip(acc_ranges.par_iter().zip(entry_ranges.par_iter()))
-            .map(|((((&b, acc), shear), roll), (&(acc_base, _), &(entry_base, _)))| {
-                let mut out = Out {
-                    acc,
-                    acc_base,
-                    shear,
-                    roll,
-                    entry_base,
-                };
-                let mut s = PassStats::default();
-                if EXT {
-                    for i in blocks[b]..blocks[b + 1] {
-                        let range = kr.offsets[i] as usize..kr.split[i] as usize;
-                        row::<EXT>(kr, i, range, &mut out, &mut s);
-                    }
-                } else {
-                    rows_batched(kr, Rows::Near(blocks[b]..blocks[b + 1]), &mut out, &mut s);
+            .zip(acc_ranges.iter().zip(&entry_ranges))
+            .map(
+                |((((&b, acc), shear), roll), (&(acc_base, _), &(entry_base, _)))| Task {
+                    rows: blocks[b]..blocks[b + 1],
+                    out: Out {
+                        acc,
+                        acc_base,
+                        shear,
+                        roll,
+                        entry_base,
+                    },
+                },
+            )
+            .collect();
+        let threads = rayon::current_num_threads();
+        let part = run_split(&mut work, threads, &|t: &mut Task<'_>| {
+            let mut s = PassStats::default();
+            if EXT {
+                for i in t.rows.clone() {
+                    let range = kr.offsets[i] as usize..kr.split[i] as usize;
+                    row::<EXT>(kr, i, range, &mut t.out, &mut s);
                 }
-                s
-            })
-            .collect::<Vec<PassStats>>();
-        stats = part.into_iter().fold(stats, PassStats::merge);
+            } else {
+                rows_batched(kr, Rows::Near(t.rows.clone()), &mut t.out, &mut s);
+            }
+            s
+        });
+        stats = stats.merge(part);
     }
     // The far entries, in row order, on one thread.
     let mut out = Out {
@@ -198,6 +197,46 @@ fn pass<const EXT: bool>(
     stats
 }
 
+/// One block of a phase: its rows and what it may write.
+struct Task<'s> {
+    rows: std::ops::Range<usize>,
+    out: Out<'s>,
+}
+
+/// Runs `tasks` (ascending blocks) on up to `threads` threads, each taking one contiguous run
+/// of blocks with about equal rows. Contiguous runs keep a thread on the same particles in
+/// both phases — and on the same index range as the per-particle passes, which rayon also
+/// splits in halves — so the force sums stay in that core's cache instead of moving between
+/// cores every phase. Which thread runs a block does not change any result.
+fn run_split(
+    tasks: &mut [Task<'_>],
+    threads: usize,
+    f: &(impl Fn(&mut Task<'_>) -> PassStats + Sync),
+) -> PassStats {
+    if threads <= 1 || tasks.len() <= 1 {
+        return tasks
+            .iter_mut()
+            .map(f)
+            .fold(PassStats::default(), PassStats::merge);
+    }
+    let rows: usize = tasks.iter().map(|t| t.rows.len()).sum();
+    let left_threads = threads / 2;
+    let target = rows * left_threads / threads;
+    let mut acc = 0;
+    let mut cut = 0;
+    while cut < tasks.len() - 1 && acc + tasks[cut].rows.len() / 2 < target {
+        acc += tasks[cut].rows.len();
+        cut += 1;
+    }
+    let cut = cut.max(1);
+    let (left, right) = tasks.split_at_mut(cut);
+    let (a, b) = rayon::join(
+        || run_split(left, left_threads, f),
+        || run_split(right, threads - left_threads, f),
+    );
+    a.merge(b)
+}
+
 /// Contacts evaluated together by [`contact_lanes`]: enough for the widest vector unit.
 const LANES: usize = 8;
 
@@ -208,8 +247,8 @@ struct Lanes {
     rsum: [f64; LANES],
     v: [[f64; LANES]; 3],
     arm: [[f64; LANES]; 3],
-    m_eff: [f64; LANES],
-    mu: [f64; LANES],
+    /// Inverse masses of the two bodies (0 for fixed grit).
+    im: [[f64; LANES]; 2],
     shear: [[f64; LANES]; 3],
 }
 
@@ -236,7 +275,13 @@ fn contact_lanes(c: &Consts, a: &Lanes, o: &mut LanesOut) {
         let delta = a.rsum[l] - dist;
         let (vx, vy, vz) = (a.v[0][l], a.v[1][l], a.v[2][l]);
         let (ax, ay, az) = (a.arm[0][l], a.arm[1][l], a.arm[2][l]);
-        let m = a.m_eff[l];
+        let (imi, imj) = (a.im[0][l], a.im[1][l]);
+        let m = 1.0 / (imi + imj);
+        let mu = if imi == 0.0 || imj == 0.0 {
+            c.mu_fixed
+        } else {
+            c.mu_particle
+        };
         let vn = vx * nx + vy * ny + vz * nz;
         let fn_s = c.kn * delta - m * c.gamma_n * vn;
         // Surface velocity: v − vn n − (arm × n).
@@ -254,14 +299,26 @@ fn contact_lanes(c: &Consts, a: &Lanes, o: &mut LanesOut) {
         let fty = -c.kt * sy - damp * vty;
         let ftz = -c.kt * sz - damp * vtz;
         let ft2 = ftx * ftx + fty * fty + ftz * ftz;
-        let ft_max = a.mu[l] * fn_s.abs();
+        let ft_max = mu * fn_s.abs();
         let slip = ft2 > ft_max * ft_max;
         // Coulomb cap: the force scaled to μ|Fn|, the spring set to match (ft2 > 0 here).
         let scale = if slip { ft_max / ft2.sqrt() } else { 1.0 };
         let (ftx, fty, ftz) = (ftx * scale, fty * scale, ftz * scale);
-        o.shear[0][l] = if slip { -(ftx + damp * vtx) * c.inv_kt } else { sx };
-        o.shear[1][l] = if slip { -(fty + damp * vty) * c.inv_kt } else { sy };
-        o.shear[2][l] = if slip { -(ftz + damp * vtz) * c.inv_kt } else { sz };
+        o.shear[0][l] = if slip {
+            -(ftx + damp * vtx) * c.inv_kt
+        } else {
+            sx
+        };
+        o.shear[1][l] = if slip {
+            -(fty + damp * vty) * c.inv_kt
+        } else {
+            sy
+        };
+        o.shear[2][l] = if slip {
+            -(ftz + damp * vtz) * c.inv_kt
+        } else {
+            sz
+        };
         o.f[0][l] = fn_s * nx + ftx;
         o.f[1][l] = fn_s * ny + fty;
         o.f[2][l] = fn_s * nz + ftz;
@@ -280,6 +337,8 @@ struct Consts {
     gamma_n: f64,
     gamma_t: f64,
     dt: f64,
+    mu_particle: f64,
+    mu_fixed: f64,
 }
 
 /// Which entries of which rows a call of [`rows_batched`] evaluates.
@@ -297,10 +356,7 @@ enum Rows<'a> {
 /// features: the lanes then run 8, 4 or 2 wide. Additions, multiplications, divisions and
 /// square roots round the same in every width (nothing is fused or reassociated), so the
 /// three give bit-identical results.
-#[multiversion::multiversion(targets(
-    "x86_64+avx512f+avx512vl+avx2+fma",
-    "x86_64+avx2+fma",
-))]
+#[multiversion::multiversion(targets("x86_64+avx512f+avx512vl+avx2+fma", "x86_64+avx2+fma",))]
 fn rows_batched(k: &Kernel<'_>, rows: Rows<'_>, out: &mut Out<'_>, s: &mut PassStats) {
     match rows {
         Rows::Near(r) => rows_batched_in(
@@ -336,8 +392,9 @@ fn rows_batched_in(
         gamma_n: law.gamma_n,
         gamma_t: law.gamma_t,
         dt: k.cfg.dt,
+        mu_particle: k.cfg.friction.particle,
+        mu_fixed: k.cfg.friction.fixed,
     };
-    let (mu_p, mu_fixed) = (k.cfg.friction.particle, k.cfg.friction.fixed);
     let mut lanes = Lanes::default();
     let mut res = LanesOut::default();
     // (entry, i, j) of each queued lane.
@@ -349,7 +406,7 @@ fn rows_batched_in(
             let j = k.js[e] as usize;
             let bj = &k.bodies[j];
             let mut d = bi.x - bj.x;
-            min_image(&mut d, &k.periods);
+            k.image.apply(&mut d);
             let rsum = bi.r + bj.r;
             let local = e - out.entry_base;
             if d.norm_squared() >= rsum * rsum {
@@ -369,12 +426,8 @@ fn rows_batched_in(
                 lanes.shear[a][n] = sh[a];
             }
             lanes.rsum[n] = rsum;
-            lanes.m_eff[n] = 1.0 / (bi.im + bj.im);
-            lanes.mu[n] = if bi.im == 0.0 || bj.im == 0.0 {
-                mu_fixed
-            } else {
-                mu_p
-            };
+            lanes.im[0][n] = bi.im;
+            lanes.im[1][n] = bj.im;
             queued[n] = (local, i, j);
             n += 1;
             if n == LANES {
@@ -394,8 +447,8 @@ fn rows_batched_in(
                 lanes.shear[a][l] = lanes.shear[a][0];
             }
             lanes.rsum[l] = lanes.rsum[0];
-            lanes.m_eff[l] = lanes.m_eff[0];
-            lanes.mu[l] = lanes.mu[0];
+            lanes.im[0][l] = lanes.im[0][0];
+            lanes.im[1][l] = lanes.im[1][0];
         }
         contact_lanes(&c, &lanes, &mut res);
         scatter(k, &queued[..n], &res, out, s);
@@ -454,7 +507,7 @@ fn row<const EXT: bool>(
         let j = k.js[e] as usize;
         let bj = &k.bodies[j];
         let mut d = bi.x - bj.x;
-        min_image(&mut d, &k.periods);
+        k.image.apply(&mut d);
         let rsum = bi.r + bj.r;
         let dist2 = d.norm_squared();
         let local = e - out.entry_base;
@@ -559,7 +612,9 @@ mod tests {
     #[test]
     fn rows_write_no_further_than_the_next_block() {
         let cases: Vec<Vec<usize>> = vec![
-            (0..1000).map(|i| (i + 1 + (i * 37) % 300).min(1000)).collect(),
+            (0..1000)
+                .map(|i| (i + 1 + (i * 37) % 300).min(1000))
+                .collect(),
             (0..50).map(|i| i + 1).collect(),
             vec![5, 5, 5, 5, 5],
             vec![],

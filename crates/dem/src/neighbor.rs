@@ -51,6 +51,47 @@ pub(crate) fn min_image(d: &mut Vec3, periods: &Periods) {
     }
 }
 
+/// [`min_image`] for the hot loops: the half-period and period of y and z, infinite and zero
+/// on an open axis, so that each axis is two comparisons that (almost) never pass instead of
+/// a test of which axes are periodic. Same arithmetic, same results.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct MinImage {
+    half: [f64; 2],
+    len: [f64; 2],
+}
+
+impl MinImage {
+    pub fn new(periods: &Periods) -> Self {
+        let mut m = MinImage {
+            half: [f64::INFINITY; 2],
+            len: [0.0; 2],
+        };
+        for a in 0..2 {
+            if let Some((_, l)) = periods[a + 1] {
+                m.half[a] = 0.5 * l;
+                m.len[a] = l;
+            }
+        }
+        m
+    }
+
+    #[inline(always)]
+    pub fn apply(&self, d: &mut Vec3) {
+        for a in 0..2 {
+            // Loop-invariant: an open axis costs one predictable test.
+            if self.len[a] == 0.0 {
+                continue;
+            }
+            let x = d[a + 1];
+            if x > self.half[a] {
+                d[a + 1] = x - self.len[a];
+            } else if x < -self.half[a] {
+                d[a + 1] = x + self.len[a];
+            }
+        }
+    }
+}
+
 /// A uniform grid over the particles' bounding box, cells at least one cutoff wide; a
 /// periodic axis spans exactly one period and wraps.
 pub(crate) struct CellGrid {
@@ -284,6 +325,7 @@ pub(crate) fn rebuild(
     let hist = OldHistory::collect(old, n, inv_perm, bp.has_roll);
     let nchunks = n.div_ceil(CHUNK);
     let cap = reach_cap(n);
+    let image = MinImage::new(&bp.periods);
     type Rows = (Vec<u32>, Vec<u32>, Vec<Vec3>, Vec<Vec3>);
     let chunks: Vec<Rows> = pool.install(|| {
         (0..nchunks)
@@ -308,7 +350,7 @@ pub(crate) fn rebuild(
                                 return;
                             }
                             let mut d = pi - bp.pos[ju];
-                            min_image(&mut d, &bp.periods);
+                            image.apply(&mut d);
                             let cut = ri + bp.radius[ju] + bp.skin;
                             if d.norm_squared() < cut * cut {
                                 js.push(j);
@@ -408,7 +450,11 @@ pub(crate) fn block_bounds(writes_below: &[usize], min_len: usize) -> Vec<usize>
     let mut start = 0;
     while start < n {
         let end = need.max(start + min_len.max(1)).min(n);
-        need = writes_below[start..end].iter().copied().max().unwrap_or(end);
+        need = writes_below[start..end]
+            .iter()
+            .copied()
+            .max()
+            .unwrap_or(end);
         bounds.push(end);
         start = end;
     }

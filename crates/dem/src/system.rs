@@ -8,11 +8,9 @@ use serde::{Deserialize, Serialize};
 
 use crate::contact::{hooke_history, ContactInput};
 use crate::error::{invalid, Result};
-use crate::neighbor::{
-    self, min_image, BuildParams, CellGrid, NeighborList, Periods, CHUNK,
-};
-use crate::params::{Adhesion, ContactLaw, Friction, RollingModel};
 use crate::forces::{self, Acc, Body};
+use crate::neighbor::{self, min_image, BuildParams, CellGrid, NeighborList, Periods, CHUNK};
+use crate::params::{Adhesion, ContactLaw, Friction, RollingModel};
 use crate::particles::Particles;
 use crate::walls::Wall;
 use crate::Vec3;
@@ -480,7 +478,13 @@ impl System {
         if self.bodies.len() != n || self.acc.len() != n {
             self.refill_bodies();
         }
-        let pass = forces::pair_pass(&self.bodies, &mut self.acc, &mut self.nl, &self.cfg, periods);
+        let pass = forces::pair_pass(
+            &self.bodies,
+            &mut self.acc,
+            &mut self.nl,
+            &self.cfg,
+            periods,
+        );
         self.contacts = pass.contacts;
         let t1 = Instant::now();
         let cfg = &self.cfg;
@@ -506,79 +510,78 @@ impl System {
             .zip(wall_roll_parts)
             .zip(self.acc.par_chunks_mut(CHUNK))
             .enumerate()
-            .map(|(c, ((((((force, torque), vel), omega), wshear), wroll), acc))| {
-                let base = c * CHUNK;
-                let mut max_ov: f64 = 0.0;
-                for k in 0..force.len() {
-                    let i = base + k;
-                    let ri = radius[i];
-                    // Taken, and zeroed for the next pass.
-                    let Acc { mut f, mut t } = std::mem::take(&mut acc[k]);
-                    let im = inv_mass[i];
-                    // Only the walls that were within reach at the last rebuild (the others'
-                    // histories are zero): most beads touch none.
-                    let mut mask = wall_mask.get(i).copied().unwrap_or(0);
-                    while mask != 0 {
-                        let w = mask.trailing_zeros() as usize;
-                        mask &= mask - 1;
-                        let wall = &walls[w];
-                        let hs = &mut wshear[k * nw + w];
-                        let Some((dist, nrm)) = wall.separation_within(&pos[i], ri) else {
-                            if *hs != Vec3::zeros() {
-                                *hs = Vec3::zeros();
-                            }
-                            if wall_roll_on {
-                                wroll[k * nw + w] = Vec3::zeros();
-                            }
-                            continue;
-                        };
-                        let delta = ri - dist;
-                        max_ov = max_ov.max(0.5 * delta / ri);
-                        let ii = inv_inertia[i];
-                        let m = 1.0 / im;
-                        let input = ContactInput {
-                            n: nrm,
-                            delta,
-                            v_rel: vel[k],
-                            w_arm: ri * omega[k],
-                            w_rel: omega[k],
-                            m_eff: m,
-                            r_eff: ri,
-                            i_roll: 1.0 / ii + m * ri * ri,
-                            inv_i_sum: ii,
-                            mu: wall.mu,
-                        };
-                        let out = hooke_history(
-                            &input,
-                            &cfg.law,
-                            &cfg.rolling,
-                            &cfg.adhesion,
-                            dt,
-                            hs,
-                            if wall_roll_on {
-                                Some(&mut wroll[k * nw + w])
-                            } else {
-                                None
-                            },
-                        );
-                        f += out.force;
-                        t += -ri * out.n_cross_ft + out.m_roll;
+            .map(
+                |(c, ((((((force, torque), vel), omega), wshear), wroll), acc))| {
+                    let base = c * CHUNK;
+                    let mut max_ov: f64 = 0.0;
+                    for k in 0..force.len() {
+                        let i = base + k;
+                        let ri = radius[i];
+                        // Taken, and zeroed for the next pass.
+                        let Acc { mut f, mut t } = std::mem::take(&mut acc[k]);
+                        let im = inv_mass[i];
+                        // Only the walls that were within reach at the last rebuild (the others'
+                        // histories are zero): most beads touch none.
+                        let mut mask = wall_mask.get(i).copied().unwrap_or(0);
+                        while mask != 0 {
+                            let w = mask.trailing_zeros() as usize;
+                            mask &= mask - 1;
+                            let wall = &walls[w];
+                            let hs = &mut wshear[k * nw + w];
+                            let Some((dist, nrm)) = wall.separation_within(&pos[i], ri) else {
+                                if *hs != Vec3::zeros() {
+                                    *hs = Vec3::zeros();
+                                }
+                                if wall_roll_on {
+                                    wroll[k * nw + w] = Vec3::zeros();
+                                }
+                                continue;
+                            };
+                            let delta = ri - dist;
+                            max_ov = max_ov.max(0.5 * delta / ri);
+                            let ii = inv_inertia[i];
+                            let m = 1.0 / im;
+                            let input = ContactInput {
+                                n: nrm,
+                                delta,
+                                v_rel: vel[k],
+                                w_arm: ri * omega[k],
+                                w_rel: omega[k],
+                                m_eff: m,
+                                r_eff: ri,
+                                i_roll: 1.0 / ii + m * ri * ri,
+                                inv_i_sum: ii,
+                                mu: wall.mu,
+                            };
+                            let out = hooke_history(
+                                &input,
+                                &cfg.law,
+                                &cfg.rolling,
+                                &cfg.adhesion,
+                                dt,
+                                hs,
+                                if wall_roll_on {
+                                    Some(&mut wroll[k * nw + w])
+                                } else {
+                                    None
+                                },
+                            );
+                            f += out.force;
+                            t += -ri * out.n_cross_ft + out.m_roll;
+                        }
+                        force[k] = f;
+                        torque[k] = t;
+                        if im > 0.0 {
+                            vel[k] += 0.5 * dt * (f * im + g);
+                            omega[k] += 0.5 * dt * inv_inertia[i] * t;
+                        }
                     }
-                    force[k] = f;
-                    torque[k] = t;
-                    if im > 0.0 {
-                        vel[k] += 0.5 * dt * (f * im + g);
-                        omega[k] += 0.5 * dt * inv_inertia[i] * t;
-                    }
-                }
-                max_ov
-            })
+                    max_ov
+                },
+            )
             .collect();
         let t2 = Instant::now();
-        self.stats.max_overlap_over_d = self
-            .stats
-            .max_overlap_over_d
-            .max(pass.max_overlap_over_d);
+        self.stats.max_overlap_over_d = self.stats.max_overlap_over_d.max(pass.max_overlap_over_d);
         for m in wall_max {
             self.stats.max_overlap_over_d = self.stats.max_overlap_over_d.max(m);
         }
@@ -600,7 +603,10 @@ impl System {
             }
             let mut m = 0u16;
             for (w, wall) in walls.iter().enumerate() {
-                if wall.enabled && wall.separation_within(&p.pos[i], p.radius[i] + reach).is_some()
+                if wall.enabled
+                    && wall
+                        .separation_within(&p.pos[i], p.radius[i] + reach)
+                        .is_some()
                 {
                     m |= 1 << w;
                 }
