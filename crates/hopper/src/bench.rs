@@ -31,6 +31,9 @@ pub struct BenchLine {
     /// Peak resident memory of the process so far (MB), from /proc/self/status VmHWM.
     pub peak_rss_mb: Option<f64>,
     pub flow_time_before_timing_s: f64,
+    /// Key of the settled bed the case started from (file `bed-KEY.json` in the bed
+    /// directory), so that a peer code can be run from the very same bed.
+    pub bed_key: String,
 }
 
 pub fn peak_rss_mb() -> Option<f64> {
@@ -83,6 +86,7 @@ pub fn bench(
             state_bytes_per_particle: sys.memory_bytes() as f64 / bed.mobile as f64,
             peak_rss_mb: peak_rss_mb(),
             flow_time_before_timing_s: sys.time() - steps as f64 * d.dt,
+            bed_key: bed.key.clone(),
         });
     }
     Ok(out)
