@@ -94,6 +94,22 @@ pub struct Attribution {
     pub effect: Effect,
 }
 
+impl Attribution {
+    /// Closes the gate of the two-stage test: when the best case already fits within noise
+    /// (the omnibus χ² test does not reject), the candidates are not tested, so none may be
+    /// called significant. The scores stay, for the record, with the reason. Testing the
+    /// candidates only once the omnibus test rejects keeps the family-wise error at α.
+    pub fn close_gate(&mut self, reason: &str) {
+        self.effect = Effect::None;
+        for c in &mut self.candidates {
+            if c.significant {
+                c.significant = false;
+                c.why = format!("not tested: {reason} (would be Δχ² = {:.1})", c.delta_chi2);
+            }
+        }
+    }
+}
+
 /// One DEM run of the family around the best case: its values and their standard errors.
 struct Run {
     y: Vec<f64>,

@@ -243,3 +243,25 @@ fn shared_best_case_noise_is_not_an_effect() {
     assert!(mean < 2.0, "mean Δχ² under no effect {mean} (χ²₁: 1)");
     assert_eq!(significant, 0);
 }
+
+/// With the gate closed (the best case already fits within noise) nothing is called
+/// significant, the answer is `none`, and the scores stay with their reason.
+#[test]
+fn a_closed_gate_calls_nothing_significant() {
+    let w = world();
+    let measured = noisy(|r, t| paper(r, t) + 0.1 * rolling_shape(r, t), 0.07, 1);
+    let mut a = run(&measured, &w);
+    assert!(a.candidates.iter().any(|c| c.significant));
+    let scores: Vec<f64> = a.candidates.iter().map(|c| c.delta_chi2).collect();
+    a.close_gate("the best case already fits within noise");
+    assert_eq!(a.effect, Effect::None);
+    assert!(a.candidates.iter().all(|c| !c.significant));
+    assert_eq!(
+        a.candidates
+            .iter()
+            .map(|c| c.delta_chi2)
+            .collect::<Vec<_>>(),
+        scores
+    );
+    assert!(a.candidates[0].why.starts_with("not tested: the best case"));
+}

@@ -37,7 +37,7 @@ pub enum CompareError {
         model: f64,
     },
     /// The r range is empty or inverted.
-    #[error("invalid r range [{r_min_cm:?}, {r_max_cm:?}] cm")]
+    #[error("invalid r range {}", range_text(*r_min_cm, *r_max_cm))]
     InvalidRange {
         /// Lower bound.
         r_min_cm: Option<f64>,
@@ -50,6 +50,13 @@ pub enum CompareError {
         /// Description of the r range, or empty.
         range: String,
     },
+}
+
+/// `[3.9, 5.6] cm`, with an open end written as −∞ or ∞.
+fn range_text(lo: Option<f64>, hi: Option<f64>) -> String {
+    let lo = lo.map_or("−∞".to_string(), |v| v.to_string());
+    let hi = hi.map_or("∞".to_string(), |v| v.to_string());
+    format!("[{lo}, {hi}] cm")
 }
 
 /// Which standard errors weighted the comparison.
@@ -219,7 +226,7 @@ pub fn compare(
     if pairs.is_empty() {
         let range = match (opts.r_min_cm, opts.r_max_cm) {
             (None, None) => String::new(),
-            (lo, hi) => format!(" in r ∈ [{lo:?}, {hi:?}] cm"),
+            (lo, hi) => format!(" in r ∈ {}", range_text(lo, hi)),
         };
         return Err(CompareError::NoCommonBins { range });
     }

@@ -287,10 +287,12 @@ fn compare_restricted_to_an_r_range() {
         r_min_cm: Some(30.0),
         ..CompareOptions::default()
     };
-    assert!(matches!(
-        compare(&p, &q, &far),
-        Err(CompareError::NoCommonBins { .. })
-    ));
+    let err = compare(&p, &q, &far).unwrap_err();
+    assert!(matches!(err, CompareError::NoCommonBins { .. }));
+    assert_eq!(
+        err.to_string(),
+        "the fields have no bin in common in r ∈ [30, ∞] cm"
+    );
     let inverted = CompareOptions {
         r_min_cm: Some(12.0),
         r_max_cm: Some(6.0),

@@ -569,7 +569,7 @@ async fn advance(state: &SharedState, row: &DiagnosisRow) -> Result<(), ApiError
             diagnose::attribute(&layout, &meas, &best.obs(), &dirs, &prb, opts.alpha)
                 .map_err(diag_err)?;
         if before.within_noise {
-            attribution.effect = Effect::None;
+            attribution.close_gate("the best case already fits within noise");
         }
         let contenders: Vec<diagnose::CandidateScore> = if attribution.effect == Effect::None {
             Vec::new()
