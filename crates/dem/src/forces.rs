@@ -14,7 +14,6 @@
 
 use crate::contact::{hooke_history, ContactInput};
 use crate::neighbor::{MinImage, NeighborList, Periods};
-use crate::params::{Adhesion, RollingModel};
 use crate::system::SystemConfig;
 use crate::Vec3;
 
@@ -76,8 +75,8 @@ struct Out<'s> {
 }
 
 /// Pair forces of every listed pair into `acc` (zeroed by the caller), with the history in
-/// `nl` updated. `EXT` is whether rolling resistance or adhesion is on: without them the
-/// kernel compiles to the plain eq 3.1.
+/// `nl` updated. With rolling resistance or adhesion on, rows go through the scalar kernel
+/// with the extensions ([`row`]); without them, through the batched plain eq 3.1.
 pub(crate) fn pair_pass(
     bodies: &[Body],
     acc: &mut [Acc],
@@ -86,20 +85,6 @@ pub(crate) fn pair_pass(
     periods: Periods,
 ) -> PassStats {
     let ext = cfg.rolling.is_on() || cfg.adhesion.surface_energy_j_m2 > 0.0;
-    if ext {
-        pass::<true>(bodies, acc, nl, cfg, periods)
-    } else {
-        pass::<false>(bodies, acc, nl, cfg, periods)
-    }
-}
-
-fn pass<const EXT: bool>(
-    bodies: &[Body],
-    acc: &mut [Acc],
-    nl: &mut NeighborList,
-    cfg: &SystemConfig,
-    periods: Periods,
-) -> PassStats {
     let NeighborList {
         offsets,
         j: js,
@@ -165,10 +150,10 @@ fn pass<const EXT: bool>(
         let threads = rayon::current_num_threads();
         let part = run_split(&mut work, threads, &|t: &mut Task<'_>| {
             let mut s = PassStats::default();
-            if EXT {
+            if ext {
                 for i in t.rows.clone() {
                     let range = kr.offsets[i] as usize..kr.split[i] as usize;
-                    row::<EXT>(kr, i, range, &mut t.out, &mut s);
+                    row(kr, i, range, &mut t.out, &mut s);
                 }
             } else {
                 rows_batched(kr, Rows::Near(t.rows.clone()), &mut t.out, &mut s);
@@ -185,11 +170,11 @@ fn pass<const EXT: bool>(
         roll,
         entry_base: 0,
     };
-    if EXT {
+    if ext {
         for &i in far_rows.iter() {
             let i = i as usize;
             let range = k.split[i] as usize..k.offsets[i + 1] as usize;
-            row::<EXT>(&k, i, range, &mut out, &mut stats);
+            row(&k, i, range, &mut out, &mut stats);
         }
     } else {
         rows_batched(&k, Rows::Far(far_rows), &mut out, &mut stats);
@@ -483,10 +468,11 @@ fn scatter(
     s.contacts += queued.len();
 }
 
-/// The entries `range` of row `i`: eq 3.1 for each pair in overlap, the force added to both
+/// The entries `range` of row `i` with the extensions on: eq 3.1 (with rolling resistance and
+/// adhesion) for each pair in overlap, the force added to both
 /// bodies (to `j` only if it is mobile), the history of pairs apart reset.
 #[inline(always)]
-fn row<const EXT: bool>(
+fn row(
     k: &Kernel<'_>,
     i: usize,
     range: std::ops::Range<usize>,
@@ -498,11 +484,7 @@ fn row<const EXT: bool>(
     let mut fi = Vec3::zeros();
     let mut ti = Vec3::zeros();
     let (law, dt) = (&cfg.law, cfg.dt);
-    let (rolling, adhesion) = if EXT {
-        (cfg.rolling, cfg.adhesion)
-    } else {
-        (RollingModel::None, Adhesion::default())
-    };
+    let (rolling, adhesion) = (cfg.rolling, cfg.adhesion);
     for e in range {
         let j = k.js[e] as usize;
         let bj = &k.bodies[j];
@@ -516,7 +498,7 @@ fn row<const EXT: bool>(
             if *shear != Vec3::zeros() {
                 *shear = Vec3::zeros();
             }
-            if EXT && k.has_roll_hist {
+            if k.has_roll_hist {
                 out.roll[local] = Vec3::zeros();
             }
             continue;
@@ -524,7 +506,7 @@ fn row<const EXT: bool>(
         let dist = dist2.sqrt();
         let inv_dist = 1.0 / dist;
         let delta = rsum - dist;
-        let (i_roll, inv_i_sum) = if EXT && rolling.is_on() {
+        let (i_roll, inv_i_sum) = if rolling.is_on() {
             (
                 roll_inertia(bi.im, bi.ii, bi.r, bj.im, bj.ii, bj.r),
                 bi.ii + bj.ii,
@@ -548,7 +530,7 @@ fn row<const EXT: bool>(
                 cfg.friction.particle
             },
         };
-        let roll = if EXT && k.has_roll_hist {
+        let roll = if k.has_roll_hist {
             Some(&mut out.roll[local])
         } else {
             None
@@ -558,16 +540,12 @@ fn row<const EXT: bool>(
         s.max_overlap_over_d = s.max_overlap_over_d.max(delta / rsum);
         fi += c.force;
         ti -= bi.r * c.n_cross_ft;
-        if EXT {
-            ti += c.m_roll;
-        }
+        ti += c.m_roll;
         if bj.im != 0.0 {
             let a = &mut out.acc[j - out.acc_base];
             a.f -= c.force;
             a.t -= bj.r * c.n_cross_ft;
-            if EXT {
-                a.t -= c.m_roll;
-            }
+            a.t -= c.m_roll;
         }
     }
     let a = &mut out.acc[i - out.acc_base];
