@@ -17,12 +17,21 @@ use crate::neighbor::{MinImage, NeighborList, Periods};
 use crate::system::SystemConfig;
 use crate::Vec3;
 
-/// What a contact reads of one body, packed so that a pair touches two records instead of
-/// six arrays per side. Refreshed from [`crate::Particles`] before each force pass.
+/// Where a body is and how big: all that the test "do these two touch?" reads, 32 bytes, so
+/// that the neighbours of a slab of rows stay in the first-level cache while every listed
+/// pair is tested. Refreshed from [`crate::Particles`] with [`Body`].
 #[derive(Clone, Copy, Debug, Default)]
-pub(crate) struct Body {
+#[repr(C, align(32))]
+pub(crate) struct Sphere {
     pub x: Vec3,
     pub r: f64,
+}
+
+/// What a contact reads of one body besides its [`Sphere`], one 64-byte cache line, read only
+/// for pairs that touch. Refreshed from [`crate::Particles`] before each force pass.
+#[derive(Clone, Copy, Debug, Default)]
+#[repr(C, align(64))]
+pub(crate) struct Body {
     pub v: Vec3,
     /// Inverse mass; 0 for fixed grit.
     pub im: f64,
@@ -56,6 +65,7 @@ impl PassStats {
 
 /// The read-only inputs of the pass.
 struct Kernel<'a> {
+    spheres: &'a [Sphere],
     bodies: &'a [Body],
     offsets: &'a [u32],
     split: &'a [u32],
@@ -78,6 +88,7 @@ struct Out<'s> {
 /// `nl` updated. With rolling resistance or adhesion on, rows go through the scalar kernel
 /// with the extensions ([`row`]); without them, through the batched plain eq 3.1.
 pub(crate) fn pair_pass(
+    spheres: &[Sphere],
     bodies: &[Body],
     acc: &mut [Acc],
     nl: &mut NeighborList,
@@ -96,6 +107,7 @@ pub(crate) fn pair_pass(
         ..
     } = nl;
     let k = Kernel {
+        spheres,
         bodies,
         offsets,
         split,
@@ -386,43 +398,40 @@ fn rows_batched_in(
     let mut queued = [(0usize, 0usize, 0usize); LANES];
     let mut n = 0;
     for (i, range) in rows {
-        let bi = k.bodies[i];
+        let Sphere { x: xi, r: ri } = k.spheres[i];
         for e in range {
             let j = k.js[e] as usize;
-            let bj = &k.bodies[j];
-            let mut d = bi.x - bj.x;
+            let sj = &k.spheres[j];
+            let mut d = xi - sj.x;
             k.image.apply(&mut d);
-            let rsum = bi.r + bj.r;
+            let rsum = ri + sj.r;
             let local = e - out.entry_base;
-            if d.norm_squared() >= rsum * rsum {
-                let sh = &mut out.shear[local];
-                if *sh != Vec3::zeros() {
-                    *sh = Vec3::zeros();
-                }
-                continue;
-            }
-            let v = bi.v - bj.v;
-            let arm = bi.r * bi.w + bj.r * bj.w;
-            let sh = out.shear[local];
+            let touch = d.norm_squared() < rsum * rsum;
+            // Whether a pair touches is a coin toss in a dense bed, so it is not a branch:
+            // every pair is written into slot `n` and only a touching one advances `n`. Its
+            // history is taken into the slot and cleared in the list — a pair apart keeps
+            // the zero, a touching one gets its new history from `scatter`.
             for a in 0..3 {
                 lanes.d[a][n] = d[a];
-                lanes.v[a][n] = v[a];
-                lanes.arm[a][n] = arm[a];
-                lanes.shear[a][n] = sh[a];
             }
             lanes.rsum[n] = rsum;
-            lanes.im[0][n] = bi.im;
-            lanes.im[1][n] = bj.im;
+            let sh = &mut out.shear[local];
+            for a in 0..3 {
+                lanes.shear[a][n] = sh[a];
+            }
+            *sh = Vec3::zeros();
             queued[n] = (local, i, j);
-            n += 1;
+            n += usize::from(touch);
             if n == LANES {
+                gather_motion(k, &queued, &mut lanes);
                 contact_lanes(&c, &lanes, &mut res);
-                scatter(k, &queued[..n], &res, out, s);
+                scatter(k, &queued, &res, out, s);
                 n = 0;
             }
         }
     }
     if n > 0 {
+        gather_motion(k, &queued[..n], &mut lanes);
         // Unused lanes repeat lane 0, so they compute something finite; they are dropped.
         for l in n..LANES {
             for a in 0..3 {
@@ -437,6 +446,23 @@ fn rows_batched_in(
         }
         contact_lanes(&c, &lanes, &mut res);
         scatter(k, &queued[..n], &res, out, s);
+    }
+}
+
+/// The motion of the queued pairs into their lanes: relative velocity, the rotation's arm
+/// (r_i ω_i + r_j ω_j) and the inverse masses. Read only for touching pairs.
+#[inline(always)]
+fn gather_motion(k: &Kernel<'_>, queued: &[(usize, usize, usize)], lanes: &mut Lanes) {
+    for (l, &(_, i, j)) in queued.iter().enumerate() {
+        let (bi, bj) = (&k.bodies[i], &k.bodies[j]);
+        let v = bi.v - bj.v;
+        let arm = k.spheres[i].r * bi.w + k.spheres[j].r * bj.w;
+        for a in 0..3 {
+            lanes.v[a][l] = v[a];
+            lanes.arm[a][l] = arm[a];
+        }
+        lanes.im[0][l] = bi.im;
+        lanes.im[1][l] = bj.im;
     }
 }
 
@@ -455,14 +481,14 @@ fn scatter(
         let c = Vec3::new(res.c[0][l], res.c[1][l], res.c[2][l]);
         out.shear[local] = Vec3::new(res.shear[0][l], res.shear[1][l], res.shear[2][l]);
         s.max_overlap_over_d = s.max_overlap_over_d.max(res.overlap[l]);
-        let (ri, bj) = (k.bodies[i].r, &k.bodies[j]);
+        let (ri, rj) = (k.spheres[i].r, k.spheres[j].r);
         let a = &mut out.acc[i - out.acc_base];
         a.f += f;
         a.t -= ri * c;
-        if bj.im != 0.0 {
+        if k.bodies[j].im != 0.0 {
             let a = &mut out.acc[j - out.acc_base];
             a.f -= f;
-            a.t -= bj.r * c;
+            a.t -= rj * c;
         }
     }
     s.contacts += queued.len();
@@ -480,6 +506,7 @@ fn row(
     s: &mut PassStats,
 ) {
     let bi = k.bodies[i];
+    let si = k.spheres[i];
     let cfg = k.cfg;
     let mut fi = Vec3::zeros();
     let mut ti = Vec3::zeros();
@@ -487,10 +514,10 @@ fn row(
     let (rolling, adhesion) = (cfg.rolling, cfg.adhesion);
     for e in range {
         let j = k.js[e] as usize;
-        let bj = &k.bodies[j];
-        let mut d = bi.x - bj.x;
+        let (bj, sj) = (&k.bodies[j], &k.spheres[j]);
+        let mut d = si.x - sj.x;
         k.image.apply(&mut d);
-        let rsum = bi.r + bj.r;
+        let rsum = si.r + sj.r;
         let dist2 = d.norm_squared();
         let local = e - out.entry_base;
         let shear = &mut out.shear[local];
@@ -508,7 +535,7 @@ fn row(
         let delta = rsum - dist;
         let (i_roll, inv_i_sum) = if rolling.is_on() {
             (
-                roll_inertia(bi.im, bi.ii, bi.r, bj.im, bj.ii, bj.r),
+                roll_inertia(bi.im, bi.ii, si.r, bj.im, bj.ii, sj.r),
                 bi.ii + bj.ii,
             )
         } else {
@@ -518,10 +545,10 @@ fn row(
             n: d * inv_dist,
             delta,
             v_rel: bi.v - bj.v,
-            w_arm: bi.r * bi.w + bj.r * bj.w,
+            w_arm: si.r * bi.w + sj.r * bj.w,
             w_rel: bi.w - bj.w,
             m_eff: 1.0 / (bi.im + bj.im),
-            r_eff: bi.r * bj.r / rsum,
+            r_eff: si.r * sj.r / rsum,
             i_roll,
             inv_i_sum,
             mu: if bi.im == 0.0 || bj.im == 0.0 {
@@ -539,12 +566,12 @@ fn row(
         s.contacts += 1;
         s.max_overlap_over_d = s.max_overlap_over_d.max(delta / rsum);
         fi += c.force;
-        ti -= bi.r * c.n_cross_ft;
+        ti -= si.r * c.n_cross_ft;
         ti += c.m_roll;
         if bj.im != 0.0 {
             let a = &mut out.acc[j - out.acc_base];
             a.f -= c.force;
-            a.t -= bj.r * c.n_cross_ft;
+            a.t -= sj.r * c.n_cross_ft;
             a.t -= c.m_roll;
         }
     }

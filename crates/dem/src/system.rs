@@ -8,7 +8,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::contact::{hooke_history, ContactInput};
 use crate::error::{invalid, Result};
-use crate::forces::{self, Acc, Body};
+use crate::forces::{self, Acc, Body, Sphere};
 use crate::neighbor::{self, min_image, BuildParams, CellGrid, NeighborList, Periods, CHUNK};
 use crate::params::{Adhesion, ContactLaw, Friction, RollingModel};
 use crate::particles::Particles;
@@ -92,6 +92,7 @@ pub struct System {
     wall_roll: Vec<Vec3>,
     nl: NeighborList,
     /// The pair kernel's packed copy of the particles, and the forces it sums.
+    spheres: Vec<Sphere>,
     bodies: Vec<Body>,
     acc: Vec<Acc>,
     /// Per particle, bit w set when wall w was within reach at the last rebuild.
@@ -197,6 +198,7 @@ impl System {
             },
             cfg,
             nl: NeighborList::default(),
+            spheres: Vec::new(),
             bodies: Vec::new(),
             acc: Vec::new(),
             wall_mask: Vec::new(),
@@ -322,14 +324,16 @@ impl System {
         let x_ref = &self.nl.x_ref;
         let nchunks = p.len().div_ceil(CHUNK);
         let body_parts = chunks_or_empty(&mut self.bodies, CHUNK, nchunks);
+        let sphere_parts = chunks_or_empty(&mut self.spheres, CHUNK, nchunks);
         let results: Vec<(f64, bool, f64)> = p
             .pos
             .par_chunks_mut(CHUNK)
             .zip(p.vel.par_chunks_mut(CHUNK))
             .zip(p.omega.par_chunks_mut(CHUNK))
             .zip(body_parts)
+            .zip(sphere_parts)
             .enumerate()
-            .map(|(c, (((pos, vel), omega), bodies))| {
+            .map(|(c, ((((pos, vel), omega), bodies), spheres))| {
                 let base = c * CHUNK;
                 let mut md2: f64 = 0.0;
                 let mut bad = false;
@@ -352,7 +356,10 @@ impl System {
                     }
                     // The pair kernel's copy (radius and masses change only at a rebuild).
                     if let Some(b) = bodies.get_mut(k) {
-                        (b.x, b.v, b.w) = (pos[k], vel[k], omega[k]);
+                        (b.v, b.w) = (vel[k], omega[k]);
+                    }
+                    if let Some(s) = spheres.get_mut(k) {
+                        s.x = pos[k];
                     }
                     let d2 = (pos[k] - x_ref[i]).norm_squared();
                     if d2.is_nan() || !pos[k].iter().all(|v| v.is_finite()) {
@@ -456,10 +463,13 @@ impl System {
     /// force sums.
     fn refill_bodies(&mut self) {
         let p = &self.p;
-        self.bodies.clear();
-        self.bodies.extend((0..p.len()).map(|i| Body {
+        self.spheres.clear();
+        self.spheres.extend((0..p.len()).map(|i| Sphere {
             x: p.pos[i],
             r: p.radius[i],
+        }));
+        self.bodies.clear();
+        self.bodies.extend((0..p.len()).map(|i| Body {
             v: p.vel[i],
             im: p.inv_mass[i],
             w: p.omega[i],
@@ -475,10 +485,11 @@ impl System {
         let t0 = Instant::now();
         let periods = self.periods();
         let n = self.p.len();
-        if self.bodies.len() != n || self.acc.len() != n {
+        if self.bodies.len() != n || self.spheres.len() != n || self.acc.len() != n {
             self.refill_bodies();
         }
         let pass = forces::pair_pass(
+            &self.spheres,
             &self.bodies,
             &mut self.acc,
             &mut self.nl,
@@ -729,6 +740,7 @@ impl System {
             + (self.nl.offsets.capacity() + self.nl.split.capacity()) * 4
             + self.nl.far_rows.capacity() * 4
             + self.nl.x_ref.capacity() * v3
+            + self.spheres.capacity() * std::mem::size_of::<Sphere>()
             + self.bodies.capacity() * std::mem::size_of::<Body>()
             + self.acc.capacity() * std::mem::size_of::<Acc>()
             + self.wall_mask.capacity() * 2
