@@ -97,6 +97,9 @@ pub struct System {
     acc: Vec<Acc>,
     /// Per particle, bit w set when wall w was within reach at the last rebuild.
     wall_mask: Vec<u16>,
+    /// Set when the last force pass already made the next step's first kick and drift (see
+    /// [`System::run`]): the largest squared displacement since the last rebuild.
+    drifted: Option<f64>,
     /// Pairs in contact at the last force evaluation.
     contacts: usize,
     /// Mass (kg) through the flux plane per time bin.
@@ -200,6 +203,7 @@ impl System {
             nl: NeighborList::default(),
             spheres: Vec::new(),
             bodies: Vec::new(),
+            drifted: None,
             acc: Vec::new(),
             wall_mask: Vec::new(),
             contacts: 0,
@@ -213,7 +217,7 @@ impl System {
         let pool = sys.pool.clone();
         pool.install(|| {
             sys.rebuild();
-            sys.compute_forces();
+            sys.compute_forces(false);
         });
         Ok(sys)
     }
@@ -285,11 +289,17 @@ impl System {
     /// Advances `steps` steps. The stepping runs inside the thread pool, so the parallel
     /// loops of each step start without handing work across threads (on one thread they run
     /// inline).
+    ///
+    /// Within one call, the second half kick of a step and the first half kick and drift of
+    /// the next are made in one pass over the particles (the force between them is the
+    /// same), so each particle is read from memory once per step instead of twice. The
+    /// arithmetic, and its order, is that of separate passes; a call returns with the state
+    /// at a whole step, as [`System::step`] leaves it.
     pub fn run(&mut self, steps: u64) {
         let pool = self.pool.clone();
         pool.install(|| {
-            for _ in 0..steps {
-                self.step_inner();
+            for s in 0..steps {
+                self.step_inner(s + 1 < steps);
             }
         });
     }
@@ -299,9 +309,12 @@ impl System {
         &self.flux_kg
     }
 
-    fn step_inner(&mut self) {
+    fn step_inner(&mut self, fuse_next: bool) {
         let t0 = Instant::now();
-        let max_disp2 = self.kick_drift();
+        let max_disp2 = match self.drifted.take() {
+            Some(d2) => d2,
+            None => self.kick_drift(),
+        };
         let t1 = Instant::now();
         self.stats.times.integrate_s += (t1 - t0).as_secs_f64();
         let half_skin = 0.5 * self.cfg.skin;
@@ -309,23 +322,26 @@ impl System {
             self.rebuild();
             self.stats.times.neighbor_s += t1.elapsed().as_secs_f64();
         }
-        self.compute_forces();
+        let next = self.compute_forces(fuse_next);
         self.time += self.cfg.dt;
         self.stats.steps += 1;
+        if let Some(d) = next {
+            self.stats.non_finite |= d.bad;
+            self.record_flux(d.through);
+            self.drifted = Some(d.max_disp2);
+        }
     }
 
     /// First half kick and drift; returns the largest squared displacement since the last
     /// neighbour build, and counts the mass through the flux plane.
     fn kick_drift(&mut self) -> f64 {
-        let dt = self.cfg.dt;
-        let g = self.cfg.gravity;
-        let flux = self.cfg.flux_plane;
+        let step = StepConsts::of(&self.cfg);
         let p = &mut self.p;
         let x_ref = &self.nl.x_ref;
         let nchunks = p.len().div_ceil(CHUNK);
         let body_parts = chunks_or_empty(&mut self.bodies, CHUNK, nchunks);
         let sphere_parts = chunks_or_empty(&mut self.spheres, CHUNK, nchunks);
-        let results: Vec<(f64, bool, f64)> = p
+        let results: Vec<DriftOut> = p
             .pos
             .par_chunks_mut(CHUNK)
             .zip(p.vel.par_chunks_mut(CHUNK))
@@ -335,57 +351,43 @@ impl System {
             .enumerate()
             .map(|(c, ((((pos, vel), omega), bodies), spheres))| {
                 let base = c * CHUNK;
-                let mut md2: f64 = 0.0;
-                let mut bad = false;
-                let mut through = 0.0;
+                let mut out = DriftOut::default();
                 for k in 0..pos.len() {
                     let i = base + k;
                     let im = p.inv_mass[i];
                     if im == 0.0 {
                         continue;
                     }
-                    vel[k] += 0.5 * dt * (p.force[i] * im + g);
-                    omega[k] += 0.5 * dt * p.inv_inertia[i] * p.torque[i];
-                    let y_old = pos[k].y;
-                    pos[k] += dt * vel[k];
-                    if let Some(fp) = flux {
-                        let (yo, yn) = (y_old >= fp.y, pos[k].y >= fp.y);
-                        if yo != yn && pos[k].x >= fp.x_min && pos[k].x <= fp.x_max {
-                            through += if yo { 1.0 / im } else { -1.0 / im };
-                        }
-                    }
-                    // The pair kernel's copy (radius and masses change only at a rebuild).
-                    if let Some(b) = bodies.get_mut(k) {
-                        (b.v, b.w) = (vel[k], omega[k]);
-                    }
-                    if let Some(s) = spheres.get_mut(k) {
-                        s.x = pos[k];
-                    }
-                    let d2 = (pos[k] - x_ref[i]).norm_squared();
-                    if d2.is_nan() || !pos[k].iter().all(|v| v.is_finite()) {
-                        bad = true;
-                    } else {
-                        md2 = md2.max(d2);
-                    }
+                    let motion = (&mut pos[k], &mut vel[k], &mut omega[k]);
+                    let copies = (bodies.get_mut(k), spheres.get_mut(k));
+                    let forcing = (p.force[i], p.torque[i], im, p.inv_inertia[i]);
+                    kick_drift_one(step, forcing, motion, copies, &x_ref[i], &mut out);
                 }
-                (md2, bad, through)
+                out
             })
             .collect();
         let mut md2: f64 = 0.0;
         let mut through = 0.0;
-        for (d, bad, m) in results {
-            md2 = md2.max(d);
-            self.stats.non_finite |= bad;
-            through += m;
+        for d in results {
+            md2 = md2.max(d.max_disp2);
+            self.stats.non_finite |= d.bad;
+            through += d.through;
         }
-        if let Some(fp) = flux {
-            let k = ((self.time + 0.5 * dt) / fp.bin_s).floor().max(0.0) as usize;
+        self.record_flux(through);
+        md2
+    }
+
+    /// Adds the mass that crossed the flux plane in the drift of the step that starts now.
+    fn record_flux(&mut self, through: f64) {
+        if let Some(fp) = self.cfg.flux_plane {
+            let k = ((self.time + 0.5 * self.cfg.dt) / fp.bin_s)
+                .floor()
+                .max(0.0) as usize;
             if self.flux_kg.len() <= k {
                 self.flux_kg.resize(k + 1, 0.0);
             }
             self.flux_kg[k] += through;
         }
-        md2
     }
 
     /// Applies periodic shifts, optionally reorders particles along the grid, and rebuilds
@@ -481,7 +483,7 @@ impl System {
 
     /// Pair forces ([`forces::pair_pass`]), then per particle: the walls and the second half
     /// kick. Every step runs the same blocks in the same order on any number of threads.
-    fn compute_forces(&mut self) {
+    fn compute_forces(&mut self, fuse_next: bool) -> Option<DriftOut> {
         let t0 = Instant::now();
         let periods = self.periods();
         let n = self.p.len();
@@ -504,27 +506,40 @@ impl System {
         let wall_mask = &self.wall_mask;
         let dt = cfg.dt;
         let g = cfg.gravity;
+        let step = StepConsts::of(cfg);
         let wall_roll_on = !self.wall_roll.is_empty();
         let nchunks = n.div_ceil(CHUNK);
         let pp = &mut self.p;
-        let (pos, radius, inv_mass, inv_inertia) =
-            (&pp.pos, &pp.radius, &pp.inv_mass, &pp.inv_inertia);
+        let (radius, inv_mass, inv_inertia) = (&pp.radius, &pp.inv_mass, &pp.inv_inertia);
+        let x_ref = &self.nl.x_ref;
         let wall_roll_parts = chunks_or_empty(&mut self.wall_roll, CHUNK * nw, nchunks);
         let wall_shear_parts = chunks_or_empty(&mut self.wall_shear, CHUNK * nw, nchunks);
-        let wall_max: Vec<f64> = pp
+        let body_parts = chunks_or_empty(&mut self.bodies, CHUNK, nchunks);
+        let sphere_parts = chunks_or_empty(&mut self.spheres, CHUNK, nchunks);
+        let chunk_out: Vec<(f64, DriftOut)> = pp
             .force
             .par_chunks_mut(CHUNK)
             .zip(pp.torque.par_chunks_mut(CHUNK))
             .zip(pp.vel.par_chunks_mut(CHUNK))
             .zip(pp.omega.par_chunks_mut(CHUNK))
+            .zip(pp.pos.par_chunks_mut(CHUNK))
             .zip(wall_shear_parts)
             .zip(wall_roll_parts)
             .zip(self.acc.par_chunks_mut(CHUNK))
+            .zip(body_parts)
+            .zip(sphere_parts)
             .enumerate()
             .map(
-                |(c, ((((((force, torque), vel), omega), wshear), wroll), acc))| {
+                |(
+                    c,
+                    (
+                        ((((((((force, torque), vel), omega), pos), wshear), wroll), acc), bodies),
+                        spheres,
+                    ),
+                )| {
                     let base = c * CHUNK;
                     let mut max_ov: f64 = 0.0;
+                    let mut drift = DriftOut::default();
                     for k in 0..force.len() {
                         let i = base + k;
                         let ri = radius[i];
@@ -539,7 +554,7 @@ impl System {
                             mask &= mask - 1;
                             let wall = &walls[w];
                             let hs = &mut wshear[k * nw + w];
-                            let Some((dist, nrm)) = wall.separation_within(&pos[i], ri) else {
+                            let Some((dist, nrm)) = wall.separation_within(&pos[k], ri) else {
                                 if *hs != Vec3::zeros() {
                                     *hs = Vec3::zeros();
                                 }
@@ -585,19 +600,30 @@ impl System {
                         if im > 0.0 {
                             vel[k] += 0.5 * dt * (f * im + g);
                             omega[k] += 0.5 * dt * inv_inertia[i] * t;
+                            if fuse_next {
+                                let motion = (&mut pos[k], &mut vel[k], &mut omega[k]);
+                                let copies = (bodies.get_mut(k), spheres.get_mut(k));
+                                let forcing = (f, t, im, inv_inertia[i]);
+                                kick_drift_one(
+                                    step, forcing, motion, copies, &x_ref[i], &mut drift,
+                                );
+                            }
                         }
                     }
-                    max_ov
+                    (max_ov, drift)
                 },
             )
             .collect();
         let t2 = Instant::now();
         self.stats.max_overlap_over_d = self.stats.max_overlap_over_d.max(pass.max_overlap_over_d);
-        for m in wall_max {
+        let mut drift = DriftOut::default();
+        for (m, d) in chunk_out {
             self.stats.max_overlap_over_d = self.stats.max_overlap_over_d.max(m);
+            drift = drift.merge(d);
         }
         self.stats.times.pair_force_s += (t1 - t0).as_secs_f64();
         self.stats.times.gather_wall_s += (t2 - t1).as_secs_f64();
+        fuse_next.then_some(drift)
     }
 
     /// Marks, per mobile particle, the enabled walls within r + skin of it, and clears the
@@ -745,6 +771,83 @@ impl System {
             + self.acc.capacity() * std::mem::size_of::<Acc>()
             + self.wall_mask.capacity() * 2
             + (self.wall_shear.capacity() + self.wall_roll.capacity()) * v3
+    }
+}
+
+/// What the first half kick and drift of some particles report.
+#[derive(Clone, Copy, Default)]
+struct DriftOut {
+    /// Largest squared displacement since the last rebuild.
+    max_disp2: f64,
+    /// A position went non-finite.
+    bad: bool,
+    /// Mass (kg) that crossed the flux plane downward, net.
+    through: f64,
+}
+
+impl DriftOut {
+    fn merge(self, o: DriftOut) -> DriftOut {
+        DriftOut {
+            max_disp2: self.max_disp2.max(o.max_disp2),
+            bad: self.bad | o.bad,
+            through: self.through + o.through,
+        }
+    }
+}
+
+/// The step's constants that a kick and drift read.
+#[derive(Clone, Copy)]
+struct StepConsts {
+    dt: f64,
+    g: Vec3,
+    flux: Option<FluxPlane>,
+}
+
+impl StepConsts {
+    fn of(cfg: &SystemConfig) -> Self {
+        StepConsts {
+            dt: cfg.dt,
+            g: cfg.gravity,
+            flux: cfg.flux_plane,
+        }
+    }
+}
+
+/// Half kick with `forcing` (force, torque, 1/m, 1/I) and drift of one mobile particle, its
+/// copies for the pair kernel refreshed, the flux plane and the displacement since the last
+/// rebuild checked.
+#[inline(always)]
+fn kick_drift_one(
+    s: StepConsts,
+    (f, t, im, ii): (Vec3, Vec3, f64, f64),
+    (pos, vel, omega): (&mut Vec3, &mut Vec3, &mut Vec3),
+    (body, sphere): (Option<&mut Body>, Option<&mut Sphere>),
+    x_ref: &Vec3,
+    out: &mut DriftOut,
+) {
+    let dt = s.dt;
+    *vel += 0.5 * dt * (f * im + s.g);
+    *omega += 0.5 * dt * ii * t;
+    let y_old = pos.y;
+    *pos += dt * *vel;
+    if let Some(fp) = s.flux {
+        let (yo, yn) = (y_old >= fp.y, pos.y >= fp.y);
+        if yo != yn && pos.x >= fp.x_min && pos.x <= fp.x_max {
+            out.through += if yo { 1.0 / im } else { -1.0 / im };
+        }
+    }
+    // The pair kernel's copy (radius and masses change only at a rebuild).
+    if let Some(b) = body {
+        (b.v, b.w) = (*vel, *omega);
+    }
+    if let Some(sp) = sphere {
+        sp.x = *pos;
+    }
+    let d2 = (*pos - x_ref).norm_squared();
+    if d2.is_nan() || !pos.iter().all(|v| v.is_finite()) {
+        out.bad = true;
+    } else {
+        out.max_disp2 = out.max_disp2.max(d2);
     }
 }
 

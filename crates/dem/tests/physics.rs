@@ -229,6 +229,13 @@ fn undamped_frictionless_box_conserves_energy() {
 }
 
 fn falling_pile(threads: usize, rolling: RollingModel, sort_every: u32) -> System {
+    let mut sys = pile(threads, rolling, sort_every);
+    sys.run(3000);
+    sys
+}
+
+/// Spheres on a jittered lattice above a floor in a box, not yet stepped.
+fn pile(threads: usize, rolling: RollingModel, sort_every: u32) -> System {
     let l = law(0.9, 5e-4);
     let side = 0.015;
     let mut walls = vec![Wall::plane(Vec3::zeros(), Vec3::y(), 0.5)];
@@ -258,9 +265,7 @@ fn falling_pile(threads: usize, rolling: RollingModel, sort_every: u32) -> Syste
     cfg.threads = threads;
     cfg.rolling = rolling;
     cfg.sort_every = sort_every;
-    let mut sys = System::new(p, walls, cfg).unwrap();
-    sys.run(3000);
-    sys
+    System::new(p, walls, cfg).unwrap()
 }
 
 fn by_id(sys: &System) -> Vec<(u32, [f64; 9])> {
@@ -289,6 +294,28 @@ fn bit_identical_on_one_and_two_threads() {
         let b = falling_pile(2, rolling, 5);
         assert!(a.p.len() > 500);
         assert!(a.stats.sorts > 1, "the run reordered particles");
+        assert_eq!(by_id(&a), by_id(&b), "{rolling:?}");
+    }
+}
+
+/// `run(n)` makes the second half kick of a step and the first of the next in one pass; that
+/// must be the same arithmetic as n separate steps, to the bit, with and without extensions.
+#[test]
+fn one_call_of_many_steps_equals_as_many_single_steps() {
+    for rolling in [
+        RollingModel::None,
+        RollingModel::Epsd {
+            mu_r: 0.1,
+            eta_r: 0.3,
+        },
+    ] {
+        let a = falling_pile(1, rolling, 5);
+        let mut b = pile(1, rolling, 5);
+        for _ in 0..3000 {
+            b.step();
+        }
+        assert!(a.stats.rebuilds > 10, "the lists were rebuilt on the way");
+        assert_eq!(a.stats.rebuilds, b.stats.rebuilds);
         assert_eq!(by_id(&a), by_id(&b), "{rolling:?}");
     }
 }
