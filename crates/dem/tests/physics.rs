@@ -280,16 +280,22 @@ fn by_id(sys: &System) -> Vec<(u32, [f64; 9])> {
     v
 }
 
-/// Both kernels: the batched plain one and the one with the extensions (here rolling).
-#[test]
-fn bit_identical_on_one_and_two_threads() {
-    for rolling in [
+/// Rolling models that take each kernel: the batched plain one and the one with the
+/// extensions (here rolling).
+fn both_kernels() -> [RollingModel; 2] {
+    [
         RollingModel::None,
         RollingModel::Epsd {
             mu_r: 0.1,
             eta_r: 0.3,
         },
-    ] {
+    ]
+}
+
+/// Both kernels give the same bits on one and two threads.
+#[test]
+fn bit_identical_on_one_and_two_threads() {
+    for rolling in both_kernels() {
         let a = falling_pile(1, rolling, 5);
         let b = falling_pile(2, rolling, 5);
         assert!(a.p.len() > 500);
@@ -302,13 +308,7 @@ fn bit_identical_on_one_and_two_threads() {
 /// must be the same arithmetic as n separate steps, to the bit, with and without extensions.
 #[test]
 fn one_call_of_many_steps_equals_as_many_single_steps() {
-    for rolling in [
-        RollingModel::None,
-        RollingModel::Epsd {
-            mu_r: 0.1,
-            eta_r: 0.3,
-        },
-    ] {
+    for rolling in both_kernels() {
         let a = falling_pile(1, rolling, 5);
         let mut b = pile(1, rolling, 5);
         for _ in 0..3000 {
