@@ -53,9 +53,14 @@ pub struct SystemConfig {
 /// Wall-clock seconds spent per stage, for `bench`.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct StageTimes {
+    /// Neighbour-list rebuilds (with the periodic shifts and the spatial sort).
     pub neighbor_s: f64,
+    /// The pair pass.
     pub pair_force_s: f64,
+    /// Wall contacts and the second half kick — and, inside one [`System::run`] call, the
+    /// next step's first half kick and drift, made in the same pass.
     pub gather_wall_s: f64,
+    /// First half kicks and drifts made on their own (the first step of each `run` call).
     pub integrate_s: f64,
 }
 
