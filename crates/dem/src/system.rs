@@ -371,15 +371,12 @@ impl System {
                 out
             })
             .collect();
-        let mut md2: f64 = 0.0;
-        let mut through = 0.0;
-        for d in results {
-            md2 = md2.max(d.max_disp2);
-            self.stats.non_finite |= d.bad;
-            through += d.through;
-        }
-        self.record_flux(through);
-        md2
+        let d = results
+            .into_iter()
+            .fold(DriftOut::default(), DriftOut::merge);
+        self.stats.non_finite |= d.bad;
+        self.record_flux(d.through);
+        d.max_disp2
     }
 
     /// Adds the mass that crossed the flux plane in the drift of the step that starts now.
@@ -487,7 +484,8 @@ impl System {
     }
 
     /// Pair forces ([`forces::pair_pass`]), then per particle: the walls and the second half
-    /// kick. Every step runs the same blocks in the same order on any number of threads.
+    /// kick, and with `fuse_next` the next step's first half kick and drift (whose report it
+    /// returns). Every step runs the same blocks in the same order on any number of threads.
     fn compute_forces(&mut self, fuse_next: bool) -> Option<DriftOut> {
         let t0 = Instant::now();
         let periods = self.periods();
@@ -509,8 +507,6 @@ impl System {
         let walls = &self.walls;
         let nw = walls.len();
         let wall_mask = &self.wall_mask;
-        let dt = cfg.dt;
-        let g = cfg.gravity;
         let step = StepConsts::of(cfg);
         let wall_roll_on = !self.wall_roll.is_empty();
         let nchunks = n.div_ceil(CHUNK);
@@ -589,7 +585,7 @@ impl System {
                                 &cfg.law,
                                 &cfg.rolling,
                                 &cfg.adhesion,
-                                dt,
+                                step.dt,
                                 hs,
                                 if wall_roll_on {
                                     Some(&mut wroll[k * nw + w])
@@ -603,12 +599,11 @@ impl System {
                         force[k] = f;
                         torque[k] = t;
                         if im > 0.0 {
-                            vel[k] += 0.5 * dt * (f * im + g);
-                            omega[k] += 0.5 * dt * inv_inertia[i] * t;
+                            let forcing = (f, t, im, inv_inertia[i]);
+                            half_kick(step, forcing, &mut vel[k], &mut omega[k]);
                             if fuse_next {
                                 let motion = (&mut pos[k], &mut vel[k], &mut omega[k]);
                                 let copies = (bodies.get_mut(k), spheres.get_mut(k));
-                                let forcing = (f, t, im, inv_inertia[i]);
                                 kick_drift_one(
                                     step, forcing, motion, copies, &x_ref[i], &mut drift,
                                 );
@@ -818,6 +813,19 @@ impl StepConsts {
     }
 }
 
+/// Half a step of velocity-Verlet's kick for one mobile particle, with `forcing` (force,
+/// torque, 1/m, 1/I).
+#[inline(always)]
+fn half_kick(
+    s: StepConsts,
+    (f, t, im, ii): (Vec3, Vec3, f64, f64),
+    vel: &mut Vec3,
+    omega: &mut Vec3,
+) {
+    *vel += 0.5 * s.dt * (f * im + s.g);
+    *omega += 0.5 * s.dt * ii * t;
+}
+
 /// Half kick with `forcing` (force, torque, 1/m, 1/I) and drift of one mobile particle, its
 /// copies for the pair kernel refreshed, the flux plane and the displacement since the last
 /// rebuild checked.
@@ -830,11 +838,9 @@ fn kick_drift_one(
     x_ref: &Vec3,
     out: &mut DriftOut,
 ) {
-    let dt = s.dt;
-    *vel += 0.5 * dt * (f * im + s.g);
-    *omega += 0.5 * dt * ii * t;
+    half_kick(s, (f, t, im, ii), vel, omega);
     let y_old = pos.y;
-    *pos += dt * *vel;
+    *pos += s.dt * *vel;
     if let Some(fp) = s.flux {
         let (yo, yn) = (y_old >= fp.y, pos.y >= fp.y);
         if yo != yn && pos.x >= fp.x_min && pos.x <= fp.x_max {
