@@ -147,8 +147,9 @@ pub(crate) fn pair_pass(
             .zip(roll_parts)
             .zip(acc_ranges.iter().zip(&entry_ranges))
             .map(
-                |((((&b, acc), shear), roll), (&(acc_base, _), &(entry_base, _)))| Task {
+                |((((&b, acc), shear), roll), (&(acc_base, _), &(entry_base, end)))| Task {
                     rows: blocks[b]..blocks[b + 1],
+                    weight: end - entry_base + (blocks[b + 1] - blocks[b]),
                     out: Out {
                         acc,
                         acc_base,
@@ -197,11 +198,14 @@ pub(crate) fn pair_pass(
 /// One block of a phase: its rows and what it may write.
 struct Task<'s> {
     rows: std::ops::Range<usize>,
+    /// Its share of the work, for splitting a phase between threads: listed pairs plus rows.
+    weight: usize,
     out: Out<'s>,
 }
 
 /// Runs `tasks` (ascending blocks) on up to `threads` threads, each taking one contiguous run
-/// of blocks with about equal rows. Contiguous runs keep a thread on the same particles in
+/// of blocks with about equal work (listed pairs and rows: the sparse top of a bed costs less
+/// per row than its dense bottom). Contiguous runs keep a thread on the same particles in
 /// both phases — and on the same index range as the per-particle passes, which rayon also
 /// splits in halves — so the force sums stay in that core's cache instead of moving between
 /// cores every phase. Which thread runs a block does not change any result.
@@ -216,13 +220,13 @@ fn run_split(
             .map(f)
             .fold(PassStats::default(), PassStats::merge);
     }
-    let rows: usize = tasks.iter().map(|t| t.rows.len()).sum();
+    let total: usize = tasks.iter().map(|t| t.weight).sum();
     let left_threads = threads / 2;
-    let target = rows * left_threads / threads;
+    let target = total * left_threads / threads;
     let mut acc = 0;
     let mut cut = 0;
-    while cut < tasks.len() - 1 && acc + tasks[cut].rows.len() / 2 < target {
-        acc += tasks[cut].rows.len();
+    while cut < tasks.len() - 1 && acc + tasks[cut].weight / 2 < target {
+        acc += tasks[cut].weight;
         cut += 1;
     }
     let cut = cut.max(1);

@@ -20,6 +20,7 @@ mod neighbor;
 mod params;
 mod particles;
 mod system;
+mod team;
 mod walls;
 
 pub use contact::{collision_time, damping_for_restitution, kn_for_collision_time};

@@ -302,10 +302,20 @@ impl System {
     /// at a whole step, as [`System::step`] leaves it.
     pub fn run(&mut self, steps: u64) {
         let pool = self.pool.clone();
+        // (A single step has nothing to gain: its first section wakes the pool anyway.)
+        let threads = if steps > 1 {
+            pool.current_num_threads()
+        } else {
+            1
+        };
         pool.install(|| {
-            for s in 0..steps {
-                self.step_inner(s + 1 < steps);
-            }
+            // The pool's other threads stay awake for the call (see `team`): on more than
+            // one thread, a run keeps all of its cores busy, as MPI codes do.
+            crate::team::with_awake_pool(threads, || {
+                for s in 0..steps {
+                    self.step_inner(s + 1 < steps);
+                }
+            })
         });
     }
 
@@ -596,8 +606,12 @@ impl System {
                             f += out.force;
                             t += -ri * out.n_cross_ft + out.m_roll;
                         }
-                        force[k] = f;
-                        torque[k] = t;
+                        // Within a run the fused kick below consumes the force; it is kept
+                        // only at the end of a call, for the next call's first kick.
+                        if !fuse_next {
+                            force[k] = f;
+                            torque[k] = t;
+                        }
                         if im > 0.0 {
                             let forcing = (f, t, im, inv_inertia[i]);
                             half_kick(step, forcing, &mut vel[k], &mut omega[k]);
