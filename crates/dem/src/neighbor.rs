@@ -103,6 +103,9 @@ pub(crate) struct CellGrid {
     pub order: Vec<u32>,
     pub start: Vec<u32>,
     pub cell_of: Vec<u32>,
+    /// `order` is the identity: the particles were just renumbered along the grid, so each
+    /// cell's run is a range of consecutive indices, ascending with the cell.
+    pub sorted: bool,
 }
 
 impl CellGrid {
@@ -157,6 +160,7 @@ impl CellGrid {
             order: Vec::new(),
             start: Vec::new(),
             cell_of: Vec::with_capacity(pos.len()),
+            sorted: false,
         };
         let ncell = dims[0] * dims[1] * dims[2];
         let mut count = vec![0u32; ncell + 1];
@@ -221,6 +225,43 @@ impl CellGrid {
             }
         } else {
             [c.checked_sub(1), Some(c), (c + 1 < n).then_some(c + 1)]
+        }
+    }
+
+    /// For a grid whose particles are [`CellGrid::sorted`]: calls `f(range)` with the index
+    /// ranges of the particles `j > i` in the cells around particle `i` at `p` that come
+    /// after its own cell — every neighbouring pair exactly once, from its lower index.
+    ///
+    /// Why this suffices. The neighbourhood is symmetric (cell a is among b's neighbours iff
+    /// b is among a's, periodic axes included), so a pair of distinct cells is scanned once,
+    /// from the one with the lower number, where every particle has the higher index; within
+    /// a cell, the `j > i`. The cells of a row (y, z) are consecutive in x, so the scan is at
+    /// most 5 ranges of consecutive particles, with no per-candidate index test — half the
+    /// candidates of [`CellGrid::for_each_near`].
+    #[inline]
+    pub fn for_each_forward(&self, i: usize, p: &Vec3, mut f: impl FnMut(std::ops::Range<usize>)) {
+        let [cx, cy, cz] = self.coords(p);
+        let [nx, _, nz] = self.dims;
+        let own = cy * nz + cz;
+        let x_hi = (cx + 1).min(nx - 1);
+        for y in self.around(1, cy).into_iter().flatten() {
+            for z in self.around(2, cz).into_iter().flatten() {
+                let row = y * nz + z;
+                if row < own {
+                    continue;
+                }
+                let x_lo = if row == own { cx } else { cx.saturating_sub(1) };
+                let (mut s, e) = (
+                    self.start[row * nx + x_lo] as usize,
+                    self.start[row * nx + x_hi + 1] as usize,
+                );
+                if row == own {
+                    s = s.max(i + 1);
+                }
+                if s < e {
+                    f(s..e);
+                }
+            }
         }
     }
 
@@ -326,6 +367,9 @@ pub(crate) fn rebuild(
     let nchunks = n.div_ceil(CHUNK);
     let cap = reach_cap(n);
     let image = MinImage::new(&bp.periods);
+    // The half-stencil scan needs consecutive cell runs, and a pair with fixed grit is
+    // listed from its mobile side whatever the indices: with grit, the full scan.
+    let forward = grid.sorted && bp.inv_mass.iter().all(|&m| m != 0.0);
     type Rows = (Vec<u32>, Vec<u32>, Vec<Vec3>, Vec<Vec3>);
     let chunks: Vec<Rows> = pool.install(|| {
         (0..nchunks)
@@ -343,7 +387,18 @@ pub(crate) fn rebuild(
                     // Each pair once: mobile–mobile from the lower index, mobile–fixed from
                     // the mobile side (fixed grit has no rows, so it never scans its cells).
                     let fixed_i = bp.inv_mass[i] == 0.0;
-                    if !fixed_i {
+                    if forward {
+                        grid.for_each_forward(i, &pi, |range| {
+                            for ju in range {
+                                let mut d = pi - bp.pos[ju];
+                                image.apply(&mut d);
+                                let cut = ri + bp.radius[ju] + bp.skin;
+                                if d.norm_squared() < cut * cut {
+                                    js.push(ju as u32);
+                                }
+                            }
+                        });
+                    } else if !fixed_i {
                         grid.for_each_near(&pi, |j| {
                             let ju = j as usize;
                             if ju == i || (ju < i && bp.inv_mass[ju] != 0.0) {
@@ -357,7 +412,11 @@ pub(crate) fn rebuild(
                             }
                         });
                     }
-                    js[row_start..].sort_unstable();
+                    // (The forward ranges come in ascending order but across a periodic
+                    // boundary.)
+                    if !js[row_start..].is_sorted() {
+                        js[row_start..].sort_unstable();
+                    }
                     for &j in &js[row_start..] {
                         // Old history is filed under (min, max); a row owned by the larger
                         // index (mobile i, fixed j < i) sees it with the opposite sign.
@@ -462,4 +521,69 @@ pub(crate) fn block_bounds(writes_below: &[usize], min_len: usize) -> Vec<usize>
         bounds.push(0);
     }
     bounds
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Jittered positions filling a box 10 × 12 × 5 mm, some radii larger.
+    fn cloud() -> (Vec<Vec3>, Vec<f64>) {
+        let (mut pos, mut rad) = (Vec::new(), Vec::new());
+        let mut s: u64 = 12345;
+        let mut next = || {
+            s = s
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (s >> 11) as f64 / (1u64 << 53) as f64
+        };
+        for _ in 0..1500 {
+            pos.push(Vec3::new(0.010 * next(), 0.012 * next(), 0.005 * next()));
+            rad.push(0.0004 * (1.0 + 0.3 * next()));
+        }
+        (pos, rad)
+    }
+
+    /// The half-stencil scan of sorted particles lists exactly the pairs of the full scan,
+    /// across periodic boundaries too.
+    #[test]
+    fn forward_scan_lists_the_pairs_of_the_full_scan() {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(1)
+            .build()
+            .expect("pool");
+        let periodic: [Periods; 3] = [
+            [None, None, None],
+            [None, Some((0.0, 0.012)), None],
+            [None, Some((0.0, 0.012)), Some((0.0, 0.005))],
+        ];
+        for periods in periodic {
+            let (pos, rad) = cloud();
+            let h = 2.0 * 0.0004 * 1.3 + 0.0003;
+            // Renumber along the grid, as the engine's sort does.
+            let order = CellGrid::build(&pos, h, periods).order;
+            let pos: Vec<Vec3> = order.iter().map(|&o| pos[o as usize]).collect();
+            let rad: Vec<f64> = order.iter().map(|&o| rad[o as usize]).collect();
+            let inv_mass = vec![1.0; pos.len()];
+            let bp = BuildParams {
+                pos: &pos,
+                radius: &rad,
+                inv_mass: &inv_mass,
+                skin: 0.0003,
+                periods,
+                has_roll: false,
+            };
+            let full = CellGrid::build(&pos, h, periods);
+            let mut fwd = CellGrid::build(&pos, h, periods);
+            assert!(fwd.order.iter().enumerate().all(|(k, &o)| k == o as usize));
+            fwd.sorted = true;
+            let old = NeighborList::default();
+            let a = rebuild(&bp, &full, &old, None, &pool);
+            let b = rebuild(&bp, &fwd, &old, None, &pool);
+            assert!(a.j.len() > 3 * pos.len(), "{} pairs", a.j.len());
+            assert_eq!(a.offsets, b.offsets, "{periods:?}");
+            assert_eq!(a.j, b.j, "{periods:?}");
+            assert_eq!(a.far_rows, b.far_rows, "{periods:?}");
+        }
+    }
 }

@@ -456,6 +456,7 @@ impl System {
             permute_hist(&mut self.wall_roll);
             // The cell runs now hold consecutive new indices.
             grid.order = (0..perm.len() as u32).collect();
+            grid.sorted = true;
             self.stats.sorts += 1;
             inv_perm = Some(inv);
         }
@@ -868,11 +869,12 @@ fn kick_drift_one(
     if let Some(sp) = sphere {
         sp.x = *pos;
     }
+    // A non-finite position (x_ref is finite) makes d2 infinite or NaN: one test for both.
     let d2 = (*pos - x_ref).norm_squared();
-    if d2.is_nan() || !pos.iter().all(|v| v.is_finite()) {
-        out.bad = true;
-    } else {
+    if d2.is_finite() {
         out.max_disp2 = out.max_disp2.max(d2);
+    } else {
+        out.bad = true;
     }
 }
 
