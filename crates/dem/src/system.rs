@@ -89,7 +89,8 @@ pub struct FluxPlane {
 }
 
 pub struct System {
-    /// The particles; positions and velocities may be read (and set between steps).
+    /// The particles; positions and velocities may be read (and set) between calls of
+    /// [`System::run`] / [`System::step`], when they are current.
     pub p: Particles,
     walls: Vec<Wall>,
     cfg: SystemConfig,
@@ -105,6 +106,10 @@ pub struct System {
     /// Set when the last force pass already made the next step's first kick and drift (see
     /// [`System::run`]): the largest squared displacement since the last rebuild.
     drifted: Option<f64>,
+    /// Set while `spheres` and `bodies` hold newer positions and velocities than `p`: inside
+    /// a [`System::run`] call the fused passes move only the kernel's records, and `p` is
+    /// brought up to date at a rebuild and at the end of the call.
+    copies_ahead: bool,
     /// Pairs in contact at the last force evaluation.
     contacts: usize,
     /// Mass (kg) through the flux plane per time bin.
@@ -209,6 +214,7 @@ impl System {
             spheres: Vec::new(),
             bodies: Vec::new(),
             drifted: None,
+            copies_ahead: false,
             acc: Vec::new(),
             wall_mask: Vec::new(),
             contacts: 0,
@@ -374,9 +380,15 @@ impl System {
                         continue;
                     }
                     let motion = (&mut pos[k], &mut vel[k], &mut omega[k]);
-                    let copies = (bodies.get_mut(k), spheres.get_mut(k));
                     let forcing = (p.force[i], p.torque[i], im, p.inv_inertia[i]);
-                    kick_drift_one(step, forcing, motion, copies, &x_ref[i], &mut out);
+                    kick_drift_one(step, forcing, motion, &x_ref[i], &mut out);
+                    // The pair kernel's copy (radius and masses change only at a rebuild).
+                    if let Some(b) = bodies.get_mut(k) {
+                        (b.v, b.w) = (vel[k], omega[k]);
+                    }
+                    if let Some(sp) = spheres.get_mut(k) {
+                        sp.x = pos[k];
+                    }
                 }
                 out
             })
@@ -405,6 +417,7 @@ impl System {
     /// Applies periodic shifts, optionally reorders particles along the grid, and rebuilds
     /// the lists, carrying the contact history over.
     fn rebuild(&mut self) {
+        self.sync_particles();
         self.need_rebuild = false;
         self.stats.rebuilds += 1;
         if let Some((lo, hi)) = self.cfg.domain.recycle_y {
@@ -473,6 +486,20 @@ impl System {
         self.refill_bodies();
     }
 
+    /// Brings `p` up to date with the kernel's records after fused passes moved only those.
+    fn sync_particles(&mut self) {
+        if !self.copies_ahead {
+            return;
+        }
+        self.copies_ahead = false;
+        let p = &mut self.p;
+        for (i, (b, sp)) in self.bodies.iter().zip(&self.spheres).enumerate() {
+            p.pos[i] = sp.x;
+            p.vel[i] = b.v;
+            p.omega[i] = b.w;
+        }
+    }
+
     /// Copies the particles into the pair kernel's records (after a rebuild has moved or
     /// reordered them; between rebuilds the kick–drift keeps them current) and zeroes the
     /// force sums.
@@ -522,7 +549,6 @@ impl System {
         let wall_roll_on = !self.wall_roll.is_empty();
         let nchunks = n.div_ceil(CHUNK);
         let pp = &mut self.p;
-        let (radius, inv_mass, inv_inertia) = (&pp.radius, &pp.inv_mass, &pp.inv_inertia);
         let x_ref = &self.nl.x_ref;
         let wall_roll_parts = chunks_or_empty(&mut self.wall_roll, CHUNK * nw, nchunks);
         let wall_shear_parts = chunks_or_empty(&mut self.wall_shear, CHUNK * nw, nchunks);
@@ -554,10 +580,12 @@ impl System {
                     let mut drift = DriftOut::default();
                     for k in 0..force.len() {
                         let i = base + k;
-                        let ri = radius[i];
                         // Taken, and zeroed for the next pass.
                         let Acc { mut f, mut t } = std::mem::take(&mut acc[k]);
-                        let im = inv_mass[i];
+                        // Within a run the motion lives in the kernel's records alone: this
+                        // pass reads and writes 200 bytes a bead instead of 400.
+                        let (body, sphere) = (&mut bodies[k], &mut spheres[k]);
+                        let (ri, im, ii) = (sphere.r, body.im, body.ii);
                         // Only the walls that were within reach at the last rebuild (the others'
                         // histories are zero): most beads touch none.
                         let mut mask = wall_mask.get(i).copied().unwrap_or(0);
@@ -566,7 +594,7 @@ impl System {
                             mask &= mask - 1;
                             let wall = &walls[w];
                             let hs = &mut wshear[k * nw + w];
-                            let Some((dist, nrm)) = wall.separation_within(&pos[k], ri) else {
+                            let Some((dist, nrm)) = wall.separation_within(&sphere.x, ri) else {
                                 if *hs != Vec3::zeros() {
                                     *hs = Vec3::zeros();
                                 }
@@ -577,14 +605,13 @@ impl System {
                             };
                             let delta = ri - dist;
                             max_ov = max_ov.max(0.5 * delta / ri);
-                            let ii = inv_inertia[i];
                             let m = 1.0 / im;
                             let input = ContactInput {
                                 n: nrm,
                                 delta,
-                                v_rel: vel[k],
-                                w_arm: ri * omega[k],
-                                w_rel: omega[k],
+                                v_rel: body.v,
+                                w_arm: ri * body.w,
+                                w_rel: body.w,
                                 m_eff: m,
                                 r_eff: ri,
                                 i_roll: 1.0 / ii + m * ri * ri,
@@ -607,22 +634,20 @@ impl System {
                             f += out.force;
                             t += -ri * out.n_cross_ft + out.m_roll;
                         }
-                        // Within a run the fused kick below consumes the force; it is kept
-                        // only at the end of a call, for the next call's first kick.
+                        if im > 0.0 {
+                            let forcing = (f, t, im, ii);
+                            half_kick(step, forcing, &mut body.v, &mut body.w);
+                            if fuse_next {
+                                let motion = (&mut sphere.x, &mut body.v, &mut body.w);
+                                kick_drift_one(step, forcing, motion, &x_ref[i], &mut drift);
+                            }
+                        }
+                        // At the end of a call the particles get the state, and the force
+                        // for the next call's first kick.
                         if !fuse_next {
                             force[k] = f;
                             torque[k] = t;
-                        }
-                        if im > 0.0 {
-                            let forcing = (f, t, im, inv_inertia[i]);
-                            half_kick(step, forcing, &mut vel[k], &mut omega[k]);
-                            if fuse_next {
-                                let motion = (&mut pos[k], &mut vel[k], &mut omega[k]);
-                                let copies = (bodies.get_mut(k), spheres.get_mut(k));
-                                kick_drift_one(
-                                    step, forcing, motion, copies, &x_ref[i], &mut drift,
-                                );
-                            }
+                            (pos[k], vel[k], omega[k]) = (sphere.x, body.v, body.w);
                         }
                     }
                     (max_ov, drift)
@@ -638,6 +663,7 @@ impl System {
         }
         self.stats.times.pair_force_s += (t1 - t0).as_secs_f64();
         self.stats.times.gather_wall_s += (t2 - t1).as_secs_f64();
+        self.copies_ahead = fuse_next;
         fuse_next.then_some(drift)
     }
 
@@ -841,15 +867,13 @@ fn half_kick(
     *omega += 0.5 * s.dt * ii * t;
 }
 
-/// Half kick with `forcing` (force, torque, 1/m, 1/I) and drift of one mobile particle, its
-/// copies for the pair kernel refreshed, the flux plane and the displacement since the last
-/// rebuild checked.
+/// Half kick with `forcing` (force, torque, 1/m, 1/I) and drift of one mobile particle, the
+/// flux plane and the displacement since the last rebuild checked.
 #[inline(always)]
 fn kick_drift_one(
     s: StepConsts,
     (f, t, im, ii): (Vec3, Vec3, f64, f64),
     (pos, vel, omega): (&mut Vec3, &mut Vec3, &mut Vec3),
-    (body, sphere): (Option<&mut Body>, Option<&mut Sphere>),
     x_ref: &Vec3,
     out: &mut DriftOut,
 ) {
@@ -861,13 +885,6 @@ fn kick_drift_one(
         if yo != yn && pos.x >= fp.x_min && pos.x <= fp.x_max {
             out.through += if yo { 1.0 / im } else { -1.0 / im };
         }
-    }
-    // The pair kernel's copy (radius and masses change only at a rebuild).
-    if let Some(b) = body {
-        (b.v, b.w) = (*vel, *omega);
-    }
-    if let Some(sp) = sphere {
-        sp.x = *pos;
     }
     // A non-finite position (x_ref is finite) makes d2 infinite or NaN: one test for both.
     let d2 = (*pos - x_ref).norm_squared();
