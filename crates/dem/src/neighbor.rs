@@ -187,15 +187,21 @@ impl CellGrid {
     #[inline]
     fn coords(&self, p: &Vec3) -> [usize; 3] {
         let mut c = [0usize; 3];
+        // `as usize` truncates, which is the floor of a non-negative value, and saturates
+        // (NaN → 0, so a non-finite particle lands in cell 0): no libm call per particle.
         for a in 0..3 {
             c[a] = match self.periods[a] {
                 Some((o, l)) => {
-                    let f = ((p[a] - o).rem_euclid(l) * self.inv_h[a]).floor();
-                    // `as usize` saturates (NaN → 0), so a non-finite particle lands in cell 0.
-                    (f as usize).min(self.dims[a] - 1)
+                    let x = p[a] - o;
+                    let x = if (0.0..l).contains(&x) {
+                        x
+                    } else {
+                        x.rem_euclid(l)
+                    };
+                    ((x * self.inv_h[a]) as usize).min(self.dims[a] - 1)
                 }
                 None => {
-                    let f = ((p[a] - self.origin[a]) * self.inv_h[a]).floor();
+                    let f = (p[a] - self.origin[a]) * self.inv_h[a];
                     let k = if f < 0.0 { 0 } else { f as usize };
                     k.min(self.dims[a] - 1)
                 }
@@ -317,10 +323,6 @@ impl OldHistory {
                 }
             }
         }
-        // Without reordering the rows come out sorted already (each row's j ascend).
-        if !entries.is_sorted_by_key(|e| (e.0, e.1)) {
-            entries.sort_unstable_by_key(|e| (e.0, e.1));
-        }
         let mut offsets = vec![0u32; n + 1];
         for e in &entries {
             offsets[e.0 as usize + 1] += 1;
@@ -328,11 +330,33 @@ impl OldHistory {
         for a in 0..n {
             offsets[a + 1] += offsets[a];
         }
+        // Without reordering the rows come out sorted already (each row's j ascend). After
+        // it, the entries are bucketed by row (a counting sort: the particles are renumbered
+        // at every rebuild, and a comparison sort of all entries cost a fifth of the
+        // rebuild) and each short row is sorted by its `b`.
+        let mut sorted: Vec<(u32, Vec3, Vec3)> = Vec::with_capacity(entries.len());
+        if entries.is_sorted_by_key(|e| (e.0, e.1)) {
+            sorted.extend(entries.iter().map(|e| (e.1, e.2, e.3)));
+        } else {
+            sorted.resize(entries.len(), (0, Vec3::zeros(), Vec3::zeros()));
+            let mut fill: Vec<u32> = offsets[..n].to_vec();
+            for e in &entries {
+                let slot = &mut fill[e.0 as usize];
+                sorted[*slot as usize] = (e.1, e.2, e.3);
+                *slot += 1;
+            }
+            for a in 0..n {
+                let row = &mut sorted[offsets[a] as usize..offsets[a + 1] as usize];
+                if !row.is_sorted_by_key(|e| e.0) {
+                    row.sort_unstable_by_key(|e| e.0);
+                }
+            }
+        }
         OldHistory {
             offsets,
-            b: entries.iter().map(|e| e.1).collect(),
-            shear: entries.iter().map(|e| e.2).collect(),
-            roll: entries.iter().map(|e| e.3).collect(),
+            b: sorted.iter().map(|e| e.0).collect(),
+            shear: sorted.iter().map(|e| e.1).collect(),
+            roll: sorted.iter().map(|e| e.2).collect(),
         }
     }
 
