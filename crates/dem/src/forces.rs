@@ -398,11 +398,13 @@ fn rows_batched_in(
     };
     let mut lanes = Lanes::default();
     let mut res = LanesOut::default();
-    // (entry, i, j) of each queued lane.
-    let mut queued = [(0usize, 0usize, 0usize); LANES];
+    // Row and entry (relative to the block) of each queued lane, one word each: one store
+    // per listed pair instead of three.
+    let mut queued = [0u64; LANES];
     let mut n = 0;
     for (i, range) in rows {
         let Sphere { x: xi, r: ri } = k.spheres[i];
+        let row_tag = (i as u64) << 32;
         for e in range {
             let j = k.js[e] as usize;
             let sj = &k.spheres[j];
@@ -424,10 +426,10 @@ fn rows_batched_in(
                 lanes.shear[a][n] = sh[a];
             }
             *sh = Vec3::zeros();
-            queued[n] = (local, i, j);
+            queued[n] = row_tag | local as u64;
             n += usize::from(touch);
             if n == LANES {
-                gather_motion(k, &queued, &mut lanes);
+                gather_motion(k, &queued, out.entry_base, &mut lanes);
                 contact_lanes(&c, &lanes, &mut res);
                 scatter(k, &queued, &res, out, s);
                 n = 0;
@@ -435,7 +437,7 @@ fn rows_batched_in(
         }
     }
     if n > 0 {
-        gather_motion(k, &queued[..n], &mut lanes);
+        gather_motion(k, &queued[..n], out.entry_base, &mut lanes);
         // Unused lanes repeat lane 0, so they compute something finite; they are dropped.
         for l in n..LANES {
             for a in 0..3 {
@@ -453,11 +455,19 @@ fn rows_batched_in(
     }
 }
 
+/// Row and entry (relative to the block) of a queued pair.
+#[inline(always)]
+fn unpack(q: u64) -> (usize, usize) {
+    ((q >> 32) as usize, (q & 0xffff_ffff) as usize)
+}
+
 /// The motion of the queued pairs into their lanes: relative velocity, the rotation's arm
 /// (r_i ω_i + r_j ω_j) and the inverse masses. Read only for touching pairs.
 #[inline(always)]
-fn gather_motion(k: &Kernel<'_>, queued: &[(usize, usize, usize)], lanes: &mut Lanes) {
-    for (l, &(_, i, j)) in queued.iter().enumerate() {
+fn gather_motion(k: &Kernel<'_>, queued: &[u64], base: usize, lanes: &mut Lanes) {
+    for (l, &q) in queued.iter().enumerate() {
+        let (i, local) = unpack(q);
+        let j = k.js[local + base] as usize;
         let (bi, bj) = (&k.bodies[i], &k.bodies[j]);
         let v = bi.v - bj.v;
         let arm = k.spheres[i].r * bi.w + k.spheres[j].r * bj.w;
@@ -475,12 +485,14 @@ fn gather_motion(k: &Kernel<'_>, queued: &[(usize, usize, usize)], lanes: &mut L
 #[inline(always)]
 fn scatter(
     k: &Kernel<'_>,
-    queued: &[(usize, usize, usize)],
+    queued: &[u64],
     res: &LanesOut,
     out: &mut Out<'_>,
     s: &mut PassStats,
 ) {
-    for (l, &(local, i, j)) in queued.iter().enumerate() {
+    for (l, &q) in queued.iter().enumerate() {
+        let (i, local) = unpack(q);
+        let j = k.js[local + out.entry_base] as usize;
         let f = Vec3::new(res.f[0][l], res.f[1][l], res.f[2][l]);
         let c = Vec3::new(res.c[0][l], res.c[1][l], res.c[2][l]);
         out.shear[local] = Vec3::new(res.shear[0][l], res.shear[1][l], res.shear[2][l]);
