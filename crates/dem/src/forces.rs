@@ -483,13 +483,7 @@ fn gather_motion(k: &Kernel<'_>, queued: &[u64], base: usize, lanes: &mut Lanes)
 /// Adds a batch's forces and friction torques to both bodies, in queue order, and stores the
 /// new histories.
 #[inline(always)]
-fn scatter(
-    k: &Kernel<'_>,
-    queued: &[u64],
-    res: &LanesOut,
-    out: &mut Out<'_>,
-    s: &mut PassStats,
-) {
+fn scatter(k: &Kernel<'_>, queued: &[u64], res: &LanesOut, out: &mut Out<'_>, s: &mut PassStats) {
     for (l, &q) in queued.iter().enumerate() {
         let (i, local) = unpack(q);
         let j = k.js[local + out.entry_base] as usize;
