@@ -104,6 +104,7 @@ pub(crate) fn pair_pass(
         split,
         far_rows,
         blocks,
+        block_weight,
         ..
     } = nl;
     let k = Kernel {
@@ -147,9 +148,9 @@ pub(crate) fn pair_pass(
             .zip(roll_parts)
             .zip(acc_ranges.iter().zip(&entry_ranges))
             .map(
-                |((((&b, acc), shear), roll), (&(acc_base, _), &(entry_base, end)))| Task {
+                |((((&b, acc), shear), roll), (&(acc_base, _), &(entry_base, _)))| Task {
                     rows: blocks[b]..blocks[b + 1],
-                    weight: end - entry_base + (blocks[b + 1] - blocks[b]),
+                    weight: block_weight[b],
                     out: Out {
                         acc,
                         acc_base,
@@ -198,14 +199,13 @@ pub(crate) fn pair_pass(
 /// One block of a phase: its rows and what it may write.
 struct Task<'s> {
     rows: std::ops::Range<usize>,
-    /// Its share of the work, for splitting a phase between threads: listed pairs plus rows.
+    /// Its expected cost, for splitting a phase between threads.
     weight: usize,
     out: Out<'s>,
 }
 
 /// Runs `tasks` (ascending blocks) on up to `threads` threads, each taking one contiguous run
-/// of blocks with about equal work (listed pairs and rows: the sparse top of a bed costs less
-/// per row than its dense bottom). Contiguous runs keep a thread on the same particles in
+/// of blocks with about equal expected cost (`NeighborList::block_weight`). Contiguous runs keep a thread on the same particles in
 /// both phases — and on the same index range as the per-particle passes, which rayon also
 /// splits in halves — so the force sums stay in that core's cache instead of moving between
 /// cores every phase. Which thread runs a block does not change any result.

@@ -27,6 +27,9 @@ pub(crate) struct NeighborList {
     /// Boundaries of the blocks of rows for the pair pass (see `forces`): every near entry
     /// of a row in block b has its `j` below the end of block b + 1.
     pub blocks: Vec<usize>,
+    /// Per block, its expected cost for splitting the pair pass between threads: rows, listed
+    /// pairs, and [`CONTACT_COST`] per pair in contact at the build.
+    pub block_weight: Vec<usize>,
     /// Positions at the last build, for the half-skin rebuild criterion.
     pub x_ref: Vec<Vec3>,
 }
@@ -509,6 +512,18 @@ pub(crate) fn rebuild(
         writes_below.push(top + 1);
     }
     nl.blocks = block_bounds(&writes_below, MIN_BLOCK);
+    nl.block_weight = nl
+        .blocks
+        .windows(2)
+        .map(|w| {
+            let (s, e) = (nl.offsets[w[0]] as usize, nl.offsets[w[1]] as usize);
+            let touching = nl.shear[s..e]
+                .iter()
+                .filter(|h| **h != Vec3::zeros())
+                .count();
+            (w[1] - w[0]) + (e - s) + CONTACT_COST * touching
+        })
+        .collect();
     nl.x_ref = bp.pos.to_vec();
     nl
 }
@@ -518,6 +533,11 @@ pub(crate) fn rebuild(
 fn reach_cap(n: usize) -> usize {
     (n / 8).max(64)
 }
+
+/// What a pair in contact costs in the pair pass, in listed pairs that are only tested
+/// (about 25 ns against 4 ns on the development machine): the dense bottom of a bed costs
+/// more per row than its loose top.
+const CONTACT_COST: usize = 6;
 
 /// Rows per block at least (less work than that is not worth a task).
 const MIN_BLOCK: usize = 64;

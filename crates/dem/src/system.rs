@@ -674,36 +674,48 @@ impl System {
         let nw = self.walls.len();
         let reach = self.cfg.skin;
         let (walls, p) = (&self.walls, &self.p);
-        self.wall_mask.clear();
-        self.wall_mask.extend((0..p.len()).map(|i| {
-            if p.inv_mass[i] == 0.0 {
-                return 0;
-            }
-            let mut m = 0u16;
-            for (w, wall) in walls.iter().enumerate() {
-                if wall.enabled
-                    && wall
-                        .separation_within(&p.pos[i], p.radius[i] + reach)
-                        .is_some()
-                {
-                    m |= 1 << w;
+        // Per particle, independent: in parallel (a rebuild's serial tail limits two threads).
+        self.wall_mask = (0..p.len())
+            .into_par_iter()
+            .with_min_len(CHUNK)
+            .map(|i| {
+                if p.inv_mass[i] == 0.0 {
+                    return 0;
                 }
-            }
-            m
-        }));
-        for (i, &m) in self.wall_mask.iter().enumerate() {
-            for w in 0..nw {
-                if m & (1 << w) == 0 {
-                    let k = i * nw + w;
-                    if self.wall_shear[k] != Vec3::zeros() {
-                        self.wall_shear[k] = Vec3::zeros();
-                    }
-                    if !self.wall_roll.is_empty() {
-                        self.wall_roll[k] = Vec3::zeros();
+                let mut m = 0u16;
+                for (w, wall) in walls.iter().enumerate() {
+                    if wall.enabled
+                        && wall
+                            .separation_within(&p.pos[i], p.radius[i] + reach)
+                            .is_some()
+                    {
+                        m |= 1 << w;
                     }
                 }
-            }
+                m
+            })
+            .collect();
+        if nw == 0 {
+            return;
         }
+        let mask = &self.wall_mask;
+        let clear = |i: usize, shear: &mut [Vec3]| {
+            for (w, h) in shear.iter_mut().enumerate() {
+                if mask[i] & (1 << w) == 0 && *h != Vec3::zeros() {
+                    *h = Vec3::zeros();
+                }
+            }
+        };
+        self.wall_shear
+            .par_chunks_mut(nw)
+            .enumerate()
+            .with_min_len(CHUNK)
+            .for_each(|(i, h)| clear(i, h));
+        self.wall_roll
+            .par_chunks_mut(nw)
+            .enumerate()
+            .with_min_len(CHUNK)
+            .for_each(|(i, h)| clear(i, h));
     }
 
     /// Translational plus rotational kinetic energy of the mobile particles (J).

@@ -173,9 +173,7 @@ pub fn build_system(
             recycle_y: discharge.then_some((-g.exit_depth, g.height)),
         },
         threads,
-        // Renumbering at every rebuild costs little (permuting ~600 B per bead) and lets the
-        // rebuild scan the half stencil over consecutive index ranges: half the candidates.
-        sort_every: 1,
+        sort_every: 20,
         // The orifice: beads leaving the hopper between its edges (with a diameter's margin
         // for the corner) count towards ṁ.
         flux_plane: Some(FluxPlane {
