@@ -414,27 +414,21 @@ pub(crate) fn rebuild(
                     // Each pair once: mobile–mobile from the lower index, mobile–fixed from
                     // the mobile side (fixed grit has no rows, so it never scans its cells).
                     let fixed_i = bp.inv_mass[i] == 0.0;
+                    // Within the cutoff at this build: the one test of both scans.
+                    let within = |ju: usize| {
+                        let mut d = pi - bp.pos[ju];
+                        image.apply(&mut d);
+                        let cut = ri + bp.radius[ju] + bp.skin;
+                        d.norm_squared() < cut * cut
+                    };
                     if forward {
                         grid.for_each_forward(i, &pi, |range| {
-                            for ju in range {
-                                let mut d = pi - bp.pos[ju];
-                                image.apply(&mut d);
-                                let cut = ri + bp.radius[ju] + bp.skin;
-                                if d.norm_squared() < cut * cut {
-                                    js.push(ju as u32);
-                                }
-                            }
+                            js.extend(range.filter(|&ju| within(ju)).map(|ju| ju as u32));
                         });
                     } else if !fixed_i {
                         grid.for_each_near(&pi, |j| {
                             let ju = j as usize;
-                            if ju == i || (ju < i && bp.inv_mass[ju] != 0.0) {
-                                return;
-                            }
-                            let mut d = pi - bp.pos[ju];
-                            image.apply(&mut d);
-                            let cut = ri + bp.radius[ju] + bp.skin;
-                            if d.norm_squared() < cut * cut {
+                            if ju != i && (ju > i || bp.inv_mass[ju] == 0.0) && within(ju) {
                                 js.push(j);
                             }
                         });
