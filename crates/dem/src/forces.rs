@@ -16,6 +16,9 @@ use crate::contact::{hooke_history, ContactInput};
 use crate::neighbor::{MinImage, NeighborList, Periods};
 use crate::system::SystemConfig;
 use crate::Vec3;
+use rayon::prelude::*;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::Mutex;
 
 /// Where a body is and how big: all that the test "do these two touch?" reads, 32 bytes, so
 /// that the neighbours of a slab of rows stay in the first-level cache while every listed
@@ -204,11 +207,14 @@ struct Task<'s> {
     out: Out<'s>,
 }
 
-/// Runs `tasks` (ascending blocks) on up to `threads` threads, each taking one contiguous run
-/// of blocks with about equal expected cost (`NeighborList::block_weight`). Contiguous runs keep a thread on the same particles in
+/// Runs `tasks` (ascending blocks) on up to `threads` threads. Each thread starts on a home
+/// run of contiguous blocks of about equal expected cost (`NeighborList::block_weight`) and
+/// takes them from the front; a thread that runs out takes the last block of the nearest
+/// run that still has some. Contiguous home runs keep a thread on the same particles in
 /// both phases — and on the same index range as the per-particle passes, which rayon also
-/// splits in halves — so the force sums stay in that core's cache instead of moving between
-/// cores every phase. Which thread runs a block does not change any result.
+/// splits in halves — so the force sums stay in that core's cache; taking from the back
+/// evens out what the weights mispredict and a core that the host slows down. Which thread
+/// runs a block does not change any result.
 fn run_split(
     tasks: &mut [Task<'_>],
     threads: usize,
@@ -220,22 +226,93 @@ fn run_split(
             .map(f)
             .fold(PassStats::default(), PassStats::merge);
     }
-    let total: usize = tasks.iter().map(|t| t.weight).sum();
-    let left_threads = threads / 2;
-    let target = total * left_threads / threads;
+    let parts = threads.min(tasks.len());
+    let home = home_runs(&tasks.iter().map(|t| t.weight).collect::<Vec<_>>(), parts);
+    // Per home run, its next block from the front and one past its last from the back.
+    let runs: Vec<AtomicU64> = home
+        .windows(2)
+        .map(|w| AtomicU64::new(pack(w[0], w[1])))
+        .collect();
+    let cells: Vec<Mutex<&mut Task<'_>>> = tasks.iter_mut().map(Mutex::new).collect();
+    let run_one = |b: usize| match cells[b].lock() {
+        Ok(mut t) => f(&mut t),
+        // A block is claimed once, so its lock is never contended nor poisoned by another
+        // claim; a panic inside `f` propagates through rayon before this could be seen.
+        Err(_) => PassStats::default(),
+    };
+    (0..parts)
+        .into_par_iter()
+        .with_max_len(1)
+        .map(|k| {
+            let mut s = PassStats::default();
+            while let Some(b) = claim(&runs[k], true) {
+                s = s.merge(run_one(b));
+            }
+            for dist in 1..parts {
+                for other in [k + dist, k.wrapping_sub(dist)] {
+                    if let Some(run) = runs.get(other) {
+                        while let Some(b) = claim(run, false) {
+                            s = s.merge(run_one(b));
+                        }
+                    }
+                }
+            }
+
+            s
+        })
+        .reduce(PassStats::default, PassStats::merge)
+}
+
+/// Cuts blocks of cost `weights` into `parts` contiguous runs of about equal cost (each one
+/// block at least): the `parts + 1` bounds.
+fn home_runs(weights: &[usize], parts: usize) -> Vec<usize> {
+    let total: usize = weights.iter().sum();
+    let mut bounds = vec![0];
     let mut acc = 0;
-    let mut cut = 0;
-    while cut < tasks.len() - 1 && acc + tasks[cut].weight / 2 < target {
-        acc += tasks[cut].weight;
-        cut += 1;
+    for (b, &w) in weights.iter().enumerate() {
+        let k = bounds.len();
+        if k == parts {
+            break;
+        }
+        // Close run k − 1 before block b once its cost reaches its share, keeping a block
+        // for each run still to come.
+        let target = total * k / parts;
+        let last = *bounds.last().unwrap_or(&0);
+        if b > last && (acc + w / 2 >= target || weights.len() - b <= parts - k) {
+            bounds.push(b);
+        }
+        acc += w;
     }
-    let cut = cut.max(1);
-    let (left, right) = tasks.split_at_mut(cut);
-    let (a, b) = rayon::join(
-        || run_split(left, left_threads, f),
-        || run_split(right, threads - left_threads, f),
-    );
-    a.merge(b)
+    while bounds.len() < parts {
+        let next = bounds.last().map_or(0, |&l| l + 1);
+        bounds.push(next.min(weights.len()));
+    }
+    bounds.push(weights.len());
+    bounds
+}
+
+fn pack(front: usize, back: usize) -> u64 {
+    ((front as u64) << 32) | back as u64
+}
+
+/// Takes the next block of a run from its front (or its back), if it has one left.
+fn claim(run: &AtomicU64, front: bool) -> Option<usize> {
+    let mut cur = run.load(Ordering::Acquire);
+    loop {
+        let (f, b) = ((cur >> 32) as usize, (cur & 0xffff_ffff) as usize);
+        if f >= b {
+            return None;
+        }
+        let (next, got) = if front {
+            (pack(f + 1, b), f)
+        } else {
+            (pack(f, b - 1), b - 1)
+        };
+        match run.compare_exchange_weak(cur, next, Ordering::AcqRel, Ordering::Acquire) {
+            Ok(_) => return Some(got),
+            Err(seen) => cur = seen,
+        }
+    }
 }
 
 /// Contacts evaluated together by [`contact_lanes`]: enough for the widest vector unit.
@@ -605,7 +682,10 @@ fn roll_inertia(imi: f64, iii: f64, ri: f64, imj: f64, iij: f64, rj: f64) -> f64
 }
 
 /// The disjoint, ascending pieces `ranges` of `data`.
-fn split_ranges<'a, T>(mut data: &'a mut [T], ranges: &[(usize, usize)]) -> Vec<&'a mut [T]> {
+pub(crate) fn split_ranges<'a, T>(
+    mut data: &'a mut [T],
+    ranges: &[(usize, usize)],
+) -> Vec<&'a mut [T]> {
     let mut out = Vec::with_capacity(ranges.len());
     let mut at = 0;
     for &(s, e) in ranges {
@@ -644,6 +724,68 @@ mod tests {
                     assert!(w[i] <= limit, "row {i} of block {k} writes to {}", w[i]);
                 }
             }
+        }
+    }
+
+    #[test]
+    fn home_runs_cut_contiguous_runs_of_about_equal_cost() {
+        let weights: Vec<usize> = (0..40).map(|b| 10 + (b * 7919) % 50).collect();
+        let total: usize = weights.iter().sum();
+        for parts in [1, 2, 3, 7, 40] {
+            let h = home_runs(&weights, parts);
+            assert_eq!(h.len(), parts + 1, "{parts}: {h:?}");
+            assert_eq!((h[0], h[parts]), (0, weights.len()));
+            assert!(h.windows(2).all(|w| w[1] > w[0]), "{parts}: {h:?}");
+            let widest = weights.iter().max().copied().unwrap_or(0);
+            for w in h.windows(2) {
+                let cost: usize = weights[w[0]..w[1]].iter().sum();
+                assert!(cost.abs_diff(total / parts) <= widest, "{parts}: {h:?}");
+            }
+        }
+        // More runs than blocks: the bounds stay within the blocks.
+        assert_eq!(home_runs(&[5, 5], 2), vec![0, 1, 2]);
+    }
+
+    /// Every block is run exactly once, whatever the number of threads and however the
+    /// threads steal from each other.
+    #[test]
+    fn run_split_runs_every_block_once() {
+        let weights: Vec<usize> = (0..37).map(|b| 1 + (b * 31) % 17).collect();
+        for threads in [1, 2, 3, 8] {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .expect("pool");
+            let mut tasks: Vec<Task<'_>> = weights
+                .iter()
+                .enumerate()
+                .map(|(b, &weight)| Task {
+                    rows: b..b + 1,
+                    weight,
+                    out: Out {
+                        acc: &mut [],
+                        acc_base: 0,
+                        shear: &mut [],
+                        roll: &mut [],
+                        entry_base: 0,
+                    },
+                })
+                .collect();
+            let ran = Mutex::new(Vec::new());
+            let stats = pool.install(|| {
+                run_split(&mut tasks, threads, &|t: &mut Task<'_>| {
+                    ran.lock().expect("lock").push(t.rows.start);
+                    PassStats {
+                        contacts: t.weight,
+                        max_overlap_over_d: t.rows.start as f64,
+                    }
+                })
+            });
+            let mut ran = ran.into_inner().expect("lock");
+            ran.sort_unstable();
+            assert_eq!(ran, (0..weights.len()).collect::<Vec<_>>(), "{threads} threads");
+            assert_eq!(stats.contacts, weights.iter().sum::<usize>());
+            assert_eq!(stats.max_overlap_over_d, (weights.len() - 1) as f64);
         }
     }
 

@@ -3,6 +3,7 @@
 
 use rayon::prelude::*;
 
+use crate::forces::split_ranges;
 use crate::Vec3;
 
 /// Rows of particles processed together. Fixed, so that the work split — and therefore
@@ -78,6 +79,22 @@ impl MinImage {
         m
     }
 
+    /// The nearest image of one difference along y (`axis` 0) or z (1), with selects instead
+    /// of branches: an open axis (infinite half-period) passes `x` through. The same values
+    /// as [`MinImage::apply`].
+    #[inline(always)]
+    pub fn wrap(&self, axis: usize, x: f64) -> f64 {
+        let (half, len) = (self.half[axis], self.len[axis]);
+        // Two selects in a row give the values of the `else if` of `apply`: after the first
+        // shift x − len ≥ −half, so the second cannot fire.
+        let x = if x > half { x - len } else { x };
+        if x < -half {
+            x + len
+        } else {
+            x
+        }
+    }
+
     #[inline(always)]
     pub fn apply(&self, d: &mut Vec3) {
         for a in 0..2 {
@@ -115,14 +132,18 @@ impl CellGrid {
     /// Bins `pos` into cells of width ≥ `h`. A periodic axis must be at least 3h long (the
     /// caller checks), so that the 27 neighbouring cells are distinct.
     pub fn build(pos: &[Vec3], h: f64, periods: Periods) -> Self {
-        let mut lo = Vec3::repeat(f64::INFINITY);
-        let mut hi = Vec3::repeat(f64::NEG_INFINITY);
-        for p in pos {
-            if p.iter().all(|c| c.is_finite()) {
-                lo = lo.inf(p);
-                hi = hi.sup(p);
-            }
-        }
+        let (mut lo, mut hi) = pos
+            .par_iter()
+            .with_min_len(CHUNK)
+            .filter(|p| p.iter().all(|c| c.is_finite()))
+            .fold(
+                || (Vec3::repeat(f64::INFINITY), Vec3::repeat(f64::NEG_INFINITY)),
+                |(lo, hi), p| (lo.inf(p), hi.sup(p)),
+            )
+            .reduce(
+                || (Vec3::repeat(f64::INFINITY), Vec3::repeat(f64::NEG_INFINITY)),
+                |a, b| (a.0.inf(&b.0), a.1.sup(&b.1)),
+            );
         if !lo.x.is_finite() {
             lo = Vec3::zeros();
             hi = Vec3::zeros();
@@ -162,15 +183,22 @@ impl CellGrid {
             periods,
             order: Vec::new(),
             start: Vec::new(),
-            cell_of: Vec::with_capacity(pos.len()),
+            cell_of: Vec::new(),
             sorted: false,
         };
         let ncell = dims[0] * dims[1] * dims[2];
+        // The binning in parallel (the caller runs this inside its pool), the counting sort
+        // after it in order.
+        let g = &grid;
+        let cell_of: Vec<u32> = pos
+            .par_iter()
+            .with_min_len(CHUNK)
+            .map(|p| g.cell_index(p) as u32)
+            .collect();
+        grid.cell_of = cell_of;
         let mut count = vec![0u32; ncell + 1];
-        for p in pos {
-            let c = grid.cell_index(p);
-            grid.cell_of.push(c as u32);
-            count[c + 1] += 1;
+        for &c in &grid.cell_of {
+            count[c as usize + 1] += 1;
         }
         for c in 0..ncell {
             count[c + 1] += count[c];
@@ -274,9 +302,10 @@ impl CellGrid {
         }
     }
 
-    /// Calls `f(j)` for every particle in the 27 cells around `p`.
+    /// Calls `f(range)` with the ranges of [`CellGrid::order`] that hold the particles of
+    /// the 27 cells around `p` (a row of three cells is one range).
     #[inline]
-    pub fn for_each_near(&self, p: &Vec3, mut f: impl FnMut(u32)) {
+    pub fn for_each_near(&self, p: &Vec3, mut f: impl FnMut(std::ops::Range<usize>)) {
         let [cx, cy, cz] = self.coords(p);
         let [nx, _, nz] = self.dims;
         let x_lo = cx.saturating_sub(1);
@@ -288,8 +317,8 @@ impl CellGrid {
                     self.start[row + x_lo] as usize,
                     self.start[row + x_hi + 1] as usize,
                 );
-                for &j in &self.order[s..e] {
-                    f(j);
+                if s < e {
+                    f(s..e);
                 }
             }
         }
@@ -380,122 +409,323 @@ pub(crate) struct BuildParams<'a> {
     pub has_roll: bool,
 }
 
+/// Where a rebuild finds the history of the pairs it lists.
+enum History<'a> {
+    /// The particles kept their numbers and every old row lists only `j > i` (no fixed
+    /// grit), ascending: old row `i` is itself the history of row `i`, merged in one walk.
+    Same(&'a NeighborList),
+    /// Renumbered (or with grit): re-filed by the new numbers first.
+    Refiled(OldHistory),
+}
+
+/// What the scan of one chunk of rows gives: the rows, and per row what the pair pass needs
+/// to know of it, so that the rebuild's serial tail is only prefix sums.
+#[derive(Default)]
+struct ChunkRows {
+    counts: Vec<u32>,
+    /// Per row, its near entries (`j ≤ i + reach cap`, the first ones).
+    near: Vec<u32>,
+    /// Per row, one past its highest mobile near `j` (or `i + 1`).
+    writes_below: Vec<usize>,
+    /// Per row, its pairs with history (in contact at the build).
+    touching: Vec<u32>,
+    far_rows: Vec<u32>,
+    js: Vec<u32>,
+    shear: Vec<Vec3>,
+    roll: Vec<Vec3>,
+}
+
+/// A row's candidates are filtered into this buffer with no branch per candidate (whether a
+/// candidate is within the cutoff is a coin toss), and flushed when it fills.
+const ROW_BUF: usize = 64;
+
 /// Builds the new list from `grid` and carries the history of `old` (whose indices map to the
-/// new ones through `inv_perm`, when the particles were reordered).
+/// new ones through `inv_perm`, when the particles were reordered). The new list reuses the
+/// old one's memory: fresh pages for a megabyte of entries at every rebuild cost more than
+/// filling them.
+///
+/// Everything per row — the scan, the history, the near/far split, how far a row writes —
+/// is done in parallel chunks of rows; what is left is concatenation and prefix sums.
 pub(crate) fn rebuild(
     bp: &BuildParams<'_>,
     grid: &CellGrid,
-    old: &NeighborList,
+    old: NeighborList,
     inv_perm: Option<&[u32]>,
     pool: &rayon::ThreadPool,
 ) -> NeighborList {
     let n = bp.pos.len();
-    let hist = OldHistory::collect(old, n, inv_perm, bp.has_roll);
+    let all_mobile = bp.inv_mass.iter().all(|&m| m != 0.0);
+    let hist = if inv_perm.is_none() && all_mobile && old.offsets.len() == n + 1 {
+        History::Same(&old)
+    } else {
+        History::Refiled(OldHistory::collect(&old, n, inv_perm, bp.has_roll))
+    };
     let nchunks = n.div_ceil(CHUNK);
     let cap = reach_cap(n);
     let image = MinImage::new(&bp.periods);
     // The half-stencil scan needs consecutive cell runs, and a pair with fixed grit is
     // listed from its mobile side whatever the indices: with grit, the full scan.
-    let forward = grid.sorted && bp.inv_mass.iter().all(|&m| m != 0.0);
-    type Rows = (Vec<u32>, Vec<u32>, Vec<Vec3>, Vec<Vec3>);
-    let chunks: Vec<Rows> = pool.install(|| {
+    let forward = grid.sorted && all_mobile;
+    // Positions and radii in cell order: a cell's candidates are then read as one stream
+    // instead of through `order`, one dependent load each, and tested eight at a time.
+    let cells = pool.install(|| CellOrdered::of(grid, bp));
+    let scan = Scan {
+        bp,
+        grid,
+        cells: &cells,
+        hist: &hist,
+        cap,
+        image,
+        forward,
+        all_mobile,
+    };
+    let chunks: Vec<ChunkRows> = pool.install(|| {
         (0..nchunks)
             .into_par_iter()
-            .map(|c| {
-                let (i0, i1) = (c * CHUNK, ((c + 1) * CHUNK).min(n));
-                let mut counts = Vec::with_capacity(i1 - i0);
-                let mut js: Vec<u32> = Vec::with_capacity((i1 - i0) * 8);
-                let mut shear = Vec::with_capacity((i1 - i0) * 8);
-                let mut roll = Vec::new();
-                for i in i0..i1 {
-                    let row_start = js.len();
-                    let pi = bp.pos[i];
-                    let ri = bp.radius[i];
-                    // Each pair once: mobile–mobile from the lower index, mobile–fixed from
-                    // the mobile side (fixed grit has no rows, so it never scans its cells).
-                    let fixed_i = bp.inv_mass[i] == 0.0;
-                    // Within the cutoff at this build: the one test of both scans.
-                    let within = |ju: usize| {
-                        let mut d = pi - bp.pos[ju];
-                        image.apply(&mut d);
-                        let cut = ri + bp.radius[ju] + bp.skin;
-                        d.norm_squared() < cut * cut
-                    };
-                    if forward {
-                        grid.for_each_forward(i, &pi, |range| {
-                            js.extend(range.filter(|&ju| within(ju)).map(|ju| ju as u32));
-                        });
-                    } else if !fixed_i {
-                        grid.for_each_near(&pi, |j| {
-                            let ju = j as usize;
-                            if ju != i && (ju > i || bp.inv_mass[ju] == 0.0) && within(ju) {
-                                js.push(j);
-                            }
-                        });
-                    }
-                    // (The forward ranges come in ascending order but across a periodic
-                    // boundary.)
-                    if !js[row_start..].is_sorted() {
-                        js[row_start..].sort_unstable();
-                    }
-                    for &j in &js[row_start..] {
-                        // Old history is filed under (min, max); a row owned by the larger
-                        // index (mobile i, fixed j < i) sees it with the opposite sign.
-                        let (a, b, sign) = if (i as u32) < j {
-                            (i, j, 1.0)
-                        } else {
-                            (j as usize, i as u32, -1.0)
-                        };
-                        match hist.find(a, b) {
-                            Some(k) => {
-                                shear.push(sign * hist.shear[k]);
-                                if bp.has_roll {
-                                    roll.push(sign * hist.roll[k]);
-                                }
-                            }
-                            None => {
-                                shear.push(Vec3::zeros());
-                                if bp.has_roll {
-                                    roll.push(Vec3::zeros());
-                                }
-                            }
-                        }
-                    }
-                    counts.push((js.len() - row_start) as u32);
-                }
-                (counts, js, shear, roll)
-            })
+            .map(|c| scan_rows(&scan, c * CHUNK, ((c + 1) * CHUNK).min(n)))
             .collect()
     });
-    let total: usize = chunks.iter().map(|c| c.1.len()).sum();
-    let mut nl = NeighborList {
-        offsets: Vec::with_capacity(n + 1),
-        j: Vec::with_capacity(total),
-        shear: Vec::with_capacity(total),
-        roll: Vec::with_capacity(if bp.has_roll { total } else { 0 }),
+    let total: usize = chunks.iter().map(|c| c.js.len()).sum();
+    drop(hist);
+    let mut nl = old;
+    nl.offsets.clear();
+    nl.j.clear();
+    nl.shear.clear();
+    nl.roll.clear();
+    nl.split.clear();
+    nl.far_rows.clear();
+    let mut writes_below = Vec::with_capacity(n);
+    let mut touching = Vec::with_capacity(n);
+    let mut at = 0u32;
+    nl.offsets.push(0);
+    for c in &chunks {
+        for (&count, &near) in c.counts.iter().zip(&c.near) {
+            nl.split.push(at + near);
+            at += count;
+            nl.offsets.push(at);
+        }
+        nl.far_rows.extend_from_slice(&c.far_rows);
+        writes_below.extend_from_slice(&c.writes_below);
+        touching.extend_from_slice(&c.touching);
+    }
+    // The entries (a megabyte or so) are copied into place in parallel.
+    let pieces: Vec<(usize, usize)> = chunks
+        .iter()
+        .scan(0, |at, c| {
+            let s = *at;
+            *at += c.js.len();
+            Some((s, *at))
+        })
+        .collect();
+    pool.install(|| {
+        nl.j.resize(total, 0);
+        nl.shear.resize(total, Vec3::zeros());
+        if bp.has_roll {
+            nl.roll.resize(total, Vec3::zeros());
+        }
+        let roll_parts = if bp.has_roll {
+            split_ranges(&mut nl.roll, &pieces)
+        } else {
+            pieces.iter().map(|_| <&mut [Vec3]>::default()).collect()
+        };
+        split_ranges(&mut nl.j, &pieces)
+            .into_par_iter()
+            .zip(split_ranges(&mut nl.shear, &pieces))
+            .zip(roll_parts)
+            .zip(&chunks)
+            .for_each(|(((j, shear), roll), c)| {
+                j.copy_from_slice(&c.js);
+                shear.copy_from_slice(&c.shear);
+                roll.copy_from_slice(&c.roll);
+            });
+    });
+    nl.blocks = block_bounds(&writes_below, MIN_BLOCK);
+    nl.block_weight = nl
+        .blocks
+        .windows(2)
+        .map(|w| {
+            let (s, e) = (nl.offsets[w[0]] as usize, nl.offsets[w[1]] as usize);
+            let in_contact: usize = touching[w[0]..w[1]].iter().map(|&t| t as usize).sum();
+            (w[1] - w[0]) + (e - s) + CONTACT_COST * in_contact
+        })
+        .collect();
+    nl.x_ref.clear();
+    nl.x_ref.extend_from_slice(bp.pos);
+    nl
+}
+
+/// Positions and radii of the particles in cell order ([`CellGrid::order`]), one array per
+/// coordinate, so that the candidate test runs across vector lanes.
+struct CellOrdered {
+    x: Vec<f64>,
+    y: Vec<f64>,
+    z: Vec<f64>,
+    r: Vec<f64>,
+}
+
+impl CellOrdered {
+    fn of(grid: &CellGrid, bp: &BuildParams<'_>) -> Self {
+        let col = |f: &(dyn Fn(usize) -> f64 + Sync)| -> Vec<f64> {
+            grid.order
+                .par_iter()
+                .with_min_len(CHUNK)
+                .map(|&j| f(j as usize))
+                .collect()
+        };
+        // One group of lanes of padding, read past a range's end and never kept.
+        let pad = |mut v: Vec<f64>| {
+            v.resize(v.len() + SCAN_LANES, 0.0);
+            v
+        };
+        CellOrdered {
+            x: pad(col(&|j| bp.pos[j].x)),
+            y: pad(col(&|j| bp.pos[j].y)),
+            z: pad(col(&|j| bp.pos[j].z)),
+            r: pad(col(&|j| bp.radius[j])),
+        }
+    }
+}
+
+/// What the scan of a chunk of rows reads.
+struct Scan<'a> {
+    bp: &'a BuildParams<'a>,
+    grid: &'a CellGrid,
+    cells: &'a CellOrdered,
+    hist: &'a History<'a>,
+    cap: usize,
+    image: MinImage,
+    forward: bool,
+    all_mobile: bool,
+}
+
+/// Candidates tested together by [`test_range`].
+const SCAN_LANES: usize = 8;
+
+/// The squared distance between a particle at (x, y, z) of radius r and one at `p` of radius
+/// `rp`, and the squared cutoff: the one test of both scans is `d² < cut²`. The same
+/// arithmetic as `(p − x).norm_squared()` with [`MinImage::apply`] and `(rp + r + skin)²`,
+/// written with selects so that lanes vectorize.
+#[inline(always)]
+fn separation(p: &Vec3, rp: f64, skin: f64, image: &MinImage, c: [f64; 4]) -> (f64, f64) {
+    let [x, y, z, r] = c;
+    let dx = p.x - x;
+    let dy = image.wrap(0, p.y - y);
+    let dz = image.wrap(1, p.z - z);
+    let cut = rp + r + skin;
+    (dx * dx + dy * dy + dz * dz, cut * cut)
+}
+
+/// Calls `keep(k)` for every `k` of `range` (cell order) within the cutoff, in order; the
+/// tests run [`SCAN_LANES`] at a time.
+#[inline(always)]
+fn test_range(
+    cells: &CellOrdered,
+    range: std::ops::Range<usize>,
+    p: &Vec3,
+    rp: f64,
+    skin: f64,
+    image: &MinImage,
+    mut keep: impl FnMut(usize),
+) {
+    let (mut k, e) = (range.start, range.end);
+    // Whole groups of lanes, the last one partly past the range (the columns are padded):
+    // no scalar remainder, whose per-range cost was most of the scan.
+    while k < e {
+        let (Some(x), Some(y), Some(z), Some(r)) = (
+            cells.x[k..].first_chunk::<SCAN_LANES>(),
+            cells.y[k..].first_chunk::<SCAN_LANES>(),
+            cells.z[k..].first_chunk::<SCAN_LANES>(),
+            cells.r[k..].first_chunk::<SCAN_LANES>(),
+        ) else {
+            break;
+        };
+        // Squared distance and squared cutoff per lane, as arrays (so that the loop is one
+        // vector expression), compared in the scalar loop that keeps them.
+        let (mut d2, mut c2) = ([0.0; SCAN_LANES], [0.0; SCAN_LANES]);
+        for l in 0..SCAN_LANES {
+            (d2[l], c2[l]) = separation(p, rp, skin, image, [x[l], y[l], z[l], r[l]]);
+        }
+        let mut hits = 0u32;
+        for l in 0..SCAN_LANES {
+            hits |= u32::from(d2[l] < c2[l]) << l;
+        }
+        // Only the lanes within the range; then one iteration per hit (about one candidate
+        // in ten), not per lane.
+        hits &= (1u32 << (e - k).min(SCAN_LANES)) - 1;
+        while hits != 0 {
+            keep(k + hits.trailing_zeros() as usize);
+            hits &= hits - 1;
+        }
+        k += SCAN_LANES;
+    }
+}
+
+/// The rows `i0..i1`: their neighbours, history, near/far split and reach.
+///
+/// Compiled for AVX-512, for AVX2 and for the baseline, chosen at run time; the candidate
+/// tests are exact comparisons, so every width lists the same pairs.
+#[multiversion::multiversion(targets("x86_64+avx512f+avx512vl+avx2+fma", "x86_64+avx2+fma",))]
+fn scan_rows(sc: &Scan<'_>, i0: usize, i1: usize) -> ChunkRows {
+    let (bp, grid) = (sc.bp, sc.grid);
+    let rows = i1 - i0;
+    let mut out = ChunkRows {
+        counts: Vec::with_capacity(rows),
+        near: Vec::with_capacity(rows),
+        writes_below: Vec::with_capacity(rows),
+        touching: Vec::with_capacity(rows),
+        js: Vec::with_capacity(rows * 8),
+        shear: Vec::with_capacity(rows * 8),
         ..Default::default()
     };
-    nl.offsets.push(0);
-    let mut acc = 0u32;
-    for (counts, js, shear, roll) in chunks {
-        for c in counts {
-            acc += c;
-            nl.offsets.push(acc);
+    let mut buf = [0u32; ROW_BUF];
+    for i in i0..i1 {
+        let row_start = out.js.len();
+        let pi = bp.pos[i];
+        let ri = bp.radius[i];
+        let mut m = 0;
+        // Every pair within the cutoff is written into slot `m`, and only one of this row
+        // advances it.
+        let mut keep = |j: u32, ok: bool, js: &mut Vec<u32>| {
+            buf[m] = j;
+            m += usize::from(ok);
+            if m == ROW_BUF {
+                js.extend_from_slice(&buf);
+                m = 0;
+            }
+        };
+        // Each pair once: mobile–mobile from the lower index, mobile–fixed from the mobile
+        // side (fixed grit has no rows, so it never scans its cells).
+        if sc.forward {
+            grid.for_each_forward(i, &pi, |range| {
+                test_range(sc.cells, range, &pi, ri, bp.skin, &sc.image, |k| {
+                    keep(k as u32, true, &mut out.js);
+                });
+            });
+        } else if bp.inv_mass[i] != 0.0 {
+            grid.for_each_near(&pi, |range| {
+                test_range(sc.cells, range, &pi, ri, bp.skin, &sc.image, |k| {
+                    let j = grid.order[k];
+                    let ju = j as usize;
+                    // Half of them are the other row's: no branch on that either.
+                    let mine = ju > i || (!sc.all_mobile && bp.inv_mass[ju] == 0.0 && ju != i);
+                    keep(j, mine, &mut out.js);
+                });
+            });
         }
-        nl.j.extend_from_slice(&js);
-        nl.shear.extend_from_slice(&shear);
-        nl.roll.extend_from_slice(&roll);
-    }
-    // Near/far split of each (ascending) row, and how far each row's near entries write.
-    nl.split = Vec::with_capacity(n);
-    let mut writes_below = Vec::with_capacity(n);
-    for i in 0..n {
-        let (s, e) = (nl.offsets[i] as usize, nl.offsets[i + 1] as usize);
-        let row = &nl.j[s..e];
-        let near = row.partition_point(|&j| (j as usize) <= i + cap);
-        nl.split.push((s + near) as u32);
+        out.js.extend_from_slice(&buf[..m]);
+        let row = &mut out.js[row_start..];
+        // (The full scan goes in cell order, the forward ranges across a periodic boundary
+        // wrap.)
+        if !row.is_sorted() {
+            row.sort_unstable();
+        }
+        let row = &out.js[row_start..];
+        let touching = sc
+            .hist
+            .carry(i, row, bp.has_roll, &mut out.shear, &mut out.roll);
+        let near = row.partition_point(|&j| (j as usize) <= i + sc.cap);
         if near < row.len() {
-            nl.far_rows.push(i as u32);
+            out.far_rows.push(i as u32);
         }
         let top = row[..near]
             .iter()
@@ -503,23 +733,73 @@ pub(crate) fn rebuild(
             .map(|&j| j as usize)
             .find(|&j| j > i && bp.inv_mass[j] != 0.0)
             .unwrap_or(i);
-        writes_below.push(top + 1);
+        out.counts.push(row.len() as u32);
+        out.near.push(near as u32);
+        out.writes_below.push(top + 1);
+        out.touching.push(touching);
     }
-    nl.blocks = block_bounds(&writes_below, MIN_BLOCK);
-    nl.block_weight = nl
-        .blocks
-        .windows(2)
-        .map(|w| {
-            let (s, e) = (nl.offsets[w[0]] as usize, nl.offsets[w[1]] as usize);
-            let touching = nl.shear[s..e]
-                .iter()
-                .filter(|h| **h != Vec3::zeros())
-                .count();
-            (w[1] - w[0]) + (e - s) + CONTACT_COST * touching
-        })
-        .collect();
-    nl.x_ref = bp.pos.to_vec();
-    nl
+    out
+}
+
+impl History<'_> {
+    /// Appends the history of row `i`'s pairs `row` (ascending) to `shear` (and `roll`), zero
+    /// for a new pair; returns how many have some.
+    #[inline]
+    fn carry(
+        &self,
+        i: usize,
+        row: &[u32],
+        has_roll: bool,
+        shear: &mut Vec<Vec3>,
+        roll: &mut Vec<Vec3>,
+    ) -> u32 {
+        let mut touching = 0;
+        match self {
+            History::Same(old) => {
+                let (s, e) = (old.offsets[i] as usize, old.offsets[i + 1] as usize);
+                let (old_j, old_shear) = (&old.j[s..e], &old.shear[s..e]);
+                let old_roll = if has_roll && !old.roll.is_empty() {
+                    &old.roll[s..e]
+                } else {
+                    &[]
+                };
+                let mut k = 0;
+                for &j in row {
+                    while k < old_j.len() && old_j[k] < j {
+                        k += 1;
+                    }
+                    let hit = k < old_j.len() && old_j[k] == j;
+                    let h = if hit { old_shear[k] } else { Vec3::zeros() };
+                    touching += u32::from(h != Vec3::zeros());
+                    shear.push(h);
+                    if has_roll {
+                        roll.push(old_roll.get(k).copied().filter(|_| hit).unwrap_or_default());
+                    }
+                }
+            }
+            History::Refiled(hist) => {
+                for &j in row {
+                    // Old history is filed under (min, max); a row owned by the larger
+                    // index (mobile i, fixed j < i) sees it with the opposite sign.
+                    let (a, b, sign) = if (i as u32) < j {
+                        (i, j, 1.0)
+                    } else {
+                        (j as usize, i as u32, -1.0)
+                    };
+                    let (h, r) = match hist.find(a, b) {
+                        Some(k) => (sign * hist.shear[k], sign * hist.roll[k]),
+                        None => (Vec3::zeros(), Vec3::zeros()),
+                    };
+                    touching += u32::from(h != Vec3::zeros());
+                    shear.push(h);
+                    if has_roll {
+                        roll.push(r);
+                    }
+                }
+            }
+        }
+        touching
+    }
 }
 
 /// Entries with `j − i` beyond this are "far": after a sort along the grid only pairs across
@@ -615,9 +895,8 @@ mod tests {
             let mut fwd = CellGrid::build(&pos, h, periods);
             assert!(fwd.order.iter().enumerate().all(|(k, &o)| k == o as usize));
             fwd.sorted = true;
-            let old = NeighborList::default();
-            let a = rebuild(&bp, &full, &old, None, &pool);
-            let b = rebuild(&bp, &fwd, &old, None, &pool);
+            let a = rebuild(&bp, &full, NeighborList::default(), None, &pool);
+            let b = rebuild(&bp, &fwd, NeighborList::default(), None, &pool);
             assert!(a.j.len() > 3 * pos.len(), "{} pairs", a.j.len());
             assert_eq!(a.offsets, b.offsets, "{periods:?}");
             assert_eq!(a.j, b.j, "{periods:?}");

@@ -420,22 +420,34 @@ impl System {
         self.sync_particles();
         self.need_rebuild = false;
         self.stats.rebuilds += 1;
-        if let Some((lo, hi)) = self.cfg.domain.recycle_y {
-            let period = hi - lo;
-            for i in 0..self.p.len() {
-                if self.p.inv_mass[i] > 0.0 && self.p.pos[i].y < lo {
-                    self.p.pos[i].y += period;
-                    self.stats.recycled += 1;
-                }
-            }
-        }
-        if let Some((z0, z1)) = self.cfg.domain.periodic_z {
-            let l = z1 - z0;
-            for x in &mut self.p.pos {
-                if x.z < z0 || x.z >= z1 {
-                    x.z -= l * ((x.z - z0) / l).floor();
-                }
-            }
+        // Per particle and independent, so in parallel: on two threads a rebuild's serial
+        // tail is what the second core waits for.
+        let (recycle, periodic_z) = (self.cfg.domain.recycle_y, self.cfg.domain.periodic_z);
+        if recycle.is_some() || periodic_z.is_some() {
+            let p = &mut self.p;
+            let recycled: u64 = p
+                .pos
+                .par_iter_mut()
+                .zip(p.inv_mass.par_iter())
+                .with_min_len(CHUNK)
+                .map(|(x, &im)| {
+                    let mut moved = 0;
+                    if let Some((lo, hi)) = recycle {
+                        if im > 0.0 && x.y < lo {
+                            x.y += hi - lo;
+                            moved = 1;
+                        }
+                    }
+                    if let Some((z0, z1)) = periodic_z {
+                        let l = z1 - z0;
+                        if x.z < z0 || x.z >= z1 {
+                            x.z -= l * ((x.z - z0) / l).floor();
+                        }
+                    }
+                    moved
+                })
+                .sum();
+            self.stats.recycled += recycled;
         }
         let h = 2.0 * self.max_r + self.cfg.skin;
         let periods = self.periods();
@@ -481,7 +493,8 @@ impl System {
             periods,
             has_roll: matches!(self.cfg.rolling, RollingModel::Epsd { .. }),
         };
-        self.nl = neighbor::rebuild(&bp, &grid, &self.nl, inv_perm.as_deref(), &self.pool);
+        let old = std::mem::take(&mut self.nl);
+        self.nl = neighbor::rebuild(&bp, &grid, old, inv_perm.as_deref(), &self.pool);
         self.rebuild_wall_masks();
         self.refill_bodies();
     }
@@ -493,11 +506,15 @@ impl System {
         }
         self.copies_ahead = false;
         let p = &mut self.p;
-        for (i, (b, sp)) in self.bodies.iter().zip(&self.spheres).enumerate() {
-            p.pos[i] = sp.x;
-            p.vel[i] = b.v;
-            p.omega[i] = b.w;
-        }
+        p.pos
+            .par_iter_mut()
+            .zip(p.vel.par_iter_mut())
+            .zip(p.omega.par_iter_mut())
+            .zip(self.bodies.par_iter().zip(self.spheres.par_iter()))
+            .with_min_len(CHUNK)
+            .for_each(|(((x, v), w), (b, sp))| {
+                (*x, *v, *w) = (sp.x, b.v, b.w);
+            });
     }
 
     /// Copies the particles into the pair kernel's records (after a rebuild has moved or
@@ -506,17 +523,27 @@ impl System {
     fn refill_bodies(&mut self) {
         let p = &self.p;
         self.spheres.clear();
-        self.spheres.extend((0..p.len()).map(|i| Sphere {
-            x: p.pos[i],
-            r: p.radius[i],
-        }));
+        self.spheres.par_extend(
+            (0..p.len())
+                .into_par_iter()
+                .with_min_len(CHUNK)
+                .map(|i| Sphere {
+                    x: p.pos[i],
+                    r: p.radius[i],
+                }),
+        );
         self.bodies.clear();
-        self.bodies.extend((0..p.len()).map(|i| Body {
-            v: p.vel[i],
-            im: p.inv_mass[i],
-            w: p.omega[i],
-            ii: p.inv_inertia[i],
-        }));
+        self.bodies.par_extend(
+            (0..p.len())
+                .into_par_iter()
+                .with_min_len(CHUNK)
+                .map(|i| Body {
+                    v: p.vel[i],
+                    im: p.inv_mass[i],
+                    w: p.omega[i],
+                    ii: p.inv_inertia[i],
+                }),
+        );
         self.acc.clear();
         self.acc.resize(p.len(), Acc::default());
     }
