@@ -783,7 +783,11 @@ mod tests {
             });
             let mut ran = ran.into_inner().expect("lock");
             ran.sort_unstable();
-            assert_eq!(ran, (0..weights.len()).collect::<Vec<_>>(), "{threads} threads");
+            assert_eq!(
+                ran,
+                (0..weights.len()).collect::<Vec<_>>(),
+                "{threads} threads"
+            );
             assert_eq!(stats.contacts, weights.iter().sum::<usize>());
             assert_eq!(stats.max_overlap_over_d, (weights.len() - 1) as f64);
         }
