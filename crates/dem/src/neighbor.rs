@@ -494,6 +494,8 @@ pub(crate) fn rebuild(
     nl.roll.clear();
     nl.split.clear();
     nl.far_rows.clear();
+    nl.offsets.reserve_exact(n + 1);
+    nl.split.reserve_exact(n);
     let mut writes_below = Vec::with_capacity(n);
     let mut touching = Vec::with_capacity(n);
     let mut at = 0u32;
@@ -518,9 +520,13 @@ pub(crate) fn rebuild(
         })
         .collect();
     pool.install(|| {
+        // (Exactly: a doubling would keep twice the entries' memory for good.)
+        nl.j.reserve_exact(total);
+        nl.shear.reserve_exact(total);
         nl.j.resize(total, 0);
         nl.shear.resize(total, Vec3::zeros());
         if bp.has_roll {
+            nl.roll.reserve_exact(total);
             nl.roll.resize(total, Vec3::zeros());
         }
         let roll_parts = if bp.has_roll {
