@@ -80,8 +80,8 @@ impl MinImage {
     }
 
     /// The nearest image of one difference along y (`axis` 0) or z (1), with selects instead
-    /// of branches: an open axis (infinite half-period) passes `x` through. The same values
-    /// as [`MinImage::apply`].
+    /// of branches, so that the neighbour scan's lanes vectorize: an open axis (infinite
+    /// half-period) passes `x` through.
     #[inline(always)]
     pub fn wrap(&self, axis: usize, x: f64) -> f64 {
         let (half, len) = (self.half[axis], self.len[axis]);
@@ -102,12 +102,7 @@ impl MinImage {
             if self.len[a] == 0.0 {
                 continue;
             }
-            let x = d[a + 1];
-            if x > self.half[a] {
-                d[a + 1] = x - self.len[a];
-            } else if x < -self.half[a] {
-                d[a + 1] = x + self.len[a];
-            }
+            d[a + 1] = self.wrap(a, d[a + 1]);
         }
     }
 }

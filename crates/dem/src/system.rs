@@ -522,28 +522,23 @@ impl System {
     /// force sums.
     fn refill_bodies(&mut self) {
         let p = &self.p;
-        self.spheres.clear();
-        self.spheres.par_extend(
-            (0..p.len())
-                .into_par_iter()
-                .with_min_len(CHUNK)
-                .map(|i| Sphere {
+        (0..p.len())
+            .into_par_iter()
+            .with_min_len(CHUNK)
+            .map(|i| {
+                let sphere = Sphere {
                     x: p.pos[i],
                     r: p.radius[i],
-                }),
-        );
-        self.bodies.clear();
-        self.bodies.par_extend(
-            (0..p.len())
-                .into_par_iter()
-                .with_min_len(CHUNK)
-                .map(|i| Body {
+                };
+                let body = Body {
                     v: p.vel[i],
                     im: p.inv_mass[i],
                     w: p.omega[i],
                     ii: p.inv_inertia[i],
-                }),
-        );
+                };
+                (sphere, body)
+            })
+            .unzip_into_vecs(&mut self.spheres, &mut self.bodies);
         self.acc.clear();
         self.acc.resize(p.len(), Acc::default());
     }
