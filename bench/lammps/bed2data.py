@@ -7,11 +7,16 @@ Geometry of the `quick` preset (crates/hopper/src/spec.rs, geometry.rs, run.rs):
   Domain.recycle_y = (-exit_depth, height) = (-0.75 cm, 8 cm): periodic in y with period
   8.75 cm (a bead falling below y = -0.75 cm re-enters 8.75 cm higher with its velocity).
 
-The LAMMPS box is periodic in y over exactly [-exit_depth, height) and fixed ('f') in x and
-z, with a margin around the hopper (x) and the glass walls (z) so that no bead can leave.
+With --recycle periodic (the benchmark's in.quick-hopper), the LAMMPS box is periodic in y
+over exactly [-exit_depth, height); with --recycle reinsert (the whole-case deck
+in.case-hopper, the project's recycling since issue 14) y is an open axis and the box spans
+[-exit_depth - 1 cm, height + 1 cm] as the least extent of a shrink-wrapped ('m') boundary.
+x and z are fixed ('f'), with a margin around the hopper (x) and the glass walls (z) so that
+no bead can leave.
 
 Usage: bed2data.py BED.json OUT.data [--rho 2470] [--d0-cm 2.5] [--b-cm 1.2]
                    [--theta-deg 20] [--height-cm 8] [--exit-depth-cm 0.75]
+                   [--recycle periodic|reinsert]
 """
 
 import argparse
@@ -31,11 +36,12 @@ def main():
     ap.add_argument("--theta-deg", type=float, default=20.0)
     ap.add_argument("--height-cm", type=float, default=8.0)
     ap.add_argument("--exit-depth-cm", type=float, default=0.75)
+    ap.add_argument("--recycle", choices=["periodic", "reinsert"], default="periodic")
     a = ap.parse_args()
 
     with open(a.bed) as f:
         bed = json.load(f)
-    if bed.get("format") != 1:
+    if bed.get("format") not in (1, 2):
         sys.exit(f"unexpected bed format {bed.get('format')!r}")
     parts = sorted(bed["particles"], key=lambda p: p["id"])
     fixed = [p for p in parts if p.get("fixed")]
@@ -48,6 +54,9 @@ def main():
     h = a.height_cm * 1e-2
     ylo = -a.exit_depth_cm * 1e-2
     yhi = h
+    if a.recycle == "reinsert":
+        ylo -= 0.01
+        yhi += 0.01
     half_top = 0.5 * d0 + h * math.tan(math.radians(a.theta_deg))
     rmax = max(p["radius_m"] for p in parts)
     # x: the hopper's top half-width plus a few diameters; z: the glass walls plus 1 mm.

@@ -27,7 +27,10 @@ pub use contact::{collision_time, damping_for_restitution, kn_for_collision_time
 pub use error::{Error, Result};
 pub use params::{Adhesion, ContactLaw, Friction, RollingModel};
 pub use particles::{Particles, SPHERE_INERTIA_FACTOR};
-pub use system::{Domain, FluxPlane, StageTimes, StepStats, System, SystemConfig, MAX_WALLS};
+pub use system::{
+    Domain, FluxPlane, Recycle, RecycleMode, StageTimes, StepStats, System, SystemConfig,
+    MAX_WALLS, REINSERT_TRIES,
+};
 pub use walls::{Wall, WallShape};
 
 /// Three-vector used throughout (SI units).

@@ -23,12 +23,45 @@ pub const MAX_WALLS: usize = 16;
 pub struct Domain {
     /// `(z0, z1)`: periodic in z over [z0, z1) (a hopper without front and back walls).
     pub periodic_z: Option<(f64, f64)>,
-    /// `(y_lo, y_hi)`: periodic in y, as LAMMPS's vertical boundary in the paper: a particle
-    /// that falls below `y_lo` re-enters shifted up by `y_hi − y_lo` with its velocity (the
-    /// shift is applied at the next neighbour rebuild; contacts use the nearest image, so
-    /// the beads leaving at the bottom touch those near the top, as in a periodic box).
-    pub recycle_y: Option<(f64, f64)>,
+    /// A recycled vertical column: particles that fall below `y_lo` come back at the top.
+    pub recycle_y: Option<Recycle>,
 }
+
+/// A column recycled in y: a particle that falls below `y_lo` comes back at the top, with its
+/// velocity and spin, at the next neighbour rebuild.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Recycle {
+    pub y_lo: f64,
+    pub y_hi: f64,
+    pub mode: RecycleMode,
+}
+
+/// What joins the bottom of a recycled column to its top.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum RecycleMode {
+    /// A periodic box, as LAMMPS's `boundary p`: a particle is moved up by `y_hi − y_lo`, and
+    /// contacts use the nearest image, so particles just below `y_lo` touch those just below
+    /// `y_hi`. In a hopper this couples the exit jet to the feed (issue 14: the beads landing
+    /// at the top press on the jet through the period and throttle the outlet unless the
+    /// free-fall gap is long); kept for periodic flows such as chutes, and for the study that
+    /// replaced it.
+    Periodic,
+    /// A re-insertion that is not periodic: y is an open axis, so no contact can join the
+    /// bottom of the column to its top. A particle that leaves is put back at the depth below
+    /// `y_hi` that it had fallen below `y_lo`, at a random (x, z) in the feed box
+    /// `x0..x1 × z0..z1` (its centre a radius inside it) where it overlaps nothing: a rain
+    /// over the top. Why not the periodic image: the stream leaves as a dense jet whose beads
+    /// touch; shifted as a block it arrives packed as densely and overlapping the beads that
+    /// went before, whose contacts with it were cut while they were apart, and nudging it
+    /// clear piles the stream up (measured in issue 14). Spread over the feed box the same
+    /// flux is several times less dense and lands on the whole free surface.
+    Reinsert { x: (f64, f64), z: (f64, f64) },
+}
+
+/// Random positions a re-inserted particle tries before it is raised over the particles in
+/// its way instead ([`StepStats::reinsert_raised`]).
+pub const REINSERT_TRIES: u32 = 64;
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct SystemConfig {
@@ -70,7 +103,16 @@ pub struct StepStats {
     pub steps: u64,
     pub rebuilds: u64,
     pub sorts: u64,
+    /// Particles moved from the bottom of the recycled column to its top.
     pub recycled: u64,
+    /// Of those ([`RecycleMode::Reinsert`]), the random positions tried beyond the first
+    /// (a position is rejected when it overlaps a particle), and the particles that found no
+    /// free position in [`REINSERT_TRIES`] and were raised over the particles in their way:
+    /// the feed landing in a crowd at the very top of the column.
+    #[serde(default)]
+    pub reinsert_retries: u64,
+    #[serde(default)]
+    pub reinsert_raised: u64,
     /// Largest overlap seen, over the pair's mean diameter (walls: over the diameter).
     pub max_overlap_over_d: f64,
     /// Set when a position or velocity became NaN or infinite.
@@ -185,8 +227,8 @@ impl System {
                 ));
             }
         }
-        if let Some((lo, hi)) = cfg.domain.recycle_y {
-            if !(hi - lo >= 3.0 * (2.0 * max_r + cfg.skin)) {
+        if let Some(rc) = cfg.domain.recycle_y {
+            if !(rc.y_hi - rc.y_lo >= 3.0 * (2.0 * max_r + cfg.skin)) {
                 return Err(invalid(
                     "height_cm",
                     "the periodic height must exceed 3 neighbour cells",
@@ -228,7 +270,17 @@ impl System {
         let pool = sys.pool.clone();
         pool.install(|| {
             sys.rebuild();
-            sys.compute_forces(false);
+            // The force at t = 0 for the first step's first half kick. The velocities stay
+            // the given ones (no kick: the state is at a whole step), and so do the contact
+            // histories (as LAMMPS's setup pass, which does not update the shear history).
+            let kept = (
+                sys.nl.shear.clone(),
+                sys.nl.roll.clone(),
+                sys.wall_shear.clone(),
+                sys.wall_roll.clone(),
+            );
+            sys.compute_forces(Pass::ForceOnly);
+            (sys.nl.shear, sys.nl.roll, sys.wall_shear, sys.wall_roll) = kept;
         });
         Ok(sys)
     }
@@ -253,7 +305,9 @@ impl System {
         let d = &self.cfg.domain;
         [
             None,
-            d.recycle_y.map(|(lo, hi)| (lo, hi - lo)),
+            d.recycle_y
+                .filter(|rc| rc.mode == RecycleMode::Periodic)
+                .map(|rc| (rc.y_lo, rc.y_hi - rc.y_lo)),
             d.periodic_z.map(|(z0, z1)| (z0, z1 - z0)),
         ]
     }
@@ -271,6 +325,11 @@ impl System {
     }
 
     /// Opens or closes a wall (the floor under the orifice). Opening drops its history.
+    ///
+    /// The change takes effect at the next force evaluation: the next step's first half kick
+    /// still uses the force computed with the wall as it was. Where that half kick matters
+    /// (opening the floor under a bed at rest gives every bead resting on it half a step of
+    /// its support), build the system with the wall already disabled (`Wall::enabled`).
     pub fn set_wall_enabled(&mut self, k: usize, enabled: bool) {
         if let Some(w) = self.walls.get_mut(k) {
             w.enabled = enabled;
@@ -343,7 +402,11 @@ impl System {
             self.rebuild();
             self.stats.times.neighbor_s += t1.elapsed().as_secs_f64();
         }
-        let next = self.compute_forces(fuse_next);
+        let next = self.compute_forces(if fuse_next {
+            Pass::KickAndNext
+        } else {
+            Pass::Kick
+        });
         self.time += self.cfg.dt;
         self.stats.steps += 1;
         if let Some(d) = next {
@@ -423,31 +486,33 @@ impl System {
         // Per particle and independent, so in parallel: on two threads a rebuild's serial
         // tail is what the second core waits for.
         let (recycle, periodic_z) = (self.cfg.domain.recycle_y, self.cfg.domain.periodic_z);
-        if recycle.is_some() || periodic_z.is_some() {
-            let p = &mut self.p;
-            let recycled: u64 = p
-                .pos
-                .par_iter_mut()
-                .zip(p.inv_mass.par_iter())
+        if let Some(rc) = recycle {
+            // The indices of the particles that left at the bottom, ascending (so that the
+            // placement below is the same on any thread count).
+            let lo = rc.y_lo;
+            let p = &self.p;
+            let fallen: Vec<u32> = (0..p.len())
+                .into_par_iter()
                 .with_min_len(CHUNK)
-                .map(|(x, &im)| {
-                    let mut moved = 0;
-                    if let Some((lo, hi)) = recycle {
-                        if im > 0.0 && x.y < lo {
-                            x.y += hi - lo;
-                            moved = 1;
-                        }
-                    }
-                    if let Some((z0, z1)) = periodic_z {
-                        let l = z1 - z0;
-                        if x.z < z0 || x.z >= z1 {
-                            x.z -= l * ((x.z - z0) / l).floor();
-                        }
-                    }
-                    moved
-                })
-                .sum();
-            self.stats.recycled += recycled;
+                .filter(|&i| p.inv_mass[i] > 0.0 && p.pos[i].y < lo)
+                .map(|i| i as u32)
+                .collect();
+            let shift = rc.y_hi - rc.y_lo;
+            for &i in &fallen {
+                self.p.pos[i as usize].y += shift;
+            }
+            if let (RecycleMode::Reinsert { x, z }, false) = (rc.mode, fallen.is_empty()) {
+                self.reinsert(&fallen, x, z);
+            }
+            self.stats.recycled += fallen.len() as u64;
+        }
+        if let Some((z0, z1)) = periodic_z {
+            let l = z1 - z0;
+            self.p.pos.par_iter_mut().with_min_len(CHUNK).for_each(|x| {
+                if x.z < z0 || x.z >= z1 {
+                    x.z -= l * ((x.z - z0) / l).floor();
+                }
+            });
         }
         let h = 2.0 * self.max_r + self.cfg.skin;
         let periods = self.periods();
@@ -499,6 +564,79 @@ impl System {
         self.refill_bodies();
     }
 
+    /// Puts each particle just moved to the top of a [`RecycleMode::Reinsert`] column
+    /// (`moved`, ascending, already at its depth below `y_hi`) at a random (x, z) of the feed
+    /// box where it overlaps no other particle, in index order. The draws come from the
+    /// particle's id, the step and the try, so the result does not depend on the thread count
+    /// or on how the particles are numbered. A particle that finds no free position in
+    /// [`REINSERT_TRIES`] keeps its last and is raised over every particle it overlaps, which
+    /// always ends: raising only goes up, over a finite set of particles.
+    fn reinsert(&mut self, moved: &[u32], (x0, x1): (f64, f64), (z0, z1): (f64, f64)) {
+        let periods = self.periods();
+        let r_max = self.max_r;
+        let step = self.stats.steps;
+        let p = &self.p;
+        // Nothing below this can reach a moved particle, where it is put or raised to.
+        let floor = moved
+            .iter()
+            .map(|&i| p.pos[i as usize].y - p.radius[i as usize] - r_max)
+            .fold(f64::INFINITY, f64::min);
+        let near: Vec<u32> = (0..p.len())
+            .into_par_iter()
+            .with_min_len(CHUNK)
+            .filter(|&j| p.pos[j].y >= floor)
+            .map(|j| j as u32)
+            .collect();
+        let overlapping = |p: &Particles, i: usize, xi: Vec3| -> Vec<usize> {
+            near.iter()
+                .map(|&j| j as usize)
+                .filter(|&j| {
+                    let mut d = xi - p.pos[j];
+                    min_image(&mut d, &periods);
+                    let rs = p.radius[i] + p.radius[j];
+                    j != i && d.norm_squared() < rs * rs
+                })
+                .collect()
+        };
+        for &i in moved {
+            let i = i as usize;
+            let ri = self.p.radius[i];
+            let mut xi = self.p.pos[i];
+            let mut free = false;
+            for t in 0..REINSERT_TRIES {
+                let (u, w) = unit_pair(self.p.id[i], step, t);
+                xi.x = x0 + ri + u * (x1 - x0 - 2.0 * ri).max(0.0);
+                xi.z = z0 + ri + w * (z1 - z0 - 2.0 * ri).max(0.0);
+                if overlapping(&self.p, i, xi).is_empty() {
+                    free = true;
+                    self.stats.reinsert_retries += u64::from(t);
+                    break;
+                }
+            }
+            if !free {
+                self.stats.reinsert_retries += u64::from(REINSERT_TRIES - 1);
+                self.stats.reinsert_raised += 1;
+                loop {
+                    let lift = overlapping(&self.p, i, xi)
+                        .into_iter()
+                        .map(|j| {
+                            let mut d = xi - self.p.pos[j];
+                            min_image(&mut d, &periods);
+                            let rs = ri + self.p.radius[j];
+                            self.p.pos[j].y + (rs * rs - d.x * d.x - d.z * d.z).max(0.0).sqrt()
+                        })
+                        .fold(f64::NEG_INFINITY, f64::max);
+                    if lift == f64::NEG_INFINITY {
+                        break;
+                    }
+                    // Just clear of the highest: a relative nudge keeps the loop going up.
+                    xi.y = lift.max(xi.y) + 1e-9 * ri;
+                }
+            }
+            self.p.pos[i] = xi;
+        }
+    }
+
     /// Brings `p` up to date with the kernel's records after fused passes moved only those.
     fn sync_particles(&mut self) {
         if !self.copies_ahead {
@@ -544,9 +682,11 @@ impl System {
     }
 
     /// Pair forces ([`forces::pair_pass`]), then per particle: the walls and the second half
-    /// kick, and with `fuse_next` the next step's first half kick and drift (whose report it
-    /// returns). Every step runs the same blocks in the same order on any number of threads.
-    fn compute_forces(&mut self, fuse_next: bool) -> Option<DriftOut> {
+    /// kick (unless `pass` is [`Pass::ForceOnly`]), and with [`Pass::KickAndNext`] the next
+    /// step's first half kick and drift (whose report it returns). Every step runs the same blocks in the same order on any number of threads.
+    fn compute_forces(&mut self, pass: Pass) -> Option<DriftOut> {
+        let fuse_next = pass == Pass::KickAndNext;
+        let kick = pass != Pass::ForceOnly;
         let t0 = Instant::now();
         let periods = self.periods();
         let n = self.p.len();
@@ -656,7 +796,7 @@ impl System {
                             f += out.force;
                             t += -ri * out.n_cross_ft + out.m_roll;
                         }
-                        if im > 0.0 {
+                        if im > 0.0 && kick {
                             let forcing = (f, t, im, ii);
                             half_kick(step, forcing, &mut body.v, &mut body.w);
                             if fuse_next {
@@ -849,6 +989,15 @@ impl System {
     }
 }
 
+/// What a force pass does after the forces: nothing (the force at t = 0), the second half
+/// kick of the step, or that and the next step's first half kick and drift.
+#[derive(Clone, Copy, PartialEq, Eq)]
+enum Pass {
+    ForceOnly,
+    Kick,
+    KickAndNext,
+}
+
 /// What the first half kick and drift of some particles report.
 #[derive(Clone, Copy, Default)]
 struct DriftOut {
@@ -936,4 +1085,22 @@ fn chunks_or_empty<T>(data: &mut [T], size: usize, n: usize) -> Vec<&mut [T]> {
     } else {
         data.chunks_mut(size).collect()
     }
+}
+
+/// Two uniform numbers in [0, 1) for try `t` of re-inserting particle `id` at step `step`:
+/// SplitMix64 of the three, so a draw depends on nothing else.
+fn unit_pair(id: u32, step: u64, t: u32) -> (f64, f64) {
+    let mut z = (u64::from(id) << 32 | u64::from(t))
+        ^ step.wrapping_mul(0x9e37_79b9_7f4a_7c15)
+        ^ 0x2545_f491_4f6c_dd1d;
+    let mut next = || {
+        z = z.wrapping_add(0x9e37_79b9_7f4a_7c15);
+        let mut x = z;
+        x = (x ^ (x >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+        x = (x ^ (x >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+        x ^= x >> 31;
+        (x >> 11) as f64 / (1u64 << 53) as f64
+    };
+    let u = next();
+    (u, next())
 }

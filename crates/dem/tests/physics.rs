@@ -493,3 +493,113 @@ fn bad_parameters_name_the_field() {
         .to_string()
         .starts_with("mu_r:"));
 }
+
+/// Velocity Verlet is exact for a constant acceleration, so a particle that starts from a
+/// given velocity in free fall follows x0 + v0 t − g t²/2 to rounding. The force at t = 0
+/// must not kick it (a half kick at construction put it g dt t / 2 ahead), and a wall that
+/// is disabled when the system is built must not push it.
+#[test]
+fn free_fall_from_the_given_state_is_exact() {
+    let l = law(0.9, 5e-4);
+    let g = 9.81;
+    let dt = 1e-5;
+    let mut p = Particles::default();
+    // Resting on a floor that is open from the start.
+    p.push_sphere(Vec3::new(0.0, R, 0.0), R, RHO);
+    p.push_sphere(Vec3::new(0.01, 0.02, 0.0), R, RHO);
+    p.vel[1] = Vec3::new(0.05, 0.3, 0.0);
+    let mut floor = Wall::plane(Vec3::zeros(), Vec3::y(), 0.4);
+    floor.enabled = false;
+    let mut sys = System::new(p, vec![floor], config(l, dt, 0.4, g)).unwrap();
+    let (y0, v0) = ([R, 0.02], [0.0, 0.3]);
+    for n in [1u64, 10, 100, 1000] {
+        let done = sys.stats.steps;
+        sys.run(n - done.min(n));
+        let t = sys.stats.steps as f64 * dt;
+        for i in 0..2 {
+            let y = y0[i] + v0[i] * t - 0.5 * g * t * t;
+            let v = v0[i] - g * t;
+            assert!(
+                (sys.p.pos[i].y - y).abs() < 1e-12,
+                "particle {i} after {} steps: y = {} expected {y}",
+                sys.stats.steps,
+                sys.p.pos[i].y
+            );
+            assert!((sys.p.vel[i].y - v).abs() < 1e-12, "v = {}", sys.p.vel[i].y);
+        }
+        assert!((sys.p.pos[1].x - (0.01 + 0.05 * t)).abs() < 1e-15);
+    }
+}
+
+fn reinsert_config(l: ContactLaw, x: (f64, f64), z: (f64, f64)) -> SystemConfig {
+    let mut cfg = config(l, 1e-5, 0.4, 0.0);
+    cfg.domain.recycle_y = Some(Recycle {
+        y_lo: 0.0,
+        y_hi: 0.05,
+        mode: RecycleMode::Reinsert { x, z },
+    });
+    cfg
+}
+
+fn state_of(sys: &System, id: u32) -> (Vec3, Vec3) {
+    let i = sys.p.id.iter().position(|&k| k == id).unwrap();
+    (sys.p.pos[i], sys.p.vel[i])
+}
+
+/// A particle that leaves the bottom of a re-insertion column comes back at the top, as deep
+/// below it as it had fallen below the bottom, at a free (x, z) of the feed box, with its
+/// velocity; nothing joins the bottom to the top (no images, no contact).
+#[test]
+fn reinsertion_puts_a_particle_back_at_a_free_place_of_the_feed_box() {
+    let l = law(0.9, 5e-4);
+    let (bx, bz) = ((-0.01, 0.01), (0.0, 0.004));
+    let mut p = Particles::default();
+    // Resting particles filling part of the top.
+    for k in 0..5 {
+        p.push_sphere(
+            Vec3::new(-0.008 + 0.004 * k as f64, 0.05 - R, 0.002),
+            R,
+            RHO,
+        );
+    }
+    // Leaving at the bottom, falling.
+    p.push_sphere(Vec3::new(0.0, -0.3 * R, 0.002), R, RHO);
+    p.vel[5] = Vec3::new(0.01, -0.5, 0.02);
+    let sys = System::new(p, vec![], reinsert_config(l, bx, bz)).unwrap();
+    assert_eq!(sys.stats.recycled, 1);
+    assert_eq!(sys.stats.reinsert_raised, 0);
+    let (x, v) = state_of(&sys, 5);
+    assert_eq!(x.y, -0.3 * R + 0.05, "its depth is kept");
+    assert_eq!(v, Vec3::new(0.01, -0.5, 0.02), "and its velocity");
+    assert!(x.x >= bx.0 + R && x.x <= bx.1 - R, "x = {}", x.x);
+    assert!(x.z >= bz.0 + R && x.z <= bz.1 - R, "z = {}", x.z);
+    for id in 0..5 {
+        let (a, _) = state_of(&sys, id);
+        assert!((a - x).norm() >= 2.0 * R, "overlaps particle {id}");
+    }
+    assert_eq!(sys.pair_counts().1, 0);
+}
+
+/// Where the feed box has no free place (a particle sits in all of it), the arrival is
+/// raised until it just touches what is in the way, and that is counted.
+#[test]
+fn reinsertion_into_a_full_feed_box_raises_the_particle() {
+    let l = law(0.9, 5e-4);
+    // A box exactly one particle wide: every centre it allows is (0, ·, R).
+    let (bx, bz) = ((-R, R), (0.0, 2.0 * R));
+    let mut p = Particles::default();
+    p.push_sphere(Vec3::new(0.0, 0.05 - R, R), R, RHO);
+    p.push_sphere(Vec3::new(0.0, -0.5 * R, R), R, RHO);
+    let sys = System::new(p, vec![], reinsert_config(l, bx, bz)).unwrap();
+    assert_eq!(sys.stats.recycled, 1);
+    assert_eq!(sys.stats.reinsert_raised, 1);
+    assert_eq!(sys.stats.reinsert_retries, u64::from(REINSERT_TRIES - 1));
+    let (a, _) = state_of(&sys, 0);
+    let (b, _) = state_of(&sys, 1);
+    assert!(b.y > a.y);
+    assert!(
+        ((b - a).norm() - 2.0 * R).abs() < 1e-9 * R,
+        "{}",
+        (b - a).norm() / R
+    );
+}

@@ -19,7 +19,7 @@ use crate::geometry::{Geometry, WALL_FLOOR};
 use crate::spec::{grit_diameter_mm, CaseSpec};
 
 /// Format version of bed files.
-const BED_FORMAT: u32 = 1;
+const BED_FORMAT: u32 = 2;
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct BedParticle {
@@ -41,27 +41,50 @@ pub struct Bed {
     /// Mobile particles and fixed grit.
     pub mobile: usize,
     pub fixed: usize,
+    /// Top of the settled bed: the 99th percentile of the mobile beads' tops.
     pub settled_height_cm: f64,
+    /// Solid fraction of the settled bed: bead volume over the hopper's volume up to the top.
+    pub solid_fraction: f64,
     pub settle_time_s: f64,
     pub settle_steps: u64,
 }
 
 impl Bed {
+    /// Writes the bed to `path` atomically: into a temporary file of its own in the same
+    /// directory, then renamed over `path`. Workers that settle the same bed at once each
+    /// write their own file, and a reader sees a whole bed or none.
     pub fn save(&self, path: &Path) -> Result<()> {
         let text = serde_json::to_string(self).map_err(|e| Error::Bed {
             path: path.display().to_string(),
             reason: e.to_string(),
         })?;
-        let tmp = path.with_extension("tmp");
-        std::fs::write(&tmp, text)
-            .map_err(|e| Error::io(format!("writing {}", tmp.display()), e))?;
-        std::fs::rename(&tmp, path)
-            .map_err(|e| Error::io(format!("renaming to {}", path.display()), e))
+        let dir = path
+            .parent()
+            .filter(|d| !d.as_os_str().is_empty())
+            .unwrap_or(Path::new("."));
+        let mut tmp = tempfile::Builder::new()
+            .prefix(".bed-")
+            .suffix(".tmp")
+            .tempfile_in(dir)
+            .map_err(|e| Error::io(format!("creating a temporary file in {}", dir.display()), e))?;
+        std::io::Write::write_all(&mut tmp, text.as_bytes())
+            .map_err(|e| Error::io(format!("writing {}", tmp.path().display()), e))?;
+        tmp.persist(path)
+            .map_err(|e| Error::io(format!("renaming to {}", path.display()), e.error))?;
+        Ok(())
     }
 
     pub fn load(path: &Path) -> Result<Self> {
-        let text = std::fs::read_to_string(path)
-            .map_err(|e| Error::io(format!("reading {}", path.display()), e))?;
+        let text = std::fs::read_to_string(path).map_err(|e| {
+            if e.kind() == std::io::ErrorKind::InvalidData {
+                Error::Bed {
+                    path: path.display().to_string(),
+                    reason: "not UTF-8 text".into(),
+                }
+            } else {
+                Error::io(format!("reading {}", path.display()), e)
+            }
+        })?;
         let bed: Bed = serde_json::from_str(&text).map_err(|e| Error::Bed {
             path: path.display().to_string(),
             reason: e.to_string(),
@@ -92,12 +115,18 @@ impl Bed {
     }
 }
 
+/// How much taller than the fill height the poured bed is drawn, at `fill_fraction`: the
+/// settled bed is then cut at the fill height, so its top is where the spec says whatever
+/// solid fraction the packing actually reaches (about 0.565 for the presets, below the 0.58
+/// that sized the bed before, whose top then overshot).
+pub const OVERFILL: f64 = 1.06;
+
 /// Diameters (m) drawn from normal(mean, sd) truncated at ±3 sd, until their volume fills
-/// `fill_fraction` of the hopper up to the fill height.
+/// `fill_fraction` of the hopper up to `OVERFILL` × the fill height.
 fn draw_diameters(spec: &CaseSpec, g: &Geometry, rng: &mut rand_pcg::Pcg64) -> Vec<f64> {
     let mean = spec.d_mean_mm * 1e-3;
     let sd = spec.d_sd_mm * 1e-3;
-    let h = spec.fill_height_cm * 1e-2;
+    let h = OVERFILL * spec.fill_height_cm * 1e-2;
     let area = h * (g.d0 + h * g.theta_w.tan());
     let target = spec.fill_fraction * area * g.b;
     let normal = Normal::new(mean, sd.max(1e-300)).ok();
@@ -271,11 +300,11 @@ pub fn fresh_fill(spec: &CaseSpec) -> Result<Particles> {
     Ok(p)
 }
 
-/// Fills and settles a bed for `spec`.
+/// Fills and settles a bed for `spec`: pours an over-filled bed ([`OVERFILL`]), lets it come
+/// to rest, removes the beads that reach above the fill height and lets the rest settle again.
+/// The bed's top is then the fill height, and its solid fraction is measured, not assumed.
 pub fn make_bed(spec: &CaseSpec, threads: usize, progress: SettleProgress<'_>) -> Result<Bed> {
     let p = fresh_fill(spec)?;
-    let n_mobile = (0..p.len()).filter(|&i| !p.is_fixed(i)).count();
-    let n_fixed = p.len() - n_mobile;
     let top = p.pos.iter().map(|x| x.y).fold(0.0, f64::max);
     let mut settle_spec = spec.clone();
     settle_spec.mu_g = 0.15;
@@ -283,38 +312,18 @@ pub fn make_bed(spec: &CaseSpec, threads: usize, progress: SettleProgress<'_>) -
     settle_spec.mu_w = 0.4;
     settle_spec.mu_r = 0.0;
     settle_spec.surface_energy_j_m2 = 0.0;
-    let mut sys = crate::run::build_system(&settle_spec, p, threads, false)?;
     let d = spec.derived()?;
-    let n = n_mobile as f64;
-    let dm = spec.d_mean_mm * 1e-3;
-    // Negligible: mean kinetic energy below 10⁻⁶ of m g d per particle.
-    let threshold = 1e-6 * n * d.mean_mass * 9.81 * dm;
-    let check_every = ((0.01 / d.dt).round() as u64).max(1);
     let max_time = 5.0 + 2.0 * (2.0 * top / 9.81).sqrt();
-    loop {
-        sys.run(check_every);
-        let ke = sys.kinetic_energy();
-        progress(sys.time(), ke / threshold);
-        if sys.stats.non_finite {
-            return Err(Error::Failed {
-                kind: FailureKind::NonFinite,
-                detail: format!("while settling, at t = {:.3} s", sys.time()),
-            });
-        }
-        if sys.time() > 0.05 && ke < threshold {
-            break;
-        }
-        if sys.time() > max_time {
-            return Err(Error::Failed {
-                kind: FailureKind::NotSettled,
-                detail: format!(
-                    "kinetic energy {ke:.3e} J after {:.2} s (threshold {threshold:.3e} J)",
-                    sys.time()
-                ),
-            });
-        }
-    }
+    let mut sys = crate::run::build_system(&settle_spec, p, threads, false)?;
+    let (t1, steps1) = settle(&mut sys, spec, &d, max_time, 0.0, progress)?;
+    // The cut: every mobile bead whose top is above the fill height goes.
+    let fill = spec.fill_height_cm * 1e-2;
+    let kept = cut_above(&sys.p, fill);
+    let mut sys = crate::run::build_system(&settle_spec, kept, threads, false)?;
+    let (t2, steps2) = settle(&mut sys, spec, &d, max_time, t1, progress)?;
     debug_assert!(sys.walls()[WALL_FLOOR].enabled);
+    let n_mobile = (0..sys.p.len()).filter(|&i| !sys.p.is_fixed(i)).count();
+    let n_fixed = sys.p.len() - n_mobile;
     let mut tops: Vec<f64> = (0..sys.p.len())
         .filter(|&i| !sys.p.is_fixed(i))
         .map(|i| sys.p.pos[i].y + sys.p.radius[i])
@@ -326,6 +335,12 @@ pub fn make_bed(spec: &CaseSpec, threads: usize, progress: SettleProgress<'_>) -
         .get((tops.len() as f64 * 0.99) as usize)
         .copied()
         .unwrap_or(0.0);
+    let g = Geometry::from_spec(spec);
+    let volume: f64 = (0..sys.p.len())
+        .filter(|&i| !sys.p.is_fixed(i))
+        .map(|i| 4.0 / 3.0 * std::f64::consts::PI * sys.p.radius[i].powi(3))
+        .sum();
+    let hopper_volume = settled * (g.d0 + settled * g.theta_w.tan()) * g.b;
     let particles = (0..sys.p.len())
         .map(|i| BedParticle {
             id: sys.p.id[i],
@@ -343,9 +358,71 @@ pub fn make_bed(spec: &CaseSpec, threads: usize, progress: SettleProgress<'_>) -
         mobile: n_mobile,
         fixed: n_fixed,
         settled_height_cm: settled * 100.0,
-        settle_time_s: sys.time(),
-        settle_steps: sys.stats.steps,
+        solid_fraction: volume / hopper_volume,
+        settle_time_s: t1 + t2,
+        settle_steps: steps1 + steps2,
     })
+}
+
+/// The particles of `p` (mobile first, then grit, in id order) without the mobile beads whose
+/// top is above `y_max`, at rest and numbered afresh.
+fn cut_above(p: &Particles, y_max: f64) -> Particles {
+    let mut order: Vec<usize> = (0..p.len()).collect();
+    order.sort_by_key(|&i| (p.is_fixed(i), p.id[i]));
+    let mut out = Particles::default();
+    for i in order {
+        if p.is_fixed(i) {
+            out.push_fixed(p.pos[i], p.radius[i]);
+        } else if p.pos[i].y + p.radius[i] <= y_max {
+            out.push_raw(
+                p.pos[i],
+                Vec3::zeros(),
+                p.radius[i],
+                p.inv_mass[i],
+                p.inv_inertia[i],
+            );
+        }
+    }
+    out
+}
+
+/// Runs `sys` until its kinetic energy is negligible (mean below 10⁻⁶ m g d per mobile bead,
+/// after at least 0.05 s); returns the time and steps it took. `t0` offsets the progress.
+fn settle(
+    sys: &mut dem::System,
+    spec: &CaseSpec,
+    d: &crate::spec::Derived,
+    max_time: f64,
+    t0: f64,
+    progress: SettleProgress<'_>,
+) -> Result<(f64, u64)> {
+    let n = (0..sys.p.len()).filter(|&i| !sys.p.is_fixed(i)).count() as f64;
+    let dm = spec.d_mean_mm * 1e-3;
+    let threshold = 1e-6 * n * d.mean_mass * 9.81 * dm;
+    let check_every = ((0.01 / d.dt).round() as u64).max(1);
+    loop {
+        sys.run(check_every);
+        let ke = sys.kinetic_energy();
+        progress(t0 + sys.time(), ke / threshold);
+        if sys.stats.non_finite {
+            return Err(Error::Failed {
+                kind: FailureKind::NonFinite,
+                detail: format!("while settling, at t = {:.3} s", t0 + sys.time()),
+            });
+        }
+        if sys.time() > 0.05 && ke < threshold {
+            return Ok((sys.time(), sys.stats.steps));
+        }
+        if sys.time() > max_time {
+            return Err(Error::Failed {
+                kind: FailureKind::NotSettled,
+                detail: format!(
+                    "kinetic energy {ke:.3e} J after {:.2} s (threshold {threshold:.3e} J)",
+                    t0 + sys.time()
+                ),
+            });
+        }
+    }
 }
 
 #[cfg(test)]
@@ -369,12 +446,13 @@ mod tests {
             })
             .collect();
         let bed = Bed {
-            format: 1,
+            format: BED_FORMAT,
             key: "k".into(),
             mobile: particles.len(),
             fixed: 0,
             particles,
             settled_height_cm: 1.0 / 3.0,
+            solid_fraction: 0.565,
             settle_time_s: 0.1 + 0.2,
             settle_steps: 7,
         };

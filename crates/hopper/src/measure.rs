@@ -29,9 +29,11 @@ impl MassFlowMeter {
         self.mass_kg[k] += m;
     }
 
-    /// ṁ(t) in g/s at the bin centres, up to time `t_end`.
+    /// ṁ(t) in g/s at the centres of the bins that end by `t_end`. The run's clock is a sum
+    /// of time steps, so `t_end` may fall a rounding error short of a bin's end: a bin counts
+    /// as whole when it ends within 10⁻⁶ of a bin of `t_end`.
     pub fn series(&self, t_end: f64) -> Vec<(f64, f64)> {
-        let n = (t_end / self.bin_s).floor() as usize;
+        let n = (t_end / self.bin_s + 1e-6).floor() as usize;
         (0..n)
             .map(|k| {
                 let m = self.mass_kg.get(k).copied().unwrap_or(0.0);

@@ -5,8 +5,8 @@ use std::path::PathBuf;
 use std::time::Instant;
 
 use dem::{
-    Adhesion, ContactLaw, Domain, FluxPlane, Friction, Particles, RollingModel, System,
-    SystemConfig, Vec3,
+    Adhesion, ContactLaw, Domain, FluxPlane, Friction, Particles, Recycle, RecycleMode,
+    RollingModel, System, SystemConfig, Vec3,
 };
 use serde::{Deserialize, Serialize};
 
@@ -21,6 +21,9 @@ use crate::spec::{CaseSpec, Derived, RollingKind, SIMULATOR_VERSION};
 
 /// Gravity (m/s²).
 pub const G: f64 = 9.81;
+/// Below this speed (m/s) a bead is part of the bed, not of the rain (which re-enters at the
+/// exit jet's speed, over 0.5 m/s, and only gathers speed as it falls).
+const SLOW_M_S: f64 = 0.3;
 /// A run whose largest overlap exceeds this fraction of a diameter has blown up.
 pub const MAX_OVERLAP_OVER_D: f64 = 0.25;
 
@@ -61,15 +64,35 @@ impl Default for RunOptions<'_> {
     }
 }
 
-/// Free surface and re-entry at the top (the 16-cm-fill-under-16-cm-top failure).
+/// Where the recycled beads land (issue 14). They re-enter at the top of the column
+/// (`height_cm`) as a rain over the hopper's cross-section ([`feed_mode`]), with the velocity
+/// they left with, fall and land on the free surface. The check is about that landing: the
+/// surface must stay below the re-insertion height, or the feed is put into the bed.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Reentry {
-    /// Highest slow bead (|v| < 5 cm/s) seen inside the hopper during the measurement.
+    /// The free surface where the rain lands: the top of the highest slow bead (under
+    /// 30 cm/s; the rain falls at over 50 cm/s) inside the hopper at each sample of the
+    /// measurement, highest and mean over the samples.
     pub free_surface_max_cm: f64,
     pub free_surface_mean_cm: f64,
-    /// Space left between that surface and the top, where recycled beads re-enter.
+    /// Where recycled beads re-enter (the top of the sidewalls).
+    #[serde(default)]
+    pub insertion_height_cm: f64,
+    /// Re-insertion height less the free surface (its mean over the samples of its highest
+    /// point): the rain's free fall.
     pub top_clearance_cm: f64,
-    /// The heap reaches the top or ṁ oscillates: the re-entering beads disturb the flow.
+    /// Beads recycled during the run; the random positions tried per bead beyond the first
+    /// (a position overlapping a bead is rejected: how crowded the top is); the share that
+    /// found no free position and were raised over the beads in the way (a crowd at the
+    /// re-insertion height).
+    #[serde(default)]
+    pub recycled: u64,
+    #[serde(default)]
+    pub retries_per_bead: f64,
+    #[serde(default)]
+    pub raised_fraction: f64,
+    /// The free surface reaches the re-insertion height (clearance under one diameter, or more
+    /// than 1 % of the beads raised) or ṁ oscillates: the feed disturbs the flow.
     pub blocked: bool,
 }
 
@@ -129,13 +152,44 @@ impl RunResult {
     }
 }
 
-/// The DEM system for `spec` with `particles`; `discharge` opens the floor and recycles.
+/// The DEM system for `spec` with `particles`; `discharge` opens the floor and recycles
+/// (re-inserting at the top, [`feed_mode`]).
 pub fn build_system(
     spec: &CaseSpec,
     particles: Particles,
     threads: usize,
     discharge: bool,
 ) -> Result<System> {
+    build_system_recycling(spec, particles, threads, discharge.then(|| feed_mode(spec)))
+}
+
+/// The project's recycling (issue 14): beads that fall below the exit depth re-enter at the
+/// top as a rain over the hopper's whole cross-section ([`RecycleMode::Reinsert`]): x across
+/// the width the wedge has a skin below its top (so that a bead put a little below the top
+/// is still inside), z between the glass walls (or over the period without them).
+pub fn feed_mode(spec: &CaseSpec) -> RecycleMode {
+    let g = Geometry::from_spec(spec);
+    let skin = spec.skin_over_d * d_mean_m(spec);
+    // The wall's normal distance is the horizontal one times cos θw: a centre a radius
+    // inside the box in x is a little more than a radius from the sidewall.
+    let half = g.half_width(g.height - skin);
+    RecycleMode::Reinsert {
+        x: (-half, half),
+        z: (0.0, g.b),
+    }
+}
+
+/// [`build_system`] with the recycling chosen: `None` keeps the floor closed (settling);
+/// `Some(mode)` opens it and recycles the column in that mode. The periodic mode is the
+/// set-up the project had before issue 14, kept for the study that replaced it
+/// (`examples/recycling.rs`).
+pub fn build_system_recycling(
+    spec: &CaseSpec,
+    particles: Particles,
+    threads: usize,
+    recycle: Option<RecycleMode>,
+) -> Result<System> {
+    let discharge = recycle.is_some();
     let d: Derived = spec.derived()?;
     let g = Geometry::from_spec(spec);
     let law = ContactLaw {
@@ -170,7 +224,11 @@ pub fn build_system(
         skin: spec.skin_over_d * spec.d_mean_mm * 1e-3,
         domain: Domain {
             periodic_z: (!g.front_back_walls).then_some((0.0, g.b)),
-            recycle_y: discharge.then_some((-g.exit_depth, g.height)),
+            recycle_y: recycle.map(|mode| Recycle {
+                y_lo: -g.exit_depth,
+                y_hi: g.height,
+                mode,
+            }),
         },
         threads,
         sort_every: 20,
@@ -183,12 +241,11 @@ pub fn build_system(
             bin_s: spec.massflow_bin_s,
         }),
     };
-    let walls = g.walls(spec.mu_w, spec.mu_g, spec.mu_p);
-    let mut sys = System::new(particles, walls, cfg)?;
-    if discharge {
-        sys.set_wall_enabled(WALL_FLOOR, false);
-    }
-    Ok(sys)
+    let mut walls = g.walls(spec.mu_w, spec.mu_g, spec.mu_p);
+    // The floor is open from the first force evaluation on: the beads resting on it must not
+    // get half a step of its support in the first kick.
+    walls[WALL_FLOOR].enabled = !discharge;
+    Ok(System::new(particles, walls, cfg)?)
 }
 
 fn d_mean_m(spec: &CaseSpec) -> f64 {
@@ -204,9 +261,12 @@ pub fn obtain_bed(spec: &CaseSpec, opts: &mut RunOptions<'_>) -> Result<Bed> {
         .map(|d| d.join(format!("bed-{key}.json")));
     if let Some(p) = &path {
         if p.exists() {
-            let bed = Bed::load(p)?;
-            if bed.key == key {
-                return Ok(bed);
+            // A file that does not parse (cut short by a crash, from an older format) is
+            // settled again and replaced, not a failure of the case.
+            match Bed::load(p) {
+                Ok(bed) if bed.key == key => return Ok(bed),
+                Ok(_) | Err(Error::Bed { .. }) => {}
+                Err(e) => return Err(e),
             }
         }
     }
@@ -273,11 +333,11 @@ pub fn run_case(spec: &CaseSpec, mut opts: RunOptions<'_>) -> Result<RunResult> 
                 }
                 let x = sys.p.pos[i];
                 let v = sys.p.vel[i];
+                if x.y > 0.0 && v.norm() < SLOW_M_S {
+                    surf = surf.max(x.y + sys.p.radius[i]);
+                }
                 if x.y <= 0.0 || x.y > g.height + d_mean {
                     continue;
-                }
-                if v.norm() < 0.05 {
-                    surf = surf.max(x.y + sys.p.radius[i]);
                 }
                 let (r, theta) = g.polar(x.x, x.y);
                 if theta > g.theta_w {
@@ -371,7 +431,10 @@ pub fn run_case(spec: &CaseSpec, mut opts: RunOptions<'_>) -> Result<RunResult> 
     } else {
         0.0
     };
-    let clearance = g.height - surf_max;
+    let clearance = g.height - surface_mean;
+    let recycled = sys.stats.recycled;
+    let raised_fraction = sys.stats.reinsert_raised as f64 / recycled.max(1) as f64;
+    let retries_per_bead = sys.stats.reinsert_retries as f64 / recycled.max(1) as f64;
     // The wall layer spans both glass walls (or, without them, the two layers one diameter
     // inside the periodic boundaries).
     let walls_in_layer = 2.0;
@@ -393,8 +456,12 @@ pub fn run_case(spec: &CaseSpec, mut opts: RunOptions<'_>) -> Result<RunResult> 
         reentry: Reentry {
             free_surface_max_cm: surf_max * 100.0,
             free_surface_mean_cm: surface_mean * 100.0,
+            insertion_height_cm: g.height * 100.0,
             top_clearance_cm: clearance * 100.0,
-            blocked: clearance < d_mean || stats.oscillating,
+            recycled,
+            retries_per_bead,
+            raised_fraction,
+            blocked: clearance < d_mean || raised_fraction > 0.01 || stats.oscillating,
         },
         mass_flow: stats,
         max_overlap_over_d: sys.stats.max_overlap_over_d,

@@ -7,7 +7,7 @@ use serde_json::{Map, Value};
 use crate::error::{Error, Result};
 
 /// Version of the simulator, part of every case id: bump it when a change alters results.
-pub const SIMULATOR_VERSION: &str = concat!("hopper-dem-", env!("CARGO_PKG_VERSION"), "+3");
+pub const SIMULATOR_VERSION: &str = concat!("hopper-dem-", env!("CARGO_PKG_VERSION"), "+4");
 
 /// Preset names.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -339,13 +339,25 @@ impl CaseSpec {
                 ),
             ));
         }
+        // Where the feed re-enters (issue 14): above the bed, not inside it.
+        let d_max_cm = (self.d_mean_mm + 3.0 * self.d_sd_mm) / 10.0;
+        if self.height_cm - self.fill_height_cm < 2.0 * d_max_cm {
+            return Err(Error::invalid(
+                "height_cm",
+                format!(
+                    "recycled beads re-enter at height_cm = {} cm, within two of the largest bead diameters of the bed's top (fill_height_cm = {} cm): the feed would land inside the bed; leave at least {:.2} cm between them",
+                    self.height_cm,
+                    self.fill_height_cm,
+                    2.0 * d_max_cm
+                ),
+            ));
+        }
         if !(self.fill_fraction > 0.1 && self.fill_fraction < 0.75) {
             return Err(Error::invalid(
                 "fill_fraction",
                 format!("must be in (0.1, 0.75), got {}", self.fill_fraction),
             ));
         }
-        let d_max_cm = (self.d_mean_mm + 3.0 * self.d_sd_mm) / 10.0;
         if self.front_back_walls && d_max_cm >= self.b_cm {
             return Err(Error::invalid("b_cm", format!("the largest particle ({d_max_cm:.3} cm) does not fit between the walls ({} cm)", self.b_cm)));
         }
@@ -381,6 +393,19 @@ impl CaseSpec {
             ));
         }
         pos("exit_depth_cm", self.exit_depth_cm)?;
+        // Issue 14: the recycling must not couple the exit to the feed. Beads are taken out
+        // below the exit depth and re-inserted at the top (not periodically); a bead taken
+        // out must not still touch the beads in the orifice (the feed's check is with
+        // height_cm above).
+        if self.exit_depth_cm < d_max_cm {
+            return Err(Error::invalid(
+                "exit_depth_cm",
+                format!(
+                    "beads would be recycled {} cm below the orifice, within the largest bead diameter ({d_max_cm:.3} cm) of it: they would be taken out while touching the beads in the orifice",
+                    self.exit_depth_cm
+                ),
+            ));
+        }
         pos("skin_over_d", self.skin_over_d)?;
         if let Some(g) = self.grit {
             if self.grit_d_mm.is_none() && grit_diameter_mm(g).is_none() {
@@ -456,7 +481,7 @@ impl CaseSpec {
             "d0": self.d0_cm, "b": self.b_cm, "tw": self.theta_w_deg,
             "h": self.height_cm, "fill": self.fill_height_cm, "phi": self.fill_fraction,
             "dt": self.dt_s, "skin": self.skin_over_d, "fb": self.front_back_walls,
-            "grit": self.grit, "gd": self.grit_d_mm, "exit": self.exit_depth_cm,
+            "grit": self.grit, "gd": self.grit_d_mm,
         });
         crate::hash_hex(&v.to_string())[..16].to_string()
     }

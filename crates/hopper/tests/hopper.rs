@@ -60,6 +60,18 @@ fn bad_specs_name_the_field() {
         let e = err_of(over.clone());
         assert!(e.starts_with(field), "{over}: {e}");
     }
+    // The recycling (issue 14): a bead taken out while it may touch the orifice's beads, or a
+    // feed that would enter inside the bed, is refused with the keys named.
+    let e = err_of(json!({"exit_depth_cm": 0.2}));
+    assert!(
+        e.starts_with("exit_depth_cm:") && e.contains("touching"),
+        "{e}"
+    );
+    let e = err_of(json!({"height_cm": 3.5}));
+    assert!(
+        e.starts_with("height_cm:") && e.contains("fill_height_cm = 3.3"),
+        "{e}"
+    );
     // A dt above a tenth of the collision time says so.
     let e = err_of(json!({"dt_s": 1e-4}));
     assert!(e.contains("1/10 of the binary collision time"), "{e}");
