@@ -24,20 +24,20 @@ import sys
 
 
 def read_log(path):
-    start, bins, atoms_end = None, [], None
+    start, m0, bins, atoms_end = None, 0.0, [], None
     for line in open(path):
         if not line.startswith("HOPPER"):
             continue
         f = line.split()
         if f[1] == "measure_start_step":
-            start = int(f[2])
+            start, m0 = int(f[2]), float(f[3])
         elif f[1] == "mass_bin":
             bins.append((int(f[2]), float(f[3])))
         elif f[1] == "atoms_end":
             atoms_end = int(f[2])
     if start is None or not bins:
         sys.exit(f"{path}: no HOPPER measure_start_step / mass_bin lines (did the run finish?)")
-    return start, bins, atoms_end
+    return start, m0, bins, atoms_end
 
 
 def frames(path):
@@ -94,9 +94,9 @@ def main():
     dr, r_off, dth, nbatch = 0.002, 0.0005, math.radians(2.0), 10
     nt = round(tw / dth)
 
-    start, mbins, atoms_end = read_log(log)
+    start, m0, mbins, atoms_end = read_log(log)
     # ṁ per bin (g/s) from the cumulative mass recycled (kg) at the end of each bin.
-    prev, mdot = 0.0, []
+    prev, mdot = m0, []
     for _, m in mbins:
         mdot.append((m - prev) * 1e3 / (bin_steps * dt))
         prev = m

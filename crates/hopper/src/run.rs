@@ -109,6 +109,12 @@ pub struct RunResult {
     pub kn_n_m: f64,
     pub gamma_n_per_s: f64,
     pub settled_height_cm: f64,
+    /// The settled bed the run started from (`bed-KEY.json` in the bed directory) and its
+    /// solid fraction.
+    #[serde(default)]
+    pub bed_key: String,
+    #[serde(default)]
+    pub bed_solid_fraction: f64,
     pub mass_flow_g_s: f64,
     pub mass_flow_se_g_s: f64,
     pub mass_flow: SteadyStats,
@@ -451,6 +457,8 @@ pub fn run_case(spec: &CaseSpec, mut opts: RunOptions<'_>) -> Result<RunResult> 
         kn_n_m: d.kn,
         gamma_n_per_s: d.gamma_n,
         settled_height_cm: bed.settled_height_cm,
+        bed_key: bed.key.clone(),
+        bed_solid_fraction: bed.solid_fraction,
         mass_flow_g_s: stats.mean,
         mass_flow_se_g_s: stats.se,
         reentry: Reentry {

@@ -67,7 +67,7 @@ impl Preset {
             d0_cm: 2.5,
             b_cm: 1.2,
             theta_w_deg: 20.0,
-            height_cm: 8.0,
+            height_cm: 10.0,
             fill_height_cm: 7.5,
             fill_fraction: 0.58,
             dt_s: None,
@@ -98,13 +98,13 @@ impl Preset {
             },
             Preset::Quick => base,
             Preset::Standard => CaseSpec {
-                height_cm: 18.0,
+                height_cm: 18.5,
                 fill_height_cm: 16.0,
                 ..base
             },
             Preset::Paper => CaseSpec {
                 height_cm: 38.5,
-                fill_height_cm: 36.5,
+                fill_height_cm: 36.0,
                 collision_time_s: Some(6e-5),
                 dt_s: Some(1.2e-6),
                 warmup_s: 1.0,
