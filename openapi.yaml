@@ -633,7 +633,7 @@ components:
         score: {type: [number, "null"]}
         field_error: {type: string}
         steady: {type: [boolean, "null"], description: the run's mass flow passed the steadiness tests}
-        reentry_blocked: {type: [boolean, "null"], description: the heap reached the top or the flow oscillated}
+        reentry_blocked: {type: [boolean, "null"], description: "the free surface reached the height where recycled beads re-enter, or the flow oscillated"}
     JobCase:
       type: object
       properties:

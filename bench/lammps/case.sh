@@ -7,25 +7,31 @@
 #
 #   bench/lammps/case.sh [--preset quick] [--set KEY=VALUE ...]
 #
-# Environment (optional): OUT (default target/lammps-case), PROCS (LAMMPS MPI ranks, default
-# 2), THREADS (hopper threads, default 2), HOPPER (binary, default target/release/hopper,
-# built when missing), HOPPER_BED_DIR (default .hopper-beds), OURS (an existing `hopper
-# simulate` output directory of the case, instead of running it), LMP, MPIRUN.
-# Needs Debian's lammps (`apt-get install -y lammps`: lmp and OpenMPI) and python3.
+# Environment (optional): OUT (default target/lammps-case), THREADS (hopper threads, default
+# 2), HOPPER (binary, default target/release/hopper, built when missing), HOPPER_BED_DIR
+# (default .hopper-beds), OURS (an existing `hopper simulate` output directory of the case,
+# instead of running it).
+# LAMMPS runs on one process through its Python module (case.py drives the recycling), from
+# Debian: `apt-get install -y python3-lammps liblammps-dev python3-numpy`; the script
+# installs them when missing and it runs as root.
 set -euo pipefail
 here="$(cd "$(dirname "$0")" && pwd)"
 root="$(cd "$here/../.." && pwd)"
 OUT="${OUT:-$root/target/lammps-case}"
-PROCS="${PROCS:-2}"
 THREADS="${THREADS:-2}"
 HOPPER="${HOPPER:-$root/target/release/hopper}"
 export HOPPER_BED_DIR="${HOPPER_BED_DIR:-$root/.hopper-beds}"
-LMP="${LMP:-lmp}"
-MPIRUN="${MPIRUN:-mpirun --allow-run-as-root --oversubscribe}"
+PY=/usr/bin/python3
 args=("$@")
 [ ${#args[@]} -gt 0 ] || args=(--preset quick)
 
-command -v "$LMP" >/dev/null || { echo "case.sh: $LMP not found (apt-get install -y lammps)" >&2; exit 1; }
+if ! "$PY" -c 'import lammps, numpy' 2>/dev/null || [ ! -e /usr/lib/x86_64-linux-gnu/liblammps.so ]; then
+  if [ "$(id -u)" -eq 0 ]; then
+    apt-get install -y python3-lammps liblammps-dev python3-numpy >&2
+  else
+    echo "case.sh: needs Debian's python3-lammps, liblammps-dev and python3-numpy" >&2; exit 1
+  fi
+fi
 if [ ! -x "$HOPPER" ]; then
   (cd "$root" && cargo build --release -p hopper-cli)
 fi
@@ -51,19 +57,21 @@ d = s["d_mean_mm"] * 1e-3
 tw = math.radians(s["theta_w_deg"])
 skin = s["skin_over_d"] * d
 height, d0, b = s["height_cm"] * 1e-2, s["d0_cm"] * 1e-2, s["b_cm"] * 1e-2
-half = 0.5 * d0 + (height - skin) * math.tan(tw)   # hopper::run::feed_mode
+# hopper::run::feed_mode: the width a skin below the top, less r_max (1/cos θw − 1) so that a
+# centre a radius inside the box is a radius from the sidewall.
+r_max = 0.5 * (s["d_mean_mm"] + 3 * s["d_sd_mm"]) * 1e-3
+half = 0.5 * d0 + (height - skin) * math.tan(tw) - r_max * (1 / math.cos(tw) - 1)
 v = dict(kn=r["kn_n_m"], gn=r["gamma_n_per_s"], ktr=s["kt_over_kn"], gtr=s["gamma_t_over_gamma_n"],
          mup=s["mu_p"], muw=s["mu_w"], mug=s["mu_g"], dt=dt, skin=skin, d0=d0, B=b,
          twdeg=s["theta_w_deg"], height=height, exit=s["exit_depth_cm"] * 1e-2, dmean=d,
-         fx0=-half, fx1=half, fz0=0.0, fz1=b, rho=s["rho_kg_m3"],
-         crowd_cut=(s["d_mean_mm"] + s["d_sd_mm"] / math.sqrt(2.0)) * 1e-3,
+         fx0=-half, fx1=half, fz0=0.0, fz1=b,
          warm=round(s["warmup_s"] / dt), meas=round(s["measure_s"] / dt),
          mbin=round(s["massflow_bin_s"] / dt), sample=round(s["sample_interval_s"] / dt))
 chunk = 50
 for k in ("warm", "meas", "mbin"):
     if v[k] % chunk:
         sys.exit(f"case.sh: {k} = {v[k]} steps is not a multiple of the {chunk}-step recycling check")
-print("LVARS='" + " ".join(f"-var {k} {x!r}" for k, x in v.items()) + f" -var chunk {chunk}'")
+print("LVARS='" + " ".join(f"-var {k} {x!r}" for k, x in v.items()) + "'")
 print(f"BED_KEY={r['bed_key']} RHO={s['rho_kg_m3']} D0CM={s['d0_cm']} BCM={s['b_cm']} "
       f"TW={s['theta_w_deg']} HCM={s['height_cm']} EXITCM={s['exit_depth_cm']}")
 PY
@@ -74,17 +82,12 @@ bed="$HOPPER_BED_DIR/bed-$BED_KEY.json"
 data="$OUT/data.case"
 python3 "$here/bed2data.py" "$bed" "$data" --recycle reinsert --rho "$RHO" --d0-cm "$D0CM" \
   --b-cm "$BCM" --theta-deg "$TW" --height-cm "$HCM" --exit-depth-cm "$EXITCM" >&2
-cp "$here/in.case-hopper" "$here/recycle.lmp" "$OUT/"
+cp "$here/in.case-hopper" "$OUT/"
 cd "$OUT"
-if [ "$PROCS" -gt 1 ]; then
-  # shellcheck disable=SC2206
-  launch=($MPIRUN -np "$PROCS" "$LMP")
-else
-  launch=("$LMP")
-fi
-echo "case.sh: LAMMPS on $PROCS process(es), log $OUT/log.case" >&2
+rm -f dump.case.front log.case
+echo "case.sh: LAMMPS (one process), log $OUT/log.case" >&2
 t0=$(date +%s)
 # shellcheck disable=SC2086
-"${launch[@]}" -in in.case-hopper -log log.case -screen none -var data data.case -var tag case $LVARS
+"$PY" "$here/case.py" -var data data.case -var tag case $LVARS >&2
 echo "case.sh: LAMMPS took $(( $(date +%s) - t0 )) s" >&2
 python3 "$here/bin_front_layer.py" log.case dump.case.front "$res" "$OUT/profile_lammps.csv" "$ours"

@@ -142,10 +142,11 @@ async fn dashboard_pages_figures_and_report() {
             ),
             "vr0-r" | "f-r" => assert!(count(&meta, Mark::Triangles) >= 3),
             "residual" => {
+                let (lo, hi) = hopper::Preset::Quick.resolved_r_cm();
                 let expected = measured
                     .bins()
                     .iter()
-                    .filter(|b| b.r_cm >= 3.9 && b.r_cm <= 5.6)
+                    .filter(|b| b.r_cm >= lo && b.r_cm <= hi)
                     .count();
                 assert_eq!(count(&meta, Mark::Cells), expected);
             }

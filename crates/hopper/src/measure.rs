@@ -482,3 +482,32 @@ impl CartesianSampler {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The run's clock is a sum of time steps and falls a rounding error short of a whole
+    /// number of bins: the last bin still counts (the smoke case stored 59 of its 60).
+    #[test]
+    fn the_last_mass_flow_bin_is_kept() {
+        let (dt, bin) = (1e-5, 0.01);
+        let mut t = 0.0;
+        for _ in 0..90_000 {
+            t += dt;
+        }
+        assert!(t < 0.9, "the clock falls short: {t}");
+        let mut m = MassFlowMeter::new(bin);
+        for k in 0..90 {
+            m.add((k as f64 + 0.5) * bin, 1e-3);
+        }
+        let s = m.series(t);
+        assert_eq!(s.len(), 90);
+        assert!(
+            s.iter().all(|&(_, g_s)| (g_s - 100.0).abs() < 1e-9),
+            "{s:?}"
+        );
+        // A bin that is only partly run is left out.
+        assert_eq!(m.series(0.895).len(), 89);
+    }
+}

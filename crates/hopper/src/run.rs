@@ -96,6 +96,20 @@ pub struct Reentry {
     pub blocked: bool,
 }
 
+impl Reentry {
+    /// Whether the feed disturbs the flow: the free surface within a diameter of the
+    /// re-insertion height (`clearance_m`), more than 1 % of the recycled beads raised over a
+    /// crowd at the top, or ṁ oscillating.
+    pub fn blocks(
+        clearance_m: f64,
+        d_mean_m: f64,
+        raised_fraction: f64,
+        oscillating: bool,
+    ) -> bool {
+        clearance_m < d_mean_m || raised_fraction > 0.01 || oscillating
+    }
+}
+
 /// Everything a run measured.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct RunResult {
@@ -176,9 +190,11 @@ pub fn build_system(
 pub fn feed_mode(spec: &CaseSpec) -> RecycleMode {
     let g = Geometry::from_spec(spec);
     let skin = spec.skin_over_d * d_mean_m(spec);
-    // The wall's normal distance is the horizontal one times cos θw: a centre a radius
-    // inside the box in x is a little more than a radius from the sidewall.
-    let half = g.half_width(g.height - skin);
+    let r_max = 0.5 * (spec.d_mean_mm + 3.0 * spec.d_sd_mm) * 1e-3;
+    // The distance to a sidewall along its normal is the horizontal one times cos θw, so a
+    // centre a radius inside the box in x must be r_max (1/cos θw − 1) further in to be a
+    // radius from the wall.
+    let half = g.half_width(g.height - skin) - r_max * (1.0 / g.theta_w.cos() - 1.0);
     RecycleMode::Reinsert {
         x: (-half, half),
         z: (0.0, g.b),
@@ -469,7 +485,7 @@ pub fn run_case(spec: &CaseSpec, mut opts: RunOptions<'_>) -> Result<RunResult> 
             recycled,
             retries_per_bead,
             raised_fraction,
-            blocked: clearance < d_mean || raised_fraction > 0.01 || stats.oscillating,
+            blocked: Reentry::blocks(clearance, d_mean, raised_fraction, stats.oscillating),
         },
         mass_flow: stats,
         max_overlap_over_d: sys.stats.max_overlap_over_d,

@@ -115,20 +115,23 @@ impl Preset {
     }
 
     /// The r range (cm) over which this preset's front-layer field matches a taller hopper's;
-    /// the ranking compares fields only there. From the height study in the README (quick
-    /// hopper cross-section with beds of 7.5, 12 and 16 cm, μg = 0.15, μp = μw = 0.4):
+    /// the ranking compares fields only there. From the height study of issue 14 (README:
+    /// the quick cross-section with beds of 7.5, 12 and 16 cm under tops 2.5 cm higher,
+    /// μg = 0.15, μp = μw = 0.4, stage-1 v_r0 and F per radius against the 16 cm bed):
     /// - `smoke`: from the orifice edge (2.19 cm) to where v_r0 stops falling as a0/r + a1
-    ///   under the landing recycled beads;
-    /// - `quick`: F(r) agrees with the 12 and 16 cm beds up to r ≈ 5.6 cm, then rises towards
-    ///   the free surface (b1 ≈ 0.14 /cm); v_r0 (and ṁ) run about 15 % low everywhere;
-    /// - `standard`: v_r0 and F agree with the 12 cm bed (converged to r ≈ 8.4 cm, 7 cm below
-    ///   its free surface) and by the same margin hold to r ≈ 12 cm; declared to 9 cm, the
-    ///   range the issue asks for;
-    /// - `paper`: by the same rule (7 cm below the free surface at r ≈ 40 cm), not measured.
+    ///   under the free surface (D0 = 1.5 cm: no bin in common with the bundled data anyway);
+    /// - `quick`: v_r0 within 2.2 % and F within 1.5 σ of the 16 cm bed's up to r = 6.35 cm,
+    ///   then both rise towards the free surface (v_r0 +3.8 %, F 3 σ high at 7.15 cm); its
+    ///   ṁ is the 16 cm bed's within 0.3 %;
+    /// - `standard`: the 12 cm bed agrees with it within noise up to r = 9.55 cm, 6 cm below
+    ///   its free surface; by the same depth the 16 cm bed holds to r ≈ 13 cm. Declared to
+    ///   9 cm, the range the calibration compares;
+    /// - `paper`: by the same depth rule (6 cm below the free surface, r ≈ 33 cm), declared to
+    ///   30 cm; not measured.
     pub fn resolved_r_cm(self) -> (f64, f64) {
         match self {
             Preset::Smoke => (2.3, 3.7),
-            Preset::Quick => (3.9, 5.6),
+            Preset::Quick => (3.9, 6.4),
             Preset::Standard => (3.9, 9.0),
             Preset::Paper => (3.9, 30.0),
         }

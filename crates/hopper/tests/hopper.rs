@@ -141,6 +141,22 @@ fn smoke_discharge_is_steady_and_slows_with_glass_friction() {
     for r in [&lo, &hi] {
         assert!(r.mass_flow.steady, "unsteady: {:?}", r.mass_flow);
         assert!(!r.reentry.blocked, "{:?}", r.reentry);
+        // The re-entry check sees the free surface where the rain lands (the bed's top, a
+        // little above the fill height as the flowing bed dilates), not the top of the walls,
+        // and every recycled bead found a free place.
+        let fill = r.spec.fill_height_cm;
+        assert!(
+            r.reentry.free_surface_mean_cm > fill - 0.3
+                && r.reentry.free_surface_mean_cm < fill + 0.6,
+            "{:?}",
+            r.reentry
+        );
+        assert!(r.reentry.top_clearance_cm > 0.5, "{:?}", r.reentry);
+        assert!(
+            r.reentry.recycled > 1000 && r.reentry.raised_fraction == 0.0,
+            "{:?}",
+            r.reentry
+        );
         assert!(
             r.mass_flow_se_g_s < 0.03 * r.mass_flow_g_s,
             "{:?}",
@@ -195,6 +211,25 @@ fn smoke_discharge_is_steady_and_slows_with_glass_friction() {
             b.r_cm
         );
     }
+}
+
+/// The re-entry verdict: a surface within a diameter of the re-insertion height, a crowd
+/// at the top or an oscillating ṁ blocks; a clear fall does not.
+#[test]
+fn reentry_is_blocked_only_when_the_feed_lands_at_the_top() {
+    use hopper::run::Reentry;
+    let d = 1.86e-3;
+    assert!(!Reentry::blocks(0.01, d, 0.0, false));
+    assert!(
+        Reentry::blocks(0.5 * d, d, 0.0, false),
+        "surface at the top"
+    );
+    assert!(
+        Reentry::blocks(-0.002, d, 0.0, false),
+        "surface above the top"
+    );
+    assert!(Reentry::blocks(0.01, d, 0.02, false), "a crowd at the top");
+    assert!(Reentry::blocks(0.01, d, 0.0, true), "ṁ oscillates");
 }
 
 #[test]

@@ -124,8 +124,12 @@ pub fn run(args: SimulateArgs) -> anyhow::Result<std::process::ExitCode> {
     );
     if result.reentry.blocked {
         eprintln!(
-            "warning: re-entry at the top is disturbed (clearance {:.2} cm, ṁ oscillation {:.2} at {:.1} Hz)",
-            result.reentry.top_clearance_cm, result.mass_flow.peak_amplitude_rel, result.mass_flow.peak_hz
+            "warning: the feed lands at the top: the free surface is {:.2} cm below the re-insertion height {:.2} cm ({:.1} % of the recycled beads raised over a crowd; ṁ oscillation {:.2} at {:.1} Hz); raise height_cm",
+            result.reentry.top_clearance_cm,
+            result.reentry.insertion_height_cm,
+            100.0 * result.reentry.raised_fraction,
+            result.mass_flow.peak_amplitude_rel,
+            result.mass_flow.peak_hz
         );
     }
     println!("{}", args.out.join("result.json").display());
