@@ -3,9 +3,8 @@
 
 Geometry of the `quick` preset (crates/hopper/src/spec.rs, geometry.rs, run.rs):
   orifice plane y = 0, orifice |x| < D0/2 = 1.25 cm, sidewalls rising at +-20 deg from the
-  orifice edges up to H = 8 cm, glass walls z = 0 and z = B = 1.2 cm.
-  Domain.recycle_y = (-exit_depth, height) = (-0.75 cm, 8 cm): periodic in y with period
-  8.75 cm (a bead falling below y = -0.75 cm re-enters 8.75 cm higher with its velocity).
+  orifice edges up to H = 10 cm, glass walls z = 0 and z = B = 1.2 cm.
+  The recycled column is (-exit_depth, height) = (-0.75 cm, 10 cm), 10.75 cm long.
 
 With --recycle periodic (the benchmark's in.quick-hopper), the LAMMPS box is periodic in y
 over exactly [-exit_depth, height); with --recycle reinsert (the whole-case deck
@@ -15,7 +14,7 @@ x and z are fixed ('f'), with a margin around the hopper (x) and the glass walls
 no bead can leave.
 
 Usage: bed2data.py BED.json OUT.data [--rho 2470] [--d0-cm 2.5] [--b-cm 1.2]
-                   [--theta-deg 20] [--height-cm 8] [--exit-depth-cm 0.75]
+                   [--theta-deg 20] [--height-cm 10] [--exit-depth-cm 0.75]
                    [--recycle periodic|reinsert]
 """
 
@@ -34,7 +33,7 @@ def main():
     ap.add_argument("--d0-cm", type=float, default=2.5)
     ap.add_argument("--b-cm", type=float, default=1.2)
     ap.add_argument("--theta-deg", type=float, default=20.0)
-    ap.add_argument("--height-cm", type=float, default=8.0)
+    ap.add_argument("--height-cm", type=float, default=10.0)
     ap.add_argument("--exit-depth-cm", type=float, default=0.75)
     ap.add_argument("--recycle", choices=["periodic", "reinsert"], default="periodic")
     a = ap.parse_args()

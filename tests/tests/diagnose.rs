@@ -3,6 +3,13 @@
 //! calibration over HTTP with real worker processes; then `POST /v1/jobs/{id}/diagnosis`
 //! must name the hidden effect and at least halve the v_r χ²/dof — and name nothing for data
 //! made without a hidden effect.
+//!
+//! The verdicts must not hang on one chaotic realisation (issue 14): every verdict prints its
+//! margins (the leader's Δχ² against the runner-up's and against the significance threshold,
+//! χ²/dof after over before), and `HOPPER_DIAGNOSE_RESEED=K` moves the bed seed of the
+//! "measured" runs and their noise seeds by K, so that a reseed can be tried without editing
+//! the test (the closing notes of issue 14 give the margins of K = 0, 1 and 2). The three
+//! diagnoses run at once on the two workers.
 #![allow(clippy::unwrap_used)]
 
 mod common;
@@ -20,6 +27,14 @@ const TRUTH: (f64, f64, f64) = (0.15, 0.4, 0.4);
 /// Relative noise added to the "measurement".
 const NOISE: f64 = 0.015;
 
+/// The reseed of this run (`HOPPER_DIAGNOSE_RESEED`, default 0).
+fn reseed() -> u64 {
+    std::env::var("HOPPER_DIAGNOSE_RESEED")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(0)
+}
+
 /// Runs the real DEM at the truth with `hidden` overrides and a bed seed of its own, keeps
 /// the v_r columns, adds 1.5 % Gaussian noise (and says so in the standard errors).
 fn measured(hidden: &[(&str, Value)], noise_seed: u64) -> (String, f64) {
@@ -27,7 +42,7 @@ fn measured(hidden: &[(&str, Value)], noise_seed: u64) -> (String, f64) {
     o.insert("mu_g".into(), json!(TRUTH.0));
     o.insert("mu_p".into(), json!(TRUTH.1));
     o.insert("mu_w".into(), json!(TRUTH.2));
-    o.insert("seed".into(), json!(7));
+    o.insert("seed".into(), json!(7 + reseed()));
     for (k, v) in hidden {
         o.insert((*k).into(), v.clone());
     }
@@ -43,7 +58,7 @@ fn measured(hidden: &[(&str, Value)], noise_seed: u64) -> (String, f64) {
     )
     .unwrap();
     let prof = calib::model_profile(&run.profile_csv(), spec.theta_w_deg).unwrap();
-    let mut rng = rand_pcg::Pcg64::seed_from_u64(noise_seed);
+    let mut rng = rand_pcg::Pcg64::seed_from_u64(noise_seed + 100 * reseed());
     let unit = Normal::new(0.0, 1.0).unwrap();
     let mut csv = String::from("r_cm,theta_deg,vr_cm_s,vr_se_cm_s\n");
     for b in prof.bins() {
@@ -127,6 +142,37 @@ fn table(d: &Value) -> String {
         .join("\n")
 }
 
+/// How far a verdict is from flipping: the leader's Δχ² against the runner-up's, its adjusted
+/// p-value against α (in decades), and χ²/dof after over before against the ½ required.
+fn margins(d: &Value) -> String {
+    let mut c: Vec<&Value> = d["candidates"].as_array().into_iter().flatten().collect();
+    let dc = |v: &Value| v["delta_chi2"].as_f64().unwrap_or(0.0);
+    c.sort_by(|a, b| dc(b).total_cmp(&dc(a)));
+    let alpha = 0.01;
+    let decades = |v: &Value| {
+        (alpha / v["p_value_adjusted"].as_f64().unwrap_or(1.0).max(1e-300)).log10()
+    };
+    let lead = c.first().map_or("-".into(), |v| {
+        format!(
+            "leader {} Δχ² {:.1} ({:+.1} decades past α)",
+            v["effect"],
+            dc(v),
+            decades(v)
+        )
+    });
+    let second = c.get(1).map_or(String::new(), |v| {
+        format!("; runner-up {} Δχ² {:.1}", v["effect"], dc(v))
+    });
+    let ratio = match (
+        d["chi2_dof_before"].as_f64(),
+        d["chi2_dof_after"].as_f64(),
+    ) {
+        (Some(b), Some(a)) if b > 0.0 => format!("; χ²/dof after/before {:.2} (need ≤ 0.5)", a / b),
+        _ => String::new(),
+    };
+    format!("{lead}{second}{ratio}")
+}
+
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn diagnosis_names_the_hidden_effect_and_nothing_for_a_control() {
     let dir = tempfile::tempdir().unwrap();
@@ -163,16 +209,26 @@ async fn diagnosis_names_the_hidden_effect_and_nothing_for_a_control() {
         .await
         .unwrap();
 
+    // The three diagnoses at once: their jobs share the friction grid (the same case ids),
+    // and the workers are never idle while one diagnosis waits on its next stage.
+    let (roll, coh, ctl) = tokio::join!(
+        diagnose(&c, &base, &roll_csv, roll_mdot, limit),
+        diagnose(&c, &base, &coh_csv, coh_mdot, limit),
+        diagnose(&c, &base, &ctl_csv, ctl_mdot, limit),
+    );
+    eprintln!("reseed {}", reseed());
+
     // Hidden rolling resistance.
-    let d = diagnose(&c, &base, &roll_csv, roll_mdot, limit).await;
+    let d = roll;
     let (before, after) = (
         d["chi2_dof_before"].as_f64().unwrap(),
         d["chi2_dof_after"].as_f64().unwrap_or(f64::NAN),
     );
     eprintln!(
-        "rolling: {} before {before:.2} after {after:.2} param {}\n{}",
+        "rolling: {} before {before:.2} after {after:.2} param {}\n  margins: {}\n{}",
         d["effect"],
         d["parameter"],
+        margins(&d),
         table(&d)
     );
     assert_eq!(d["effect"], "rolling_resistance", "{}", table(&d));
@@ -182,27 +238,29 @@ async fn diagnosis_names_the_hidden_effect_and_nothing_for_a_control() {
     assert!(d["residual_after"]["bins"].is_array());
 
     // Hidden cohesion: told apart from rolling resistance.
-    let d = diagnose(&c, &base, &coh_csv, coh_mdot, limit).await;
+    let d = coh;
     let (before, after) = (
         d["chi2_dof_before"].as_f64().unwrap(),
         d["chi2_dof_after"].as_f64().unwrap_or(f64::NAN),
     );
     eprintln!(
-        "cohesion: {} before {before:.2} after {after:.2} param {}\n{}",
+        "cohesion: {} before {before:.2} after {after:.2} param {}\n  margins: {}\n{}",
         d["effect"],
         d["parameter"],
+        margins(&d),
         table(&d)
     );
     assert_eq!(d["effect"], "cohesion", "{}", table(&d));
     assert!(after <= 0.5 * before, "χ²/dof {before} → {after}");
 
     // Control: no hidden effect.
-    let d = diagnose(&c, &base, &ctl_csv, ctl_mdot, limit).await;
+    let d = ctl;
     eprintln!(
-        "control: {} before {:.2}: {}\n{}",
+        "control: {} before {:.2}: {}\n  margins: {}\n{}",
         d["effect"],
         d["chi2_dof_before"].as_f64().unwrap_or(f64::NAN),
         d["conclusion"],
+        margins(&d),
         table(&d)
     );
     assert_eq!(d["effect"], "none", "{}", table(&d));

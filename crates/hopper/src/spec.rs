@@ -120,12 +120,12 @@ impl Preset {
     /// μg = 0.15, μp = μw = 0.4, stage-1 v_r0 and F per radius against the 16 cm bed):
     /// - `smoke`: from the orifice edge (2.19 cm) to where v_r0 stops falling as a0/r + a1
     ///   under the free surface (D0 = 1.5 cm: no bin in common with the bundled data anyway);
-    /// - `quick`: v_r0 within 2.2 % and F within 1.5 σ of the 16 cm bed's up to r = 6.35 cm,
-    ///   then both rise towards the free surface (v_r0 +3.8 %, F 3 σ high at 7.15 cm); its
-    ///   ṁ is the 16 cm bed's within 0.3 %;
-    /// - `standard`: the 12 cm bed agrees with it within noise up to r = 9.55 cm, 6 cm below
-    ///   its free surface; by the same depth the 16 cm bed holds to r ≈ 13 cm. Declared to
-    ///   9 cm, the range the calibration compares;
+    /// - `quick`: v_r0 within 1.3 % and F within 1.2 σ of the 16 cm bed's up to r = 6.35 cm,
+    ///   then both rise towards the free surface (v_r0 +4.3 %, F 4 σ high at 7.15 cm); its
+    ///   ṁ is the 16 cm bed's within 0.4 %;
+    /// - `standard`: the 12 cm bed agrees with it within noise (v_r0 within 2.1 %, F within
+    ///   1.2 σ) up to r = 9.55 cm, 6 cm below its free surface; by the same depth the 16 cm
+    ///   bed holds to r ≈ 13 cm. Declared to 9 cm, the range the calibration compares;
     /// - `paper`: by the same depth rule (6 cm below the free surface, r ≈ 33 cm), declared to
     ///   30 cm; not measured.
     pub fn resolved_r_cm(self) -> (f64, f64) {

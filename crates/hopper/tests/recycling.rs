@@ -113,14 +113,17 @@ fn the_discharge_starts_with_the_floor_open() {
         })
         .collect();
     assert!(on_floor.len() > 3, "{} beads on the floor", on_floor.len());
-    for i in on_floor {
+    // (A bead that touches nothing but the floor feels no force at all.)
+    for &i in &on_floor {
         assert!(
-            sys.p.force[i].y < 0.0,
+            sys.p.force[i].y <= 0.0,
             "bead {i} at y = {:.2e} m: F_y = {:.3e} N",
             sys.p.pos[i].y,
             sys.p.force[i].y
         );
     }
+    let pushed = on_floor.iter().filter(|&&i| sys.p.force[i].y < 0.0).count();
+    assert!(2 * pushed > on_floor.len(), "{pushed} of {} pushed down", on_floor.len());
 }
 
 /// The bed is poured taller than asked, settled and cut at the fill height: its top is the
