@@ -149,9 +149,8 @@ fn margins(d: &Value) -> String {
     let dc = |v: &Value| v["delta_chi2"].as_f64().unwrap_or(0.0);
     c.sort_by(|a, b| dc(b).total_cmp(&dc(a)));
     let alpha = 0.01;
-    let decades = |v: &Value| {
-        (alpha / v["p_value_adjusted"].as_f64().unwrap_or(1.0).max(1e-300)).log10()
-    };
+    let decades =
+        |v: &Value| (alpha / v["p_value_adjusted"].as_f64().unwrap_or(1.0).max(1e-300)).log10();
     let lead = c.first().map_or("-".into(), |v| {
         format!(
             "leader {} Δχ² {:.1} ({:+.1} decades past α)",
@@ -163,10 +162,7 @@ fn margins(d: &Value) -> String {
     let second = c.get(1).map_or(String::new(), |v| {
         format!("; runner-up {} Δχ² {:.1}", v["effect"], dc(v))
     });
-    let ratio = match (
-        d["chi2_dof_before"].as_f64(),
-        d["chi2_dof_after"].as_f64(),
-    ) {
+    let ratio = match (d["chi2_dof_before"].as_f64(), d["chi2_dof_after"].as_f64()) {
         (Some(b), Some(a)) if b > 0.0 => format!("; χ²/dof after/before {:.2} (need ≤ 0.5)", a / b),
         _ => String::new(),
     };

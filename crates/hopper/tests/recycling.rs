@@ -123,7 +123,11 @@ fn the_discharge_starts_with_the_floor_open() {
         );
     }
     let pushed = on_floor.iter().filter(|&&i| sys.p.force[i].y < 0.0).count();
-    assert!(2 * pushed > on_floor.len(), "{pushed} of {} pushed down", on_floor.len());
+    assert!(
+        2 * pushed > on_floor.len(),
+        "{pushed} of {} pushed down",
+        on_floor.len()
+    );
 }
 
 /// The bed is poured taller than asked, settled and cut at the fill height: its top is the
