@@ -1,14 +1,22 @@
-//! Two velocity fields (measured and model, or any two) on their common bins: weighted RMSE
+//! Two velocity fields (measured and model, or any two) on the measured bins: weighted RMSE
 //! of v_r, χ² per degree of freedom from both standard errors, relative error per bin, and the
 //! differences of the fitted constants a0…b1. The ranking of DEM candidates uses this.
-
-use std::collections::HashMap;
+//!
+//! The model is evaluated on the measured grid, whatever its centres and sizes, by
+//! [`crate::regrid`]: as it is where the bins coincide, re-binned where the measured edges
+//! are model edges, interpolated (its error added to σ) otherwise. [`Overlap`] says how
+//! many measured bins took part and why the others did not.
 
 use serde::{Deserialize, Serialize};
 
-use crate::field::bin_key;
 use crate::fit::{fit_two_stage, FieldFit, FitOptions};
+use crate::regrid::{self, Method};
 use crate::{Bin, Profile};
+
+/// A field comparison needs at least this many measured bins that the model reaches inside
+/// the r range: fewer say little about a field (and a fit of eqs 4.1–4.3 needs three radii
+/// of three angles, nine bins, anyway).
+pub const MIN_COMPARED_BINS: usize = 10;
 
 /// Options of [`compare`].
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
@@ -44,12 +52,43 @@ pub enum CompareError {
         /// Upper bound.
         r_max_cm: Option<f64>,
     },
-    /// No bin is in both fields (within the r range).
-    #[error("the fields have no bin in common{range}")]
-    NoCommonBins {
-        /// Description of the r range, or empty.
+    /// Too few measured bins are inside the r range and reached by the model.
+    #[error("only {used} of the {measured} measured bins can be compared (at least {min} are needed): {outside_range} lie outside r ∈ {range} and {outside_model} outside the model's field")]
+    TooFewBins {
+        /// Bins that could be compared.
+        used: usize,
+        /// The minimum, [`MIN_COMPARED_BINS`].
+        min: usize,
+        /// Bins of the measured field.
+        measured: usize,
+        /// Measured bins outside the r range.
+        outside_range: usize,
+        /// Measured bins in range that the model does not reach.
+        outside_model: usize,
+        /// The r range, as text.
         range: String,
     },
+}
+
+/// How many measured bins took part in a comparison, and why the others did not.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Overlap {
+    /// Bins of the measured field.
+    pub measured: usize,
+    /// Bins compared.
+    pub used: usize,
+    /// Measured bins outside the r range (the preset's resolved range, say).
+    pub outside_range: usize,
+    /// Measured bins in range that the model's field does not reach.
+    pub outside_model: usize,
+    /// Compared bins where a model bin has the same centre and extent.
+    pub same: usize,
+    /// Compared bins made of whole model bins.
+    pub rebinned: usize,
+    /// Compared bins interpolated from the model's bins.
+    pub interpolated: usize,
+    /// The fewest bins a comparison accepts.
+    pub min_bins: usize,
 }
 
 /// `[3.9, 5.6] cm`, with an open end written as −∞ or ∞.
@@ -90,6 +129,10 @@ pub struct BinComparison {
     pub rel_err: Option<f64>,
     /// (model − measured)/√(se_measured² + se_model²), where both are known.
     pub pull: Option<f64>,
+    /// How the model's value on this measured bin was obtained.
+    pub method: Method,
+    /// The interpolation error included in the model's standard error, cm/s.
+    pub interp_err_cm_s: f64,
 }
 
 /// Difference of one fitted constant.
@@ -151,6 +194,8 @@ pub struct Comparison {
     pub n_measured_bins: usize,
     /// Bins of the model field.
     pub n_model_bins: usize,
+    /// Which measured bins took part, and how the model was evaluated on them.
+    pub overlap: Overlap,
     /// Which standard errors weighted the RMSE.
     pub weighting: CompareWeighting,
     /// Weighted RMSE of v_r, √(Σ w d² / Σ w), cm/s.
@@ -181,8 +226,8 @@ pub struct Comparison {
     pub bins: Vec<BinComparison>,
 }
 
-/// Compares `model` with `measured` on their common bins (same (r, θ) centre) within the r
-/// range of `opts`.
+/// Compares `model` with `measured` on the measured bins within the r range of `opts`, the
+/// model evaluated on each ([`crate::regrid::onto`]).
 pub fn compare(
     measured: &Profile,
     model: &Profile,
@@ -208,36 +253,53 @@ pub fn compare(
         opts.r_min_cm.is_none_or(|lo| b.r_cm >= lo - 1e-9)
             && opts.r_max_cm.is_none_or(|hi| b.r_cm <= hi + 1e-9)
     };
-    let model_bins: HashMap<(i64, i64), &Bin> = model
-        .bins()
-        .iter()
-        .map(|b| (bin_key(b.r_cm, b.theta_deg), b))
-        .collect();
-    let mut pairs: Vec<(&Bin, &Bin)> = measured
-        .bins()
-        .iter()
-        .filter(|b| in_range(b))
-        .filter_map(|a| {
-            model_bins
-                .get(&bin_key(a.r_cm, a.theta_deg))
-                .map(|b| (a, *b))
-        })
-        .collect();
-    if pairs.is_empty() {
-        let range = match (opts.r_min_cm, opts.r_max_cm) {
-            (None, None) => String::new(),
-            (lo, hi) => format!(" in r ∈ {}", range_text(lo, hi)),
+    let evaluated = regrid::onto(model, measured);
+    let mut overlap = Overlap {
+        measured: measured.len(),
+        used: 0,
+        outside_range: 0,
+        outside_model: 0,
+        same: 0,
+        rebinned: 0,
+        interpolated: 0,
+        min_bins: MIN_COMPARED_BINS,
+    };
+    let mut pairs: Vec<(&Bin, Bin, Method, f64)> = Vec::new();
+    for (a, e) in measured.bins().iter().zip(evaluated) {
+        if !in_range(a) {
+            overlap.outside_range += 1;
+            continue;
+        }
+        let Some(e) = e else {
+            overlap.outside_model += 1;
+            continue;
         };
-        return Err(CompareError::NoCommonBins { range });
+        match e.method {
+            Method::Same => overlap.same += 1,
+            Method::Rebinned => overlap.rebinned += 1,
+            Method::Interpolated => overlap.interpolated += 1,
+        }
+        pairs.push((a, e.bin, e.method, e.interp_err_cm_s));
     }
-    pairs.sort_by(|(a, _), (b, _)| {
+    overlap.used = pairs.len();
+    if pairs.len() < MIN_COMPARED_BINS {
+        return Err(CompareError::TooFewBins {
+            used: pairs.len(),
+            min: MIN_COMPARED_BINS,
+            measured: overlap.measured,
+            outside_range: overlap.outside_range,
+            outside_model: overlap.outside_model,
+            range: range_text(opts.r_min_cm, opts.r_max_cm),
+        });
+    }
+    pairs.sort_by(|(a, ..), (b, ..)| {
         a.r_cm
             .total_cmp(&b.r_cm)
             .then(a.theta_deg.total_cmp(&b.theta_deg))
     });
 
     let all = |f: fn(&Bin) -> bool, side: usize| {
-        pairs.iter().all(|p| f(if side == 0 { p.0 } else { p.1 }))
+        pairs.iter().all(|p| f(if side == 0 { p.0 } else { &p.1 }))
     };
     let has_se = |b: &Bin| b.vr_se_cm_s.is_some();
     let weighting = match (all(has_se, 0), all(has_se, 1)) {
@@ -258,7 +320,7 @@ pub fn compare(
 
     let bins: Vec<BinComparison> = pairs
         .iter()
-        .map(|(a, b)| {
+        .map(|(a, b, method, interp)| {
             let d = b.vr_cm_s - a.vr_cm_s;
             let pull = match (a.vr_se_cm_s, b.vr_se_cm_s) {
                 (Some(sa), Some(sb)) => Some(d / sa.hypot(sb)),
@@ -272,12 +334,14 @@ pub fn compare(
                 diff_cm_s: d,
                 rel_err: (a.vr_cm_s != 0.0).then(|| d / a.vr_cm_s),
                 pull,
+                method: *method,
+                interp_err_cm_s: *interp,
             }
         })
         .collect();
     let n = bins.len();
     let (mut swd2, mut sw) = (0.0, 0.0);
-    for (a, b) in &pairs {
+    for (a, b, ..) in &pairs {
         let w = 1.0 / var(a, b);
         swd2 += w * (b.vr_cm_s - a.vr_cm_s).powi(2);
         sw += w;
@@ -292,7 +356,7 @@ pub fn compare(
         .collect();
     let vtheta: Vec<f64> = pairs
         .iter()
-        .filter_map(|(a, b)| Some(b.vtheta_cm_s? - a.vtheta_cm_s?))
+        .filter_map(|(a, b, ..)| Some(b.vtheta_cm_s? - a.vtheta_cm_s?))
         .collect();
     let mut radii: Vec<i64> = bins
         .iter()
@@ -312,6 +376,7 @@ pub fn compare(
         n_radii: radii.len(),
         n_measured_bins: measured.len(),
         n_model_bins: model.len(),
+        overlap,
         weighting,
         vr_rmse_cm_s: (swd2 / sw).sqrt(),
         vr_rmse_unweighted_cm_s: rmse_unweighted,
@@ -334,12 +399,17 @@ pub fn compare(
     Ok(out)
 }
 
-/// Fits both fields on the common bins, so the constants are compared on equal footing.
-fn fit_both(pairs: &[(&Bin, &Bin)], theta_w: f64, opts: &FitOptions, out: &mut Comparison) {
+/// Fits both fields on the compared bins, so the constants are compared on equal footing.
+fn fit_both(
+    pairs: &[(&Bin, Bin, Method, f64)],
+    theta_w: f64,
+    opts: &FitOptions,
+    out: &mut Comparison,
+) {
     let side = |i: usize| -> Result<FieldFit, String> {
         let bins = pairs
             .iter()
-            .map(|p| if i == 0 { *p.0 } else { *p.1 })
+            .map(|p| if i == 0 { *p.0 } else { p.1 })
             .collect();
         let profile = Profile::new(bins, theta_w).map_err(|e| e.to_string())?;
         fit_two_stage(&profile, opts).map_err(|e| e.to_string())

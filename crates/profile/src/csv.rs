@@ -22,10 +22,12 @@ struct Columns {
     vtheta_se: Option<usize>,
     phi: Option<usize>,
     count: Option<usize>,
+    dr: Option<usize>,
+    dtheta: Option<usize>,
     n_fields: usize,
 }
 
-const KNOWN: [&str; 8] = [
+const KNOWN: [&str; 10] = [
     col::R,
     col::THETA,
     col::VR,
@@ -34,9 +36,11 @@ const KNOWN: [&str; 8] = [
     col::VTHETA_SE,
     col::PHI,
     col::COUNT,
+    col::DR,
+    col::DTHETA,
 ];
 
-fn split_fields(line: &str) -> Vec<&str> {
+pub(crate) fn split_fields(line: &str) -> Vec<&str> {
     line.split(',')
         .map(|f| {
             let f = f.trim();
@@ -48,8 +52,7 @@ fn split_fields(line: &str) -> Vec<&str> {
         .collect()
 }
 
-fn parse_header(fields: &[&str], line: usize) -> Result<Columns, ProfileError> {
-    let find = |name: &str| fields.iter().position(|f| f.eq_ignore_ascii_case(name));
+pub(crate) fn check_duplicate_columns(fields: &[&str], line: usize) -> Result<(), ProfileError> {
     for (i, f) in fields.iter().enumerate() {
         if fields[..i].iter().any(|g| g.eq_ignore_ascii_case(f)) && !f.is_empty() {
             return Err(ProfileError::DuplicateColumn {
@@ -58,6 +61,12 @@ fn parse_header(fields: &[&str], line: usize) -> Result<Columns, ProfileError> {
             });
         }
     }
+    Ok(())
+}
+
+fn parse_header(fields: &[&str], line: usize) -> Result<Columns, ProfileError> {
+    let find = |name: &str| fields.iter().position(|f| f.eq_ignore_ascii_case(name));
+    check_duplicate_columns(fields, line)?;
     let known = fields
         .iter()
         .filter(|f| KNOWN.iter().any(|k| k.eq_ignore_ascii_case(f)))
@@ -86,11 +95,13 @@ fn parse_header(fields: &[&str], line: usize) -> Result<Columns, ProfileError> {
         vtheta_se: find(col::VTHETA_SE),
         phi: find(col::PHI),
         count: find(col::COUNT),
+        dr: find(col::DR),
+        dtheta: find(col::DTHETA),
         n_fields: fields.len(),
     })
 }
 
-fn number(text: &str, line: usize, column: &str) -> Result<Option<f64>, ProfileError> {
+pub(crate) fn number(text: &str, line: usize, column: &str) -> Result<Option<f64>, ProfileError> {
     if text.is_empty() {
         return Ok(None);
     }
@@ -103,7 +114,7 @@ fn number(text: &str, line: usize, column: &str) -> Result<Option<f64>, ProfileE
         })
 }
 
-fn required_number(text: &str, line: usize, column: &str) -> Result<f64, ProfileError> {
+pub(crate) fn required_number(text: &str, line: usize, column: &str) -> Result<f64, ProfileError> {
     number(text, line, column)?.ok_or_else(|| ProfileError::MissingValue {
         line,
         column: column.to_string(),
@@ -156,16 +167,49 @@ fn parse_row(fields: &[&str], cols: &Columns, line: usize) -> Result<Bin, Profil
             Some(i) => parse_count(fields[i], line)?,
             None => None,
         },
+        dr_cm: optional_number(fields, cols.dr, line, col::DR)?,
+        dtheta_deg: optional_number(fields, cols.dtheta, line, col::DTHETA)?,
     })
+}
+
+/// The hopper a measured field belongs to, as far as reading it needs: θw for every field, and
+/// the orifice width for a Cartesian one, whose origin is the orifice centre while (r, θ) are
+/// taken about the virtual apex D0 / (2 tan θw) below it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Wedge {
+    /// Half-angle θw, degrees.
+    pub theta_w_deg: f64,
+    /// Orifice width D0, cm.
+    pub orifice_cm: Option<f64>,
 }
 
 impl Profile {
     /// Reads a profile in the reference CSV format. `theta_w_deg` is the hopper half-angle
-    /// (20° in the paper, [`crate::DEFAULT_THETA_W_DEG`]); θ must lie in [0, θw].
+    /// (20° in the paper, [`crate::DEFAULT_THETA_W_DEG`]); θ must lie in [0, θw]. A Cartesian
+    /// field is refused here for want of the orifice width: read it with [`Profile::read_csv`].
     ///
     /// Errors name the 1-based line (the header is line 1) and the column.
     pub fn from_csv_str(text: &str, theta_w_deg: f64) -> Result<Profile, ProfileError> {
+        Profile::read_csv(
+            text,
+            Wedge {
+                theta_w_deg,
+                orifice_cm: None,
+            },
+        )
+    }
+
+    /// Reads a measured field: the polar format of the reference README (`r_cm, theta_deg,
+    /// vr_cm_s, …`, optionally with the bin widths `dr_cm, dtheta_deg`) or a Cartesian PIV
+    /// field (`x_cm, y_cm, vx_cm_s, vy_cm_s`, optionally `vx_se_cm_s, vy_se_cm_s`; origin at
+    /// the orifice centre, y up), which is converted about the virtual apex and averaged onto
+    /// polar bins ([`crate::cartesian`]); the profile's [`Profile::notes`] say so.
+    pub fn read_csv(text: &str, wedge: Wedge) -> Result<Profile, ProfileError> {
+        let theta_w_deg = wedge.theta_w_deg;
         check_theta_w(theta_w_deg)?;
+        if crate::cartesian::is_cartesian(text) {
+            return crate::cartesian::read(text, wedge);
+        }
         let text = text.strip_prefix('\u{feff}').unwrap_or(text);
         let mut cols: Option<Columns> = None;
         let mut header_line = 1;
@@ -217,6 +261,16 @@ impl Profile {
         Profile::from_csv_str(&text, theta_w_deg)
     }
 
+    /// Reads a measured-field file, polar or Cartesian; see [`Profile::read_csv`].
+    pub fn read_csv_path(path: impl AsRef<Path>, wedge: Wedge) -> Result<Profile, ProfileError> {
+        let path = path.as_ref();
+        let text = std::fs::read_to_string(path).map_err(|source| ProfileError::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        Profile::read_csv(&text, wedge)
+    }
+
     /// Writes the profile in the reference CSV format, so the DEM's profiles can be read back
     /// by anything that reads the measured ones. Optional columns appear when any bin has a
     /// value (empty cells where others lack one); numbers are written in Rust's shortest
@@ -229,6 +283,8 @@ impl Profile {
         let has_vtheta_se = any(|b| b.vtheta_se_cm_s.is_some());
         let has_phi = any(|b| b.phi.is_some());
         let has_count = any(|b| b.count.is_some());
+        let has_dr = any(|b| b.dr_cm.is_some());
+        let has_dtheta = any(|b| b.dtheta_deg.is_some());
         let mut header = vec![col::R, col::THETA, col::VR];
         let optional = [
             (has_vr_se, col::VR_SE),
@@ -236,6 +292,8 @@ impl Profile {
             (has_vtheta_se, col::VTHETA_SE),
             (has_phi, col::PHI),
             (has_count, col::COUNT),
+            (has_dr, col::DR),
+            (has_dtheta, col::DTHETA),
         ];
         header.extend(optional.iter().filter(|(on, _)| *on).map(|(_, name)| *name));
         let mut out = header.join(",");
@@ -261,6 +319,12 @@ impl Profile {
                     ",{}",
                     b.count.map(|c| c.to_string()).unwrap_or_default()
                 );
+            }
+            if has_dr {
+                let _ = write!(row, ",{}", opt(b.dr_cm));
+            }
+            if has_dtheta {
+                let _ = write!(row, ",{}", opt(b.dtheta_deg));
             }
             out.push_str(&row);
             out.push('\n');

@@ -134,16 +134,20 @@ pub enum ProfileError {
         /// Line of the first occurrence.
         first_line: usize,
     },
-    /// A radius has fewer than three angles, too few to fit eq 4.1 (two parameters) with a
-    /// residual left over.
-    #[error("line {line}, column `theta_deg`: radius r = {r_cm} cm has {count} angle(s), at least 3 are needed to fit eq 4.1")]
-    TooFewAngles {
-        /// First line with this radius.
+    /// A Cartesian field cannot be placed in (r, θ) without the orifice width: the virtual
+    /// apex lies D0 / (2 tan θw) below the orifice centre.
+    #[error("line {line}: a Cartesian field (x_cm, y_cm, vx_cm_s, vy_cm_s) is converted to (r, θ) about the wedge's virtual apex, which needs the orifice width D0 (give the orifice width in cm)")]
+    NeedsOrifice {
+        /// Line of the header.
         line: usize,
-        /// The radius, cm.
-        r_cm: f64,
-        /// How many angles it has.
-        count: usize,
+    },
+    /// No Cartesian cell lies inside the wedge above the orifice.
+    #[error("line {line}: none of the {cells} Cartesian cells lies inside the wedge (|θ| ≤ θw about the apex, y ≥ 0)")]
+    NoCellsInside {
+        /// Line of the header.
+        line: usize,
+        /// Cells read.
+        cells: usize,
     },
     /// The profile has no bins at all.
     #[error("line {line}: no data rows after the header")]
@@ -183,7 +187,8 @@ impl ProfileError {
             | ZeroStandardError { line, .. }
             | OutOfRange { line, .. }
             | DuplicateBin { line, .. }
-            | TooFewAngles { line, .. }
+            | NeedsOrifice { line }
+            | NoCellsInside { line, .. }
             | NoBins { line } => Some(*line),
             InvalidThetaW(_) | Io { .. } => None,
         }
@@ -203,8 +208,10 @@ impl ProfileError {
             | NegativeStandardError { column, .. }
             | ZeroStandardError { column, .. }
             | OutOfRange { column, .. } => Some(column),
-            DuplicateBin { .. } | TooFewAngles { .. } => Some("theta_deg"),
+            DuplicateBin { .. } => Some("theta_deg"),
             MissingHeader { .. }
+            | NeedsOrifice { .. }
+            | NoCellsInside { .. }
             | FieldCount { .. }
             | NoBins { .. }
             | InvalidThetaW(_)

@@ -29,6 +29,13 @@ pub struct Bin {
     pub phi: Option<f64>,
     /// Number of samples averaged into the bin, where a DEM profile carries it.
     pub count: Option<u64>,
+    /// Radial width of the bin, cm, where the source states it; otherwise the comparison
+    /// infers it from the spacing of the radii ([`crate::regrid::extents`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub dr_cm: Option<f64>,
+    /// Angular width of the bin, degrees, where the source states it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub dtheta_deg: Option<f64>,
 }
 
 impl Bin {
@@ -43,7 +50,16 @@ impl Bin {
             vtheta_se_cm_s: None,
             phi: None,
             count: None,
+            dr_cm: None,
+            dtheta_deg: None,
         }
+    }
+
+    /// The same bin with stated widths (cm, degrees).
+    pub fn with_widths(mut self, dr_cm: f64, dtheta_deg: f64) -> Self {
+        self.dr_cm = Some(dr_cm);
+        self.dtheta_deg = Some(dtheta_deg);
+        self
     }
 
     /// The same bin with a standard error on `vr_cm_s`.
@@ -78,14 +94,22 @@ pub struct RadiusBins<'a> {
 /// A binned (r, θ) velocity field on a wedge of half-angle θw.
 ///
 /// Invariants (checked by [`Profile::new`] and the CSV reader): at least one bin; every value
-/// finite; r > 0; θ in [0, θw]; standard errors > 0; no two bins share (r, θ); every radius has
-/// at least three angles (eq 4.1 has two parameters).
+/// finite; r > 0; θ in [0, θw]; standard errors and widths > 0; no two bins share (r, θ).
+///
+/// A radius may have any number of angles: the free surface, a PIV mask or the orifice cut
+/// real fields, and such a radius still takes part bin by bin in a comparison; only the
+/// stage-1 fit of eq 4.1, which has two parameters per radius, leaves radii with fewer than
+/// three angles out (and says so in [`crate::FieldFit::radii_left_out`]).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(try_from = "RawProfile")]
 pub struct Profile {
     /// The hopper half-angle θw, degrees.
     pub theta_w_deg: f64,
     bins: Vec<Bin>,
+    /// What the reader did to the data on the way in (a Cartesian field converted about the
+    /// apex, masked cells left out, …), for the fit and compare output to repeat.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    notes: Vec<String>,
 }
 
 /// What a serialized profile holds, checked by [`Profile::new`] on deserialization so the
@@ -94,12 +118,14 @@ pub struct Profile {
 struct RawProfile {
     theta_w_deg: f64,
     bins: Vec<Bin>,
+    #[serde(default)]
+    notes: Vec<String>,
 }
 
 impl TryFrom<RawProfile> for Profile {
     type Error = ProfileError;
     fn try_from(raw: RawProfile) -> Result<Self, Self::Error> {
-        Profile::new(raw.bins, raw.theta_w_deg)
+        Ok(Profile::new(raw.bins, raw.theta_w_deg)?.with_notes(raw.notes))
     }
 }
 
@@ -126,6 +152,8 @@ pub(crate) mod col {
     pub const VTHETA_SE: &str = "vtheta_se_cm_s";
     pub const PHI: &str = "phi";
     pub const COUNT: &str = "count";
+    pub const DR: &str = "dr_cm";
+    pub const DTHETA: &str = "dtheta_deg";
 }
 
 impl Profile {
@@ -152,8 +180,6 @@ impl Profile {
             return Err(ProfileError::NoBins { line: header_line });
         }
         let mut seen: HashMap<(i64, i64), usize> = HashMap::new();
-        // per radius: (first line, count)
-        let mut per_radius: HashMap<i64, (usize, f64, usize)> = HashMap::new();
         for (bin, &line) in bins.iter().zip(lines) {
             let key = bin_key(bin.r_cm, bin.theta_deg);
             if let Some(&first_line) = seen.get(&key) {
@@ -165,18 +191,23 @@ impl Profile {
                 });
             }
             seen.insert(key, line);
-            per_radius
-                .entry(radius_key(bin.r_cm))
-                .and_modify(|e| e.2 += 1)
-                .or_insert((line, bin.r_cm, 1));
         }
-        let mut short: Vec<&(usize, f64, usize)> =
-            per_radius.values().filter(|(_, _, n)| *n < 3).collect();
-        short.sort_by_key(|(line, _, _)| *line);
-        if let Some(&&(line, r_cm, count)) = short.first() {
-            return Err(ProfileError::TooFewAngles { line, r_cm, count });
-        }
-        Ok(Profile { theta_w_deg, bins })
+        Ok(Profile {
+            theta_w_deg,
+            bins,
+            notes: Vec::new(),
+        })
+    }
+
+    /// The same profile with notes appended (what a reader did to the data).
+    pub fn with_notes(mut self, notes: impl IntoIterator<Item = String>) -> Self {
+        self.notes.extend(notes);
+        self
+    }
+
+    /// What the reader did to the data on the way in; empty for a plain polar field.
+    pub fn notes(&self) -> &[String] {
+        &self.notes
     }
 
     /// The bins, in the order given.
@@ -255,6 +286,7 @@ impl Profile {
             Some(Profile {
                 theta_w_deg: self.theta_w_deg,
                 bins,
+                notes: self.notes.clone(),
             })
         }
     }
@@ -328,6 +360,18 @@ pub(crate) fn check_bin(bin: &Bin, line: usize, theta_w_deg: f64) -> Result<(), 
     }
     if let Some(se) = bin.vtheta_se_cm_s {
         standard_error(line, col::VTHETA_SE, se)?;
+    }
+    for (column, width) in [(col::DR, bin.dr_cm), (col::DTHETA, bin.dtheta_deg)] {
+        if let Some(w) = width {
+            finite(line, column, w)?;
+            if w <= 0.0 {
+                return Err(ProfileError::OutOfRange {
+                    line,
+                    column: column.to_string(),
+                    problem: format!("bin width {w} is not positive"),
+                });
+            }
+        }
     }
     if let Some(phi) = bin.phi {
         finite(line, col::PHI, phi)?;

@@ -248,6 +248,29 @@ pub struct FieldFit {
     pub radii: Vec<RadiusFit>,
     /// The rough-wall cut.
     pub rough_wall_cut: RoughWallCut,
+    /// Radii left out of the fit because they have fewer than three angles (the free
+    /// surface, a PIV mask or the orifice cut them): eq 4.1 has two parameters per radius.
+    #[serde(default)]
+    pub radii_left_out: Vec<LeftOutRadius>,
+}
+
+/// A radius the stage-1 fit left out.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct LeftOutRadius {
+    /// The radius, cm.
+    pub r_cm: f64,
+    /// Angles it has.
+    pub n_angles: usize,
+}
+
+impl LeftOutRadius {
+    /// One line for a fit's notes.
+    pub fn note(&self) -> String {
+        format!(
+            "radius r = {} cm left out of the fit: {} angle(s), eq 4.1 needs at least 3",
+            self.r_cm, self.n_angles
+        )
+    }
 }
 
 impl FieldFit {
@@ -271,7 +294,7 @@ impl FieldFit {
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum FitError {
     /// Eqs 4.2 and 4.3 have two parameters each and need at least three radii.
-    #[error("{found} radius/radii in the profile; eqs 4.2 and 4.3 need at least 3")]
+    #[error("{found} radius/radii with at least 3 angles in the profile; eqs 4.2 and 4.3 need at least 3")]
     TooFewRadii {
         /// Radii found.
         found: usize,
@@ -699,7 +722,15 @@ fn stage_two(
 pub fn fit_two_stage(profile: &Profile, opts: &FitOptions) -> Result<FieldFit, FitError> {
     let theta_w = profile.theta_w_deg;
     let weighted = opts.weighting == Weighting::Auto && profile.has_vr_se();
-    let groups = profile.radii();
+    let (groups, short): (Vec<_>, Vec<_>) =
+        profile.radii().into_iter().partition(|g| g.bins.len() >= 3);
+    let radii_left_out: Vec<LeftOutRadius> = short
+        .iter()
+        .map(|g| LeftOutRadius {
+            r_cm: g.r_cm,
+            n_angles: g.bins.len(),
+        })
+        .collect();
     if groups.len() < 3 {
         return Err(FitError::TooFewRadii {
             found: groups.len(),
@@ -868,5 +899,6 @@ pub fn fit_two_stage(profile: &Profile, opts: &FitOptions) -> Result<FieldFit, F
         n_bins_used: n_used,
         radii,
         rough_wall_cut: cut.report,
+        radii_left_out,
     })
 }

@@ -25,6 +25,7 @@
 //! No IO happens here except [`Profile::from_csv_path`].
 
 pub mod beverloo;
+pub mod cartesian;
 pub mod compare;
 pub mod continuity;
 mod csv;
@@ -34,7 +35,9 @@ mod field;
 pub mod fit;
 mod linfit;
 pub mod massflow;
+pub mod regrid;
 
+pub use csv::Wedge;
 pub use error::ProfileError;
 pub use field::{Bin, Profile, RadiusBins};
 pub use fit::{FieldFit, FitConstants, FitOptions};

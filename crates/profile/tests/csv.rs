@@ -248,14 +248,28 @@ fn error_duplicate_bin() {
     );
 }
 
+/// A radius cut to two angles (by the free surface, a mask, the orifice) is read, not refused
+/// (issue 15): the fit leaves it out and says so.
 #[test]
-fn error_fewer_than_three_angles() {
+fn a_radius_with_fewer_than_three_angles_is_read() {
     let mut r = rows();
     r.push("7.0,1.0,30.0,0.5".into());
     r.push("7.0,9.0,28.0,0.5".into());
-    let err = Profile::from_csv_str(&csv(HEADER, &r), 20.0).unwrap_err();
-    assert!(matches!(err, ProfileError::TooFewAngles { count: 2, .. }));
-    assert_msg(&err, 5, &["r = 7 cm", "2 angle(s)", "at least 3"]);
+    let p = Profile::from_csv_str(&csv(HEADER, &r), 20.0).unwrap();
+    assert_eq!(p.radii().last().unwrap().bins.len(), 2);
+}
+
+#[test]
+fn bin_widths_are_read_and_written_back() {
+    let text = "r_cm,theta_deg,vr_cm_s,dr_cm,dtheta_deg\n5,1,40,0.25,2.5\n5,3.5,35,0.25,2.5\n";
+    let p = Profile::from_csv_str(text, 20.0).unwrap();
+    assert_eq!(p.bins()[0].dr_cm, Some(0.25));
+    assert_eq!(p.bins()[1].dtheta_deg, Some(2.5));
+    let back = Profile::from_csv_str(&p.to_csv_string(), 20.0).unwrap();
+    assert_eq!(back, p);
+    let err =
+        Profile::from_csv_str("r_cm,theta_deg,vr_cm_s,dr_cm\n5,1,40,-0.2\n", 20.0).unwrap_err();
+    assert_msg(&err, 2, &["column `dr_cm`", "not positive"]);
 }
 
 #[test]
@@ -298,8 +312,8 @@ fn serde_round_trip_checks_invariants() {
     let back: Profile = serde_json::from_str(&json).unwrap();
     assert_eq!(back, p);
     let bad = r#"{"theta_w_deg": 20.0, "bins": [
-        {"r_cm": 5.0, "theta_deg": 1.0, "vr_cm_s": 40.0, "vr_se_cm_s": null, "vtheta_cm_s": null,
+        {"r_cm": 5.0, "theta_deg": 25.0, "vr_cm_s": 40.0, "vr_se_cm_s": null, "vtheta_cm_s": null,
          "vtheta_se_cm_s": null, "phi": null, "count": null}]}"#;
     let err = serde_json::from_str::<Profile>(bad).unwrap_err();
-    assert!(err.to_string().contains("at least 3"), "{err}");
+    assert!(err.to_string().contains("outside [0, 20]"), "{err}");
 }

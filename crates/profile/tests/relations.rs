@@ -288,10 +288,17 @@ fn compare_restricted_to_an_r_range() {
         ..CompareOptions::default()
     };
     let err = compare(&p, &q, &far).unwrap_err();
-    assert!(matches!(err, CompareError::NoCommonBins { .. }));
+    assert!(matches!(
+        err,
+        CompareError::TooFewBins {
+            used: 0,
+            outside_range: 810,
+            ..
+        }
+    ));
     assert_eq!(
         err.to_string(),
-        "the fields have no bin in common in r ∈ [30, ∞] cm"
+        "only 0 of the 810 measured bins can be compared (at least 10 are needed): 810 lie outside r ∈ [30, ∞] cm and 0 outside the model's field"
     );
     let inverted = CompareOptions {
         r_min_cm: Some(12.0),
