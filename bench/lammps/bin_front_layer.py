@@ -8,15 +8,21 @@ Reads the glass-wall-layer dump (dump.TAG.front) and the log's "HOPPER" lines, a
     edges sit at 0.05 cm + k dr, dtheta = 2 deg from the centreline (|x| folded), the layer one
     mean diameter thick at each glass wall, v_r towards the apex, ten time batches for the
     batch-means standard error, bins with at least 20 samples and radii with at least three
-    angles;
-  - on stdout, given OURS (the `hopper simulate` output directory of the same case): mass
-    flow side by side, and v_r per bin over the preset's resolved r range (relative RMS and
-    mean bias of ours against LAMMPS), then one JSON line with the summary.
+    angles; --dr-cm, --r-first-cm (the centre of the first r bin; bins centred at
+    r_first + k dr, k >= 0), --dtheta-deg (bins centred at (j + 1/2) dtheta up to theta_w) and
+    --min-angles set another grid and rule (a foreign grid, offset from ours);
+  - on stdout, given OURS (the `hopper simulate` output directory of the same case) and our
+    grid: mass flow side by side, and v_r per bin over the preset's resolved r range
+    (relative RMS and mean bias of ours against LAMMPS), then one JSON line with the summary
+    (also written to --summary FILE).
 
-Usage: bin_front_layer.py LOG DUMP RESULT_JSON PROFILE_OUT [OURS_DIR]
-RESULT_JSON is our result.json for the case (geometry, schedule, resolved range).
+Usage: bin_front_layer.py LOG DUMP RESULT_JSON PROFILE_OUT [OURS_DIR] [--dr-cm 0.2]
+         [--r-first-cm 0.15] [--dtheta-deg 2] [--min-angles 3] [--summary FILE] [--wall-s S]
+RESULT_JSON is our result.json for the case (geometry, resolved range); the measuring window
+is read from the log (its first and last mass-flow bins).
 """
 
+import argparse
 import csv
 import json
 import math
@@ -38,6 +44,23 @@ def read_log(path):
     if start is None or not bins:
         sys.exit(f"{path}: no HOPPER measure_start_step / mass_bin lines (did the run finish?)")
     return start, m0, bins, atoms_end
+
+
+CONTACT_CMDS = ("pair_style", "pair_coeff", "fix         wR", "fix         wL", "fix         glass")
+
+
+def read_lammps_setup(path):
+    """The LAMMPS version (the log's first line) and the contact commands as LAMMPS ran
+    them (the echoed lines with every variable substituted)."""
+    version, cmds = None, {}
+    for line in open(path):
+        line = line.rstrip("\n")
+        if version is None and line.startswith("LAMMPS ("):
+            version = line[len("LAMMPS ("):].rstrip(")")
+        if line.startswith(CONTACT_CMDS) and "$" not in line:
+            key = " ".join(line.split()[:2]) if line.startswith("fix") else line.split()[0]
+            cmds[key] = " ".join(line.split())
+    return version, list(cmds.values())
 
 
 def frames(path):
@@ -76,10 +99,24 @@ def batch_se(values, nbatch=10):
 
 
 def main():
-    if len(sys.argv) not in (5, 6):
-        sys.exit(__doc__)
-    log, dump, result_json, profile_out = sys.argv[1:5]
-    ours = sys.argv[5] if len(sys.argv) == 6 else None
+    ap = argparse.ArgumentParser(description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("log")
+    ap.add_argument("dump")
+    ap.add_argument("result_json")
+    ap.add_argument("profile_out")
+    ap.add_argument("ours", nargs="?")
+    ap.add_argument("--dr-cm", type=float, default=0.2, help="r bin width (cm)")
+    ap.add_argument("--r-first-cm", type=float, default=0.15,
+                    help="centre of the first r bin (cm); bins at r_first + k dr")
+    ap.add_argument("--dtheta-deg", type=float, default=2.0, help="theta bin width (deg)")
+    ap.add_argument("--min-angles", type=int, default=3,
+                    help="radii with fewer kept angles are left out")
+    ap.add_argument("--summary", help="also write the summary JSON here")
+    ap.add_argument("--wall-s", type=float, help="LAMMPS wall time (s), for the summary")
+    opt = ap.parse_args()
+    log, dump, result_json, profile_out = opt.log, opt.dump, opt.result_json, opt.profile_out
+    ours = opt.ours
     res = json.load(open(result_json))
     spec = res["spec"]
     dt = res["dt_s"]
@@ -89,12 +126,20 @@ def main():
     height = spec["height_cm"] * 1e-2
     d_mean = spec["d_mean_mm"] * 1e-3
     y_apex = -0.5 * d0 / math.tan(tw)
-    meas_steps = round(spec["measure_s"] / dt)
-    bin_steps = round(spec["massflow_bin_s"] / dt)
-    dr, r_off, dth, nbatch = 0.002, 0.0005, math.radians(2.0), 10
+    dr, dth, nbatch = opt.dr_cm * 1e-2, math.radians(opt.dtheta_deg), 10
+    r_off = opt.r_first_cm * 1e-2 - 0.5 * dr  # the lower edge of the first r bin
+    if r_off < 0:
+        sys.exit(f"--r-first-cm {opt.r_first_cm} is less than half a bin (--dr-cm {opt.dr_cm})")
     nt = round(tw / dth)
+    if abs(nt * dth - tw) > 1e-9:
+        sys.exit(f"--dtheta-deg {opt.dtheta_deg} does not divide theta_w = {spec['theta_w_deg']} deg")
+    ours_grid = abs(opt.dr_cm - 0.2) < 1e-12 and abs(opt.r_first_cm - 0.15) < 1e-12 and \
+        abs(opt.dtheta_deg - 2.0) < 1e-12
 
     start, m0, mbins, atoms_end = read_log(log)
+    # The measuring window and the mass-flow bins, as LAMMPS ran them.
+    meas_steps = mbins[-1][0] - start
+    bin_steps = meas_steps // len(mbins)
     # ṁ per bin (g/s) from the cumulative mass recycled (kg) at the end of each bin.
     prev, mdot = m0, []
     for _, m in mbins:
@@ -150,11 +195,12 @@ def main():
         r_c = round((r_off + (ir + 0.5) * dr) * 100.0, 6)
         th_c = round(math.degrees((it + 0.5) * dth), 6)
         bins[(r_c, th_c)] = (-mr * 100.0, se_r * 100.0, abs(mt) * 100.0, se_t * 100.0, n)
-    # Radii with fewer than three angles are left out (as ours).
+    # Radii with fewer than three angles are left out (as ours; --min-angles).
     per_r = {}
     for (r_c, th_c) in bins:
         per_r.setdefault(r_c, []).append(th_c)
-    keep = {k: v for k, v in bins.items() if len(per_r[k[0]]) >= 3}
+    keep = {k: v for k, v in bins.items() if len(per_r[k[0]]) >= opt.min_angles}
+    few = sorted(r for r, th in per_r.items() if len(th) < 3 and len(th) >= opt.min_angles)
     with open(profile_out, "w", newline="") as f:
         w = csv.writer(f)
         w.writerow(["r_cm", "theta_deg", "vr_cm_s", "vr_se_cm_s", "vtheta_cm_s",
@@ -162,9 +208,30 @@ def main():
         for (r_c, th_c) in sorted(keep):
             v = keep[(r_c, th_c)]
             w.writerow([r_c, th_c, f"{v[0]:.5f}", f"{v[1]:.5f}", f"{v[2]:.5f}", f"{v[3]:.5f}", v[4]])
-    print(f"LAMMPS: {nframes} frames, {len(keep)} bins, atoms at the end {atoms_end}; "
-          f"profile written to {profile_out}")
-    summary = {"lammps_mass_flow_g_s": round(m_mean, 2), "lammps_mass_flow_se_g_s": round(m_se, 2)}
+    radii = sorted({k[0] for k in keep})
+    print(f"LAMMPS: {nframes} frames, {len(keep)} bins at {len(radii)} radii"
+          f"{f' (r = {radii[0]}-{radii[-1]} cm)' if radii else ''}, atoms at the end "
+          f"{atoms_end}; grid dr = {opt.dr_cm} cm from {opt.r_first_cm} cm, dtheta = "
+          f"{opt.dtheta_deg} deg; profile written to {profile_out}")
+    print(f"radii keeping fewer than 3 angles: {len(few)}"
+          f"{' (' + ', '.join(f'{r} cm: {len(per_r[r])}' for r in few) + ')' if few else ''}"
+          f"{'' if opt.min_angles < 3 else ' (left out)'}")
+    version, cmds = read_lammps_setup(log)
+    summary = {"lammps_mass_flow_g_s": round(m_mean, 2),
+               "lammps_mass_flow_se_g_s": None if math.isnan(m_se) else round(m_se, 2),
+               "mass_flow_bins": len(mdot), "measure_steps": meas_steps, "frames": nframes,
+               "atoms_end": atoms_end, "bins": len(keep), "radii": len(radii),
+               "r_range_cm": [radii[0], radii[-1]] if radii else None,
+               "radii_fewer_than_3_angles": len(few),
+               "grid": {"dr_cm": opt.dr_cm, "r_first_cm": opt.r_first_cm,
+                        "dtheta_deg": opt.dtheta_deg, "theta_w_deg": spec["theta_w_deg"],
+                        "min_samples": 20, "min_angles": opt.min_angles, "batches": nbatch},
+               "lammps_version": version, "lammps_contact_commands": cmds}
+    if opt.wall_s is not None:
+        summary["lammps_wall_s"] = opt.wall_s
+    if ours and not ours_grid:
+        print("(not our grid: no per-bin comparison with OURS)")
+        ours = None
     if ours:
         o = json.load(open(f"{ours}/result.json"))
         lo, hi = o["resolved_r_cm"]
@@ -200,6 +267,10 @@ def main():
             "vr_rel_noise_rms": round(noise, 4),
         })
     print(json.dumps(summary))
+    if opt.summary:
+        with open(opt.summary, "w") as f:
+            json.dump(summary, f, indent=1)
+            f.write("\n")
 
 
 if __name__ == "__main__":

@@ -312,6 +312,13 @@ impl<'a> Lattice<'a> {
     /// Merges whole cells (weighted by sample counts, else by area).
     fn merge(&self, target: &Bin, cells: &[(i64, i64)]) -> Bin {
         let bins: Vec<&Bin> = cells.iter().map(|k| self.nodes[k]).collect();
+        if let [one] = bins[..] {
+            return Bin {
+                r_cm: target.r_cm,
+                theta_deg: target.theta_deg,
+                ..*one
+            };
+        }
         let counts = bins.iter().all(|b| b.count.is_some_and(|c| c > 0));
         let w: Vec<f64> = bins
             .iter()

@@ -235,32 +235,36 @@ fn compare_measured_with_a_model_field() {
         .collect();
     let model = Profile::new(model_bins, 20.0).unwrap();
     let c = compare(&measured, &model, &CompareOptions::default()).unwrap();
-    assert_eq!(c.n_bins, 410);
+    // Every measured bin is served: on the model's radii and between them, interpolated
+    // (the model's bins are twice as wide in r, so none has the same extent).
+    assert_eq!(c.n_bins, 810);
     assert_eq!(c.n_measured_bins, 810);
+    assert_eq!(c.overlap.interpolated, 810);
     assert_eq!((c.r_min_cm, c.r_max_cm), (3.95, 19.95));
-
-    // χ²/dof by hand from both standard errors.
-    let (mut chi2, mut n) = (0.0, 0);
-    for b in model.bins() {
-        let m = measured
-            .bins()
-            .iter()
-            .find(|m| (m.r_cm - b.r_cm).abs() < 1e-9 && m.theta_deg == b.theta_deg)
-            .unwrap();
-        let var = m.vr_se_cm_s.unwrap().powi(2) + b.vr_se_cm_s.unwrap().powi(2);
-        chi2 += (b.vr_cm_s - m.vr_cm_s).powi(2) / var;
-        n += 1;
+    // The model is noise-free: the interpolated values lie within their estimated error of
+    // the exact field (the estimate is an upper bound, plus the bin-average smoothing).
+    for b in &c.bins {
+        let exact = GS15_D25_DEM_CALIBRATED_FIT.vr_cm_s(b.r_cm, b.theta_deg, 20.0);
+        assert!(
+            (b.vr_model_cm_s - exact).abs() <= 1.5 * b.interp_err_cm_s + 1e-9,
+            "{b:?} exact {exact}"
+        );
     }
-    assert!((c.chi2_per_dof.unwrap() - chi2 / n as f64).abs() < 1e-9);
-    assert_eq!(c.dof, Some(410));
+    assert!(c.bins.iter().any(|b| b.interp_err_cm_s > 0.0));
+    // χ²/dof from the per-bin pulls.
+    let chi2: f64 = c.bins.iter().map(|b| b.pull.unwrap().powi(2)).sum();
+    assert!((c.chi2_per_dof.unwrap() - chi2 / 810.0).abs() < 1e-9);
+    assert_eq!(c.dof, Some(810));
     let b0 = &c.bins[0];
     assert!((b0.rel_err.unwrap() - b0.diff_cm_s / b0.vr_measured_cm_s).abs() < 1e-15);
     assert!(c.vr_rmse_cm_s > 0.0 && c.vr_rmse_cm_s <= c.vr_rmse_unweighted_cm_s * 2.0);
 
-    // Constants compared on the common bins: the model's are the DEM fit exactly.
+    // Constants compared on the same bins: the model's are the DEM fit to interpolation
+    // accuracy.
     let k = c.constants.unwrap();
-    assert!((k.a0.model - 221.0).abs() < 1e-6 && (k.b1.model - 0.02).abs() < 1e-9);
-    assert!((k.a0.diff - (221.0 - k.a0.measured)).abs() < 1e-9);
+    assert!((k.a0.model - 221.0).abs() < 0.01 * 221.0, "{:?}", k.a0);
+    assert!((k.b1.model - 0.02).abs() < 0.002, "{:?}", k.b1);
+    assert!((k.a0.diff - (k.a0.model - k.a0.measured)).abs() < 1e-9);
     assert!(k.b1.diff < 0.0 && k.a1.diff < 0.0);
 }
 
