@@ -214,18 +214,33 @@ async fn diagnosis_names_the_hidden_effect_and_nothing_for_a_control() {
     );
     eprintln!("reseed {}", reseed());
 
+    // Every verdict and its margins first, so that one failure still shows the others.
+    let report = |name: &str, d: &Value| {
+        eprintln!(
+            "{name}: {} before {:.2} after {:.2} param {}\n  margins: {}\n{}",
+            d["effect"],
+            d["chi2_dof_before"].as_f64().unwrap_or(f64::NAN),
+            d["chi2_dof_after"].as_f64().unwrap_or(f64::NAN),
+            d["parameter"],
+            margins(d),
+            table(d)
+        )
+    };
+    report("rolling", &roll);
+    report("cohesion", &coh);
+    report("control", &ctl);
+    if let Ok(dir) = std::env::var("HOPPER_DIAGNOSE_DUMP") {
+        for (name, d) in [("rolling", &roll), ("cohesion", &coh), ("control", &ctl)] {
+            let path = std::path::Path::new(&dir).join(format!("{name}.json"));
+            std::fs::write(path, serde_json::to_string_pretty(d).unwrap()).unwrap();
+        }
+    }
+
     // Hidden rolling resistance.
     let d = roll;
     let (before, after) = (
         d["chi2_dof_before"].as_f64().unwrap(),
         d["chi2_dof_after"].as_f64().unwrap_or(f64::NAN),
-    );
-    eprintln!(
-        "rolling: {} before {before:.2} after {after:.2} param {}\n  margins: {}\n{}",
-        d["effect"],
-        d["parameter"],
-        margins(&d),
-        table(&d)
     );
     assert_eq!(d["effect"], "rolling_resistance", "{}", table(&d));
     assert!(after <= 0.5 * before, "χ²/dof {before} → {after}");
@@ -239,26 +254,11 @@ async fn diagnosis_names_the_hidden_effect_and_nothing_for_a_control() {
         d["chi2_dof_before"].as_f64().unwrap(),
         d["chi2_dof_after"].as_f64().unwrap_or(f64::NAN),
     );
-    eprintln!(
-        "cohesion: {} before {before:.2} after {after:.2} param {}\n  margins: {}\n{}",
-        d["effect"],
-        d["parameter"],
-        margins(&d),
-        table(&d)
-    );
     assert_eq!(d["effect"], "cohesion", "{}", table(&d));
     assert!(after <= 0.5 * before, "χ²/dof {before} → {after}");
 
     // Control: no hidden effect.
     let d = ctl;
-    eprintln!(
-        "control: {} before {:.2}: {}\n  margins: {}\n{}",
-        d["effect"],
-        d["chi2_dof_before"].as_f64().unwrap_or(f64::NAN),
-        d["conclusion"],
-        margins(&d),
-        table(&d)
-    );
     assert_eq!(d["effect"], "none", "{}", table(&d));
     assert!(d["chi2_dof_after"].is_null());
     assert!(

@@ -391,7 +391,7 @@ pub fn plan(req: &JobRequest, max_cases: usize) -> Result<JobPlan> {
     };
     positive("measured.mass_flow_g_s", mdot)?;
     req.measured.mass_flow_g_s = Some(mdot);
-    Profile::from_csv_str(&csv, base_spec.theta_w_deg)
+    measured_profile(&csv, &base_spec)
         .map_err(|e| Invalid::new("measured.profile_csv", e.to_string()))?;
 
     Ok(JobPlan {
@@ -422,7 +422,18 @@ pub struct Objectives {
     pub within_tolerance: bool,
     /// The r range (cm) whose bins took part: the preset's resolved range, cut by the job's.
     pub r_range_cm: (f64, f64),
+    /// Measured bins compared.
     pub n_bins: Option<usize>,
+    /// Measured bins outside the compared r range.
+    #[serde(default)]
+    pub n_bins_outside_range: Option<usize>,
+    /// Measured bins in range that the model's field does not reach.
+    #[serde(default)]
+    pub n_bins_outside_model: Option<usize>,
+    /// Compared bins whose model value was interpolated (the rest coincide with or are
+    /// merged from the model's bins).
+    #[serde(default)]
+    pub n_bins_interpolated: Option<usize>,
     pub vr_rmse_cm_s: Option<f64>,
     /// RMSE over the mean measured v_r of the compared bins.
     pub vr_rel_rmse: Option<f64>,
@@ -440,17 +451,31 @@ pub struct Objectives {
     pub reentry_blocked: Option<bool>,
 }
 
+/// Reads a job's measured field, polar or Cartesian: a Cartesian PIV field is placed about
+/// the apex of the job's hopper (its θw and orifice width D0).
+pub fn measured_profile(csv: &str, spec: &CaseSpec) -> Result<Profile, profile::ProfileError> {
+    Profile::read_csv(
+        csv,
+        profile::Wedge {
+            theta_w_deg: spec.theta_w_deg,
+            orifice_cm: Some(spec.d0_cm),
+        },
+    )
+}
+
 /// Reads a DEM run's profile CSV as a [`Profile`], keeping only the columns of the measured
-/// format (r, θ, v_r, v_θ and their standard errors): a model's extra columns (solid fraction,
-/// fluctuations, sample counts) take no part in the fit or the comparison.
+/// format (r, θ, v_r, v_θ and their standard errors) and the sample counts (as `count`, which
+/// weight the model's bins when they are merged at a measured grid's edges): the other extra
+/// columns (solid fraction, fluctuations) take no part in the fit or the comparison.
 pub fn model_profile(csv: &str, theta_w_deg: f64) -> Result<Profile, profile::ProfileError> {
-    const KEEP: [&str; 6] = [
+    const KEEP: [&str; 7] = [
         "r_cm",
         "theta_deg",
         "vr_cm_s",
         "vr_se_cm_s",
         "vtheta_cm_s",
         "vtheta_se_cm_s",
+        "samples",
     ];
     let mut lines = csv.lines();
     let header: Vec<&str> = lines
@@ -469,7 +494,7 @@ pub fn model_profile(csv: &str, theta_w_deg: f64) -> Result<Profile, profile::Pr
             .collect::<Vec<_>>()
             .join(",")
     };
-    out.push_str(&pick(&header));
+    out.push_str(&pick(&header).replace("samples", "count"));
     out.push('\n');
     for l in lines.filter(|l| !l.trim().is_empty()) {
         let f: Vec<&str> = l.split(',').collect();
@@ -477,6 +502,18 @@ pub fn model_profile(csv: &str, theta_w_deg: f64) -> Result<Profile, profile::Pr
         out.push('\n');
     }
     Profile::from_csv_str(&out, theta_w_deg)
+}
+
+/// A DEM run's profile evaluated on the measured bins ([`profile::regrid`]): as it is where the
+/// grids coincide, re-binned or interpolated where they do not, so that one run serves every
+/// measured grid. The profile holds the measured bins the model reaches.
+pub fn model_profile_on(csv: &str, measured: &Profile) -> Result<Profile, String> {
+    let model =
+        model_profile(csv, measured.theta_w_deg).map_err(|e| format!("model profile: {e}"))?;
+    match profile::regrid::model_on(&model, measured) {
+        (Some(p), _) => Ok(p),
+        (None, _) => Err("the model's field reaches none of the measured bins".into()),
+    }
 }
 
 /// The fit of a DEM run's profile as the worker stores it: the two-stage fit of eqs 4.1–4.3
@@ -540,13 +577,29 @@ pub fn evaluate(
                 / c.bins.len().max(1) as f64;
             let rel_rmse = (mean_vr > 0.0).then(|| c.vr_rmse_cm_s / mean_vr);
             o.n_bins = Some(c.n_bins);
+            o.n_bins_outside_range = Some(c.overlap.outside_range);
+            o.n_bins_outside_model = Some(c.overlap.outside_model);
+            o.n_bins_interpolated = Some(c.overlap.interpolated);
             o.vr_rmse_cm_s = Some(c.vr_rmse_cm_s);
             o.vr_rel_rmse = rel_rmse;
             o.chi2_per_dof = c.chi2_per_dof;
             o.score =
                 rel_rmse.map(|f| rel.abs() / opts.mass_flow_tolerance + f / opts.field_tolerance);
         }
-        Err(e) => o.field_error = Some(e.to_string()),
+        Err(e) => {
+            if let profile::compare::CompareError::TooFewBins {
+                used,
+                outside_range,
+                outside_model,
+                ..
+            } = &e
+            {
+                o.n_bins = Some(*used);
+                o.n_bins_outside_range = Some(*outside_range);
+                o.n_bins_outside_model = Some(*outside_model);
+            }
+            o.field_error = Some(e.to_string());
+        }
     }
     o
 }
@@ -592,7 +645,11 @@ pub struct RankEntry {
     pub vr_rmse_cm_s: Option<f64>,
     pub vr_rel_rmse: Option<f64>,
     pub chi2_per_dof: Option<f64>,
+    /// Measured bins compared, and why the others were not (see [`Objectives`]).
     pub n_bins: Option<usize>,
+    pub n_bins_outside_range: Option<usize>,
+    pub n_bins_outside_model: Option<usize>,
+    pub n_bins_interpolated: Option<usize>,
     pub score: Option<f64>,
     /// Flow diagnostics of the run (see [`Objectives`]): a flagged case is ranked as usual.
     pub steady: Option<bool>,
@@ -686,6 +743,9 @@ pub fn rank(
                 vr_rel_rmse: o.as_ref().and_then(|o| o.vr_rel_rmse),
                 chi2_per_dof: o.as_ref().and_then(|o| o.chi2_per_dof),
                 n_bins: o.as_ref().and_then(|o| o.n_bins),
+                n_bins_outside_range: o.as_ref().and_then(|o| o.n_bins_outside_range),
+                n_bins_outside_model: o.as_ref().and_then(|o| o.n_bins_outside_model),
+                n_bins_interpolated: o.as_ref().and_then(|o| o.n_bins_interpolated),
                 score: o.as_ref().and_then(|o| o.score),
                 steady: o.as_ref().and_then(|o| o.steady),
                 reentry_blocked: o.as_ref().and_then(|o| o.reentry_blocked),

@@ -576,8 +576,10 @@ pub fn residual_map(
         Ok(c) => c,
         Err(e) => {
             let why = match e {
-                profile::compare::CompareError::NoCommonBins { .. } => {
-                    "the fields have no bin in common".to_string()
+                profile::compare::CompareError::TooFewBins { used, min, .. } => {
+                    format!(
+                        "only {used} measured bin(s) can be compared, at least {min} are needed,"
+                    )
                 }
                 e => e.to_string(),
             };

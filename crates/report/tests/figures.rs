@@ -133,11 +133,14 @@ fn residual_map_has_a_cell_per_compared_bin() {
     assert!(d.rects >= 1 + expected + COLORBAR_STEPS, "{d:?}");
     assert!(svg.contains("Δv_r (cm/s)"));
 
-    // Fields without a common bin: a figure that says so and plots nothing.
+    // Too few measured bins in range: a figure that says so and plots nothing.
     let svg = report::residual_map(&m, Some(&x), (50.0, 60.0)).unwrap();
     let meta = check(&svg).unwrap();
     assert!(meta.series.is_empty());
-    assert!(meta.note.unwrap().contains("no bin in common"));
+    assert!(meta
+        .note
+        .unwrap()
+        .contains("only 0 measured bin(s) can be compared"));
 }
 
 #[test]

@@ -198,7 +198,22 @@ pub async fn start(
     let best_case = state.store.get_case(&best.case_id).await?;
     let best_spec: CaseSpec =
         serde_json::from_str(&best_case.spec_json).map_err(ApiError::internal)?;
-    measured_profile(&job.measured_csv, &best_spec)?;
+    let measured = measured_profile(&job.measured_csv, &best_spec)?;
+    // The residual must exist before any probe runs: a field the best case cannot be compared
+    // with would cost every probe's DEM time and then fail.
+    let best_csv = best_case
+        .profile_csv
+        .as_deref()
+        .ok_or_else(|| conflict("the best case has no stored profile"))?;
+    let best_on = calib::model_profile_on(best_csv, &measured)
+        .map_err(|e| bad("measured.profile_csv", format!("no field residual: {e}")))?;
+    let range = calib::r_range(preset_of(&req), &req.ranking);
+    Layout::common(&measured, &[&best_on], range).map_err(|e| {
+        bad(
+            "measured.profile_csv",
+            format!("no field residual to diagnose: {e}"),
+        )
+    })?;
 
     let mut plan = Plan {
         best_case_id: best.case_id.clone(),
@@ -295,7 +310,7 @@ async fn view(state: &SharedState, row: &DiagnosisRow) -> Result<DiagnosisView, 
 }
 
 fn measured_profile(csv: &str, spec: &CaseSpec) -> Result<Profile, ApiError> {
-    let p = Profile::from_csv_str(csv, spec.theta_w_deg).map_err(ApiError::internal)?;
+    let p = calib::measured_profile(csv, spec).map_err(ApiError::internal)?;
     if !p.has_vr_se() {
         return Err(bad(
             "measured.profile_csv",
@@ -450,12 +465,13 @@ impl CaseObs {
     }
 }
 
-async fn case_obs(state: &SharedState, case_id: &str, theta_w: f64) -> Option<CaseObs> {
+/// A done case as the diagnosis sees it: its field evaluated on the measured bins.
+async fn case_obs(state: &SharedState, case_id: &str, measured: &Profile) -> Option<CaseObs> {
     let c = state.store.get_case(case_id).await.ok()?;
     if c.state != "done" {
         return None;
     }
-    let profile = calib::model_profile(c.profile_csv.as_deref()?, theta_w).ok()?;
+    let profile = calib::model_profile_on(c.profile_csv.as_deref()?, measured).ok()?;
     let se = c
         .result_json
         .as_deref()
@@ -492,7 +508,6 @@ async fn advance(state: &SharedState, row: &DiagnosisRow) -> Result<(), ApiError
     let best_case = state.store.get_case(&plan.best_case_id).await?;
     let best_spec: CaseSpec =
         serde_json::from_str(&best_case.spec_json).map_err(ApiError::internal)?;
-    let theta_w = best_spec.theta_w_deg;
     let measured = measured_profile(&job.measured_csv, &best_spec)?;
     let m_se = opts
         .mass_flow_se_g_s
@@ -502,12 +517,12 @@ async fn advance(state: &SharedState, row: &DiagnosisRow) -> Result<(), ApiError
         mass_flow_g_s: job.measured_mass_flow_g_s,
         mass_flow_se_g_s: m_se,
     };
-    let best = case_obs(state, &plan.best_case_id, theta_w)
+    let best = case_obs(state, &plan.best_case_id, &measured)
         .await
         .ok_or_else(|| fail("the best case has no result"))?;
     let mut friction = Vec::new();
     for (axis, delta, case_id) in &plan.friction {
-        if let Some(o) = case_obs(state, case_id, theta_w).await {
+        if let Some(o) = case_obs(state, case_id, &measured).await {
             friction.push((axis.clone(), *delta, o));
         }
     }
@@ -519,7 +534,7 @@ async fn advance(state: &SharedState, row: &DiagnosisRow) -> Result<(), ApiError
         };
         let (Some(c), Some(o)) = (
             diagnose::candidate(p.effect),
-            case_obs(state, &e.case_id, theta_w).await,
+            case_obs(state, &e.case_id, &measured).await,
         ) else {
             continue;
         };
@@ -530,7 +545,7 @@ async fn advance(state: &SharedState, row: &DiagnosisRow) -> Result<(), ApiError
     for r in &plan.recalibrations {
         let mut cases = Vec::new();
         for jc in state.store.job_cases(&r.job_id).await? {
-            if let Some(o) = case_obs(state, &jc.case_id, theta_w).await {
+            if let Some(o) = case_obs(state, &jc.case_id, &measured).await {
                 let params = serde_json::from_str(&jc.params_json).unwrap_or_default();
                 cases.push((params, o));
             }

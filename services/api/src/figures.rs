@@ -47,8 +47,14 @@ pub async fn job_inputs(
     let preset = scheduler::preset_of(&req);
     let rows = state.store.job_cases(job_id).await?;
     let theta_w = theta_w_of(&rows);
-    let measured =
-        profile::Profile::from_csv_str(&job.measured_csv, theta_w).map_err(ApiError::internal)?;
+    let measured = match rows
+        .first()
+        .and_then(|r| serde_json::from_str::<hopper::CaseSpec>(&r.spec_json).ok())
+    {
+        Some(spec) => calib::measured_profile(&job.measured_csv, &spec),
+        None => profile::Profile::from_csv_str(&job.measured_csv, theta_w),
+    }
+    .map_err(ApiError::internal)?;
     let flow_points = rows
         .iter()
         .filter(|r| r.state == "done")
@@ -87,7 +93,12 @@ pub async fn job_inputs(
             };
             model = Some(Model {
                 label: format!("{who} μg = {mu_g:.2}, μp = {mu_p:.2}, μw = {mu_w:.2}"),
-                profile: calib::model_profile(&csv, theta_w).map_err(ApiError::internal)?,
+                // On the measured bins (re-binned or interpolated) so that the profile lines
+                // and the residual map compare like with like, whatever the measured grid.
+                profile: match calib::model_profile_on(&csv, &measured) {
+                    Ok(p) => p,
+                    Err(_) => calib::model_profile(&csv, theta_w).map_err(ApiError::internal)?,
+                },
                 fit,
                 fit_error,
             });

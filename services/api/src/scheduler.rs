@@ -191,12 +191,12 @@ pub async fn refresh_job(state: &SharedState, job_id: &str) -> Result<(), ApiErr
         .filter(|r| r.state == "done" && r.objectives_json.is_none())
         .collect();
     if !pending.is_empty() {
-        let theta_w = rows
+        let spec = rows
             .first()
             .and_then(|r| serde_json::from_str::<hopper::CaseSpec>(&r.spec_json).ok())
-            .map_or(20.0, |s| s.theta_w_deg);
-        let measured = profile::Profile::from_csv_str(&job.measured_csv, theta_w)
-            .map_err(ApiError::internal)?;
+            .ok_or_else(|| ApiError::internal("the job's cases have no readable spec"))?;
+        let measured =
+            calib::measured_profile(&job.measured_csv, &spec).map_err(ApiError::internal)?;
         for r in pending {
             let case = state.store.get_case(&r.case_id).await?;
             let mut o = calib::evaluate(

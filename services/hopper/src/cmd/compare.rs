@@ -1,4 +1,5 @@
-//! `hopper compare`: two profile CSVs on their common bins (RMSE, χ², per-bin error, the
+//! `hopper compare`: two profile CSVs on the measured bins (the model re-binned or interpolated
+//! onto them) (RMSE, χ², per-bin error, the
 //! differences of a0…b1), as a table or one JSON object.
 
 use std::fmt::Write as _;
@@ -27,6 +28,10 @@ pub struct CompareArgs {
     /// Hopper half-angle θw, degrees, for both files.
     #[arg(long, default_value_t = profile::DEFAULT_THETA_W_DEG)]
     pub theta_w_deg: f64,
+    /// Orifice width D0, cm: places the virtual apex for a Cartesian (x_cm, y_cm, vx_cm_s,
+    /// vy_cm_s) field.
+    #[arg(long)]
+    pub orifice_cm: Option<f64>,
     /// Use only bins with r ≥ this, cm.
     #[arg(long)]
     pub r_min_cm: Option<f64>,
@@ -43,8 +48,8 @@ pub struct CompareArgs {
 
 /// Runs `hopper compare`.
 pub fn run(args: CompareArgs) -> anyhow::Result<ExitCode> {
-    let measured = read_profile(&args.measured, args.theta_w_deg)?;
-    let model = read_profile(&args.model, args.theta_w_deg)?;
+    let measured = read_profile(&args.measured, args.theta_w_deg, args.orifice_cm)?;
+    let model = read_profile(&args.model, args.theta_w_deg, args.orifice_cm)?;
     let opts = CompareOptions {
         r_min_cm: args.r_min_cm,
         r_max_cm: args.r_max_cm,
@@ -94,7 +99,7 @@ fn table(args: &CompareArgs, c: &Comparison) -> String {
     );
     let _ = writeln!(
         s,
-        "common bins: {} at {} radii, r = {}–{} cm{}",
+        "compared bins: {} at {} radii, r = {}–{} cm{}",
         c.n_bins,
         c.n_radii,
         c.r_min_cm,
@@ -103,6 +108,12 @@ fn table(args: &CompareArgs, c: &Comparison) -> String {
             (None, None) => String::new(),
             (lo, hi) => format!(" (asked for [{}, {}] cm)", opt(lo, 2), opt(hi, 2)),
         }
+    );
+    let o = &c.overlap;
+    let _ = writeln!(
+        s,
+        "measured bins: {} used ({} same as the model's, {} re-binned from it, {} interpolated), {} outside the r range, {} outside the model's field (at least {} needed)",
+        o.used, o.same, o.rebinned, o.interpolated, o.outside_range, o.outside_model, o.min_bins
     );
     let _ = writeln!(
         s,

@@ -23,6 +23,10 @@ pub struct FitArgs {
     /// Hopper half-angle θw, degrees (θ must lie in [0, θw]).
     #[arg(long, default_value_t = profile::DEFAULT_THETA_W_DEG)]
     pub theta_w_deg: f64,
+    /// Orifice width D0, cm: places the virtual apex for a Cartesian (x_cm, y_cm, vx_cm_s,
+    /// vy_cm_s) field.
+    #[arg(long)]
+    pub orifice_cm: Option<f64>,
     /// Particle density ρp for eq 4.6, g/cm³.
     #[arg(long, default_value_t = 2.47)]
     pub rho_g_cm3: f64,
@@ -75,16 +79,45 @@ pub fn fit_options(rough_wall: RoughWall, unweighted: bool) -> FitOptions {
 }
 
 /// Reads a profile CSV, naming the file in the error (whose message names line and column).
-pub fn read_profile(path: &std::path::Path, theta_w_deg: f64) -> anyhow::Result<Profile> {
-    Profile::from_csv_path(path, theta_w_deg)
-        .with_context(|| format!("reading profile {}", path.display()))
+/// Reads a polar or Cartesian field; a Cartesian one needs the orifice width to place the
+/// apex. What the reader did (a conversion, masked cells) goes to stderr.
+pub fn read_profile(
+    path: &std::path::Path,
+    theta_w_deg: f64,
+    orifice_cm: Option<f64>,
+) -> anyhow::Result<Profile> {
+    let p = Profile::read_csv_path(
+        path,
+        profile::Wedge {
+            theta_w_deg,
+            orifice_cm,
+        },
+    )
+    .with_context(|| {
+        format!(
+            "reading profile {}{}",
+            path.display(),
+            if orifice_cm.is_none() {
+                " (a Cartesian field needs --orifice-cm)"
+            } else {
+                ""
+            }
+        )
+    })?;
+    for n in p.notes() {
+        eprintln!("{}: {n}", path.display());
+    }
+    Ok(p)
 }
 
 /// Runs `hopper fit`.
 pub fn run(args: FitArgs) -> anyhow::Result<ExitCode> {
-    let profile = read_profile(&args.profile, args.theta_w_deg)?;
+    let profile = read_profile(&args.profile, args.theta_w_deg, args.orifice_cm)?;
     let fit = fit_two_stage(&profile, &fit_options(args.rough_wall, args.unweighted))
         .with_context(|| format!("fitting {}", args.profile.display()))?;
+    for r in &fit.radii_left_out {
+        eprintln!("{}: {}", args.profile.display(), r.note());
+    }
     let inputs = MassFlowInputs {
         rho_p_g_cm3: args.rho_g_cm3,
         phi_b: args.phi_b,
