@@ -60,6 +60,7 @@ if [ ! -x "$HOPPER" ]; then
   (cd "$root" && cargo build --release -p hopper-cli)
 fi
 mkdir -p "$OUT"
+OUT="$(cd "$OUT" && pwd)"   # absolute: LAMMPS runs in it
 ours="${OURS:-$OUT/hopper}"
 sched=""
 if [ "$lammps_only" = 1 ]; then
