@@ -538,7 +538,7 @@ components:
           additionalProperties: false
           properties:
             dataset: {type: string, enum: [gs15-d25-smooth]}
-            profile_csv: {type: string, description: "r_cm,theta_deg,vr_cm_s[,vr_se_cm_s,vtheta_cm_s,vtheta_se_cm_s]"}
+            profile_csv: {type: string, description: "polar r_cm,theta_deg,vr_cm_s[,vr_se_cm_s,vtheta_cm_s,vtheta_se_cm_s,dr_cm,dtheta_deg] on any grid, or Cartesian x_cm,y_cm,vx_cm_s,vy_cm_s[,vx_se_cm_s,vy_se_cm_s] (origin at the orifice centre, y up)"}
             mass_flow_g_s: {type: number, exclusiveMinimum: 0}
         seed: {type: integer, minimum: 0}
         ranking:
@@ -626,7 +626,10 @@ components:
         mass_flow_rel_err: {type: number}
         within_tolerance: {type: boolean}
         r_range_cm: {type: array, items: {type: number}, minItems: 2, maxItems: 2}
-        n_bins: {type: [integer, "null"]}
+        n_bins: {type: [integer, "null"], description: "measured bins compared (the model evaluated on them: as is, re-binned or interpolated)"}
+        n_bins_outside_range: {type: [integer, "null"], description: measured bins outside the compared r range (the preset's resolved range)}
+        n_bins_outside_model: {type: [integer, "null"], description: measured bins in range that the model's field does not reach}
+        n_bins_interpolated: {type: [integer, "null"], description: compared bins whose model value was interpolated (its error added to σ)}
         vr_rmse_cm_s: {type: [number, "null"]}
         vr_rel_rmse: {type: [number, "null"]}
         chi2_per_dof: {type: [number, "null"]}
@@ -689,7 +692,10 @@ components:
         vr_rmse_cm_s: {type: [number, "null"]}
         vr_rel_rmse: {type: [number, "null"]}
         chi2_per_dof: {type: [number, "null"]}
-        n_bins: {type: [integer, "null"]}
+        n_bins: {type: [integer, "null"], description: "measured bins compared (the model evaluated on them: as is, re-binned or interpolated)"}
+        n_bins_outside_range: {type: [integer, "null"], description: measured bins outside the compared r range (the preset's resolved range)}
+        n_bins_outside_model: {type: [integer, "null"], description: measured bins in range that the model's field does not reach}
+        n_bins_interpolated: {type: [integer, "null"], description: compared bins whose model value was interpolated (its error added to σ)}
         score: {type: [number, "null"]}
         steady: {type: [boolean, "null"]}
         reentry_blocked: {type: [boolean, "null"]}

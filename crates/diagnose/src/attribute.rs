@@ -7,7 +7,11 @@
 //! the parameter change), weighting each observable by the variance of the measurement and of
 //! the prediction (see [`fit_family`]). The alternative every candidate must beat is
 //! "friction only": the family of the friction neighbours the grid already ran, since a
-//! calibrated grid point is only as good as the grid's spacing. A candidate's Δχ² is what
+//! calibrated grid point is only as good as the grid's spacing — and only that far: each
+//! friction move is bounded by one grid step (|γ| ≤ [`FRICTION_REACH`]), because a neighbour's
+//! linear signature is not evidence about friction two or three steps beyond the grid (at the
+//! grid's edge an unbounded fit would let an extrapolated friction "explain" any effect that
+//! slows the flow, rolling resistance first). A candidate's Δχ² is what
 //! adding its probe to that family removes; ΔBIC = −Δχ² + ln N charges it for the extra
 //! parameter; its p-value is that of Δχ² under χ²₁, Bonferroni-corrected for the number of
 //! candidates.
@@ -110,6 +114,46 @@ impl Attribution {
     }
 }
 
+/// How far a friction direction may move the best case, in units of its grid step: one step,
+/// the spacing the grid vouches for.
+pub const FRICTION_REACH: f64 = 1.0;
+
+/// Weighted least squares a γ ≈ z with |γ_i| ≤ `reach` for the first `n_bounded` columns:
+/// an active set (the worst violator fixed at its bound, the rest solved again) — the
+/// columns are few.
+fn bounded_solve(a: &DMatrix<f64>, z: &DVector<f64>, n_bounded: usize, reach: f64) -> DVector<f64> {
+    let k = a.ncols();
+    let mut fixed: Vec<Option<f64>> = vec![None; k];
+    loop {
+        let free: Vec<usize> = (0..k).filter(|i| fixed[*i].is_none()).collect();
+        let mut rhs = z.clone();
+        for (i, g) in fixed.iter().enumerate() {
+            if let Some(g) = g {
+                rhs -= a.column(i) * *g;
+            }
+        }
+        let mut gamma = DVector::from_iterator(k, fixed.iter().map(|g| g.unwrap_or(0.0)));
+        if !free.is_empty() {
+            let af = a.select_columns(free.iter());
+            let x = af
+                .svd(true, true)
+                .solve(&rhs, 1e-12)
+                .unwrap_or_else(|_| DVector::zeros(free.len()));
+            for (j, &i) in free.iter().enumerate() {
+                gamma[i] = x[j];
+            }
+        }
+        let worst = free
+            .iter()
+            .filter(|&&i| i < n_bounded && gamma[i].abs() > reach)
+            .max_by(|&&i, &&j| gamma[i].abs().total_cmp(&gamma[j].abs()));
+        match worst {
+            Some(&i) => fixed[i] = Some(reach.copysign(gamma[i])),
+            None => return gamma,
+        }
+    }
+}
+
 /// One DEM run of the family around the best case: its values and their standard errors.
 struct Run {
     y: Vec<f64>,
@@ -139,7 +183,9 @@ struct FamilyFit {
 /// is in both sides, so a regression on any probe "explains" part of it — under no effect at
 /// all, Δχ² comes out near N/4 instead of χ²₁. Counting the prediction's own noise in the
 /// weights (iteratively reweighted, the weights depend on γ) restores the χ²₁ null.
-fn fit_family(m: &Run, b: &Run, runs: &[&Run]) -> FamilyFit {
+///
+/// The first `n_friction` runs are friction directions, bounded by [`FRICTION_REACH`].
+fn fit_family(m: &Run, b: &Run, runs: &[&Run], n_friction: usize) -> FamilyFit {
     let n = m.y.len();
     let k = runs.len();
     let mut gamma = DVector::zeros(k);
@@ -163,11 +209,7 @@ fn fit_family(m: &Run, b: &Run, runs: &[&Run]) -> FamilyFit {
         }
         let a = DMatrix::from_fn(n, k, |r, i| (runs[i].y[r] - b.y[r]) / sigma[r]);
         let z = DVector::from_fn(n, |r, _| (m.y[r] - b.y[r]) / sigma[r]);
-        let next = a
-            .clone()
-            .svd(true, true)
-            .solve(&z, 1e-12)
-            .unwrap_or_else(|_| DVector::zeros(k));
+        let next = bounded_solve(&a, &z, n_friction, FRICTION_REACH);
         cov = (a.transpose() * &a).try_inverse();
         let done = (&next - &gamma).amax() < 1e-10;
         gamma = next;
@@ -212,8 +254,9 @@ pub fn attribute(
         axes.push(format!("{} {:+}", d.param, d.delta));
     }
     let base_runs: Vec<&Run> = fr.iter().collect();
-    let chi2_best = fit_family(&m, &b, &[]).chi2;
-    let chi2_0 = fit_family(&m, &b, &base_runs).chi2.min(chi2_best);
+    let nf = base_runs.len();
+    let chi2_best = fit_family(&m, &b, &[], 0).chi2;
+    let chi2_0 = fit_family(&m, &b, &base_runs, nf).chi2.min(chi2_best);
     let n_cand = probes.len().max(1) as f64;
     let mut rows = Vec::with_capacity(probes.len());
     for p in probes {
@@ -221,7 +264,7 @@ pub fn attribute(
         let run = run_of(layout, &p.obs)?;
         let mut runs = base_runs.clone();
         runs.push(&run);
-        let fit = fit_family(&m, &b, &runs);
+        let fit = fit_family(&m, &b, &runs, nf);
         let k = runs.len() - 1;
         // γ scales the probe's change: the parameter moves by γ Δ.
         let coef = fit.gamma[k] * step;
@@ -323,4 +366,31 @@ pub fn recalibration_values(c: &Candidate, score: &CandidateScore) -> Vec<f64> {
         v.push(round_sig(c.clip(est.max(score.base_value + step))));
     }
     v
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A friction direction moves at most one grid step; the others take up what is left.
+    #[test]
+    fn friction_moves_are_bounded_by_one_grid_step() {
+        // z = 3 a0 + 0.5 a1 with orthogonal columns: unbounded, γ = (3, 0.5).
+        let a = DMatrix::from_row_slice(3, 2, &[1.0, 0.0, 0.0, 1.0, 0.0, 0.0]);
+        let z = DVector::from_row_slice(&[3.0, 0.5, 0.0]);
+        let free = bounded_solve(&a, &z, 0, FRICTION_REACH);
+        assert!((free[0] - 3.0).abs() < 1e-12 && (free[1] - 0.5).abs() < 1e-12);
+        let g = bounded_solve(&a, &z, 1, FRICTION_REACH);
+        assert_eq!(g[0], 1.0);
+        assert!((g[1] - 0.5).abs() < 1e-12);
+        let g = bounded_solve(&a, &(-z), 1, FRICTION_REACH);
+        assert_eq!(g[0], -1.0);
+        // Correlated columns: with the first held at its bound, the second absorbs what it can.
+        let a = DMatrix::from_row_slice(2, 2, &[1.0, 1.0, 0.0, 1.0]);
+        let z = DVector::from_row_slice(&[4.0, 1.0]);
+        let g = bounded_solve(&a, &z, 1, FRICTION_REACH);
+        assert_eq!(g[0], 1.0);
+        // Least squares of (3, 1) on (1, 1): 2.
+        assert!((g[1] - 2.0).abs() < 1e-12, "{g}");
+    }
 }
