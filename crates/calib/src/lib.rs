@@ -759,7 +759,7 @@ pub fn rank(
     Ranking {
         complete,
         procedure: format!(
-            "cases with |ṁ − ṁ_measured| ≤ {:.1} % first, then by {:?} of v_r over common bins in the preset's resolved r range, ties by the combined score",
+            "cases with |ṁ − ṁ_measured| ≤ {:.1} % first, then by {:?} of v_r over the measured bins in the preset's resolved r range, ties by the combined score",
             100.0 * opts.mass_flow_tolerance,
             opts.metric
         )

@@ -24,7 +24,7 @@ enum Command {
     Bench(cmd::bench::BenchArgs),
     /// Fit the paper's velocity-field model (eqs 4.1–4.3, two-stage) to a profile CSV.
     Fit(cmd::fit::FitArgs),
-    /// Compare two profile CSVs on their common bins.
+    /// Compare two profile CSVs on the measured bins (the model re-binned or interpolated onto them).
     Compare(cmd::compare::CompareArgs),
     /// The main job: run a calibration grid with local workers and print the ranking.
     Calibrate(cmd::calibrate::CalibrateArgs),

@@ -134,9 +134,66 @@ fn compare_json_of_the_reference_with_itself() {
     assert!(v.get("bins").is_none());
     let out = hopper(&["compare", c, c]);
     assert!(out.status.success());
-    assert!(String::from_utf8(out.stdout)
-        .unwrap()
-        .contains("common bins: 810 at 81 radii"));
+    let text = String::from_utf8(out.stdout).unwrap();
+    assert!(text.contains("compared bins: 810 at 81 radii"), "{text}");
+    assert!(
+        text.contains("810 used (810 same as the model's, 0 re-binned from it, 0 interpolated)"),
+        "{text}"
+    );
+}
+
+/// A field on another grid (the reference shifted by half a bin in r) and a Cartesian PIV
+/// field: `compare` evaluates the model on the measured bins, `fit` reads the Cartesian file
+/// with `--orifice-cm` and says what it did.
+#[test]
+fn compare_on_an_offset_grid_and_fit_a_cartesian_field() {
+    let dir = tempfile::tempdir().unwrap();
+    let csv = reference_csv(&dir);
+    let text = std::fs::read_to_string(&csv).unwrap();
+    let mut shifted = String::from("r_cm,theta_deg,vr_cm_s,vr_se_cm_s\n");
+    for l in text.lines().skip(1) {
+        let f: Vec<&str> = l.split(',').collect();
+        let r: f64 = f[0].parse().unwrap();
+        shifted.push_str(&format!("{},{},{},{}\n", r + 0.1, f[1], f[2], f[3]));
+    }
+    let off = write(&dir, "offset.csv", &shifted);
+    let out = hopper(&["compare", off.to_str().unwrap(), csv.to_str().unwrap()]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = String::from_utf8(out.stdout).unwrap();
+    assert!(text.contains("interpolated)"), "{text}");
+    assert!(!text.contains(" 0 interpolated"), "{text}");
+
+    // A small Cartesian field of eq 4.1 with the paper's constants: v = −v_r e_r.
+    let y_apex = -1.25 / 20f64.to_radians().tan();
+    let mut cart = String::from("x_cm,y_cm,vx_cm_s,vy_cm_s,vx_se_cm_s,vy_se_cm_s\n");
+    for i in -12..=12 {
+        for j in 2..40 {
+            let (x, y) = (i as f64 * 0.2, j as f64 * 0.2);
+            let (r, t) = (x.hypot(y - y_apex), x.abs().atan2(y - y_apex));
+            if t.to_degrees() > 19.0 || r < 3.6 {
+                continue;
+            }
+            let c = profile::datasets::GS15_D25_PUBLISHED_FIT;
+            let v = c.vr_cm_s(r, t.to_degrees(), 20.0);
+            let (ex, ey) = (x / r, (y - y_apex) / r);
+            cart.push_str(&format!("{x},{y},{},{},0.2,0.2\n", -v * ex, -v * ey));
+        }
+    }
+    let cf = write(&dir, "piv.csv", &cart);
+    let out = hopper(&["fit", cf.to_str().unwrap()]);
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--orifice-cm"));
+    let out = hopper(&["fit", cf.to_str().unwrap(), "--orifice-cm", "2.5"]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(String::from_utf8_lossy(&out.stderr).contains("Cartesian field"));
 }
 
 #[test]
