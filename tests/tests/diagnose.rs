@@ -271,6 +271,43 @@ async fn diagnosis_names_the_hidden_effect_and_nothing_for_a_control() {
         table(&d)
     );
 
+    // A field the cases cannot be compared with (far above the hopper): the diagnosis is
+    // refused at once, before any probe runs (issue 15). The job's cases are the ones run
+    // above, so it finishes without DEM time.
+    let mut far = String::from("r_cm,theta_deg,vr_cm_s,vr_se_cm_s\n");
+    for r in [30.1, 30.3, 30.5, 30.7] {
+        for t in [1.0, 3.0, 5.0] {
+            far.push_str(&format!("{r},{t},10,0.1\n"));
+        }
+    }
+    let job = json!({
+        "preset": "smoke",
+        "grid": {"mu_g": [TRUTH.0], "mu_p": [0.3, 0.4, 0.5], "mu_w": [TRUTH.2]},
+        "measured": {"profile_csv": far, "mass_flow_g_s": ctl_mdot},
+    });
+    let (status, sub) = send(c.post(format!("{base}/v1/jobs")).json(&job)).await;
+    assert_eq!(status, 201, "{sub}");
+    let far_id = sub["id"].as_str().unwrap().to_string();
+    let j = wait_job(&c, &base, &far_id, limit).await;
+    assert_eq!(j["state"], "done", "{j}");
+    let (_, before) = send(c.get(format!("{base}/v1/jobs"))).await;
+    let (status, e) = send(
+        c.post(format!("{base}/v1/jobs/{far_id}/diagnosis"))
+            .json(&json!({})),
+    )
+    .await;
+    assert_eq!(status, 422, "{e}");
+    assert_eq!(e["field"], "measured.profile_csv", "{e}");
+    assert!(
+        e["reason"]
+            .as_str()
+            .unwrap_or("")
+            .contains("no field residual"),
+        "{e}"
+    );
+    let (_, after) = send(c.get(format!("{base}/v1/jobs"))).await;
+    assert_eq!(before["total"], after["total"], "a probe job was created");
+
     // Bad input: unknown option, a job that is not finished, no such job.
     let (status, e) = send(
         c.post(format!("{base}/v1/jobs/nope/diagnosis"))
