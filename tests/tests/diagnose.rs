@@ -16,7 +16,7 @@ mod common;
 
 use std::time::{Duration, Instant};
 
-use common::{bed_dir, spawn_worker_with, Reaper};
+use common::{bed_dir, candidates_table as table, spawn_worker_with, Reaper};
 
 use rand::SeedableRng;
 use rand_distr::{Distribution, Normal};
@@ -120,26 +120,6 @@ async fn diagnose(c: &reqwest::Client, base: &str, csv: &str, mdot: f64, limit: 
         assert!(t0.elapsed() < limit, "diagnosis did not finish: {d}");
         tokio::time::sleep(Duration::from_millis(500)).await;
     }
-}
-
-fn table(d: &Value) -> String {
-    d["candidates"]
-        .as_array()
-        .into_iter()
-        .flatten()
-        .map(|c| {
-            format!(
-                "{} Δχ²={:.1} ΔBIC={:.1} p={:.2e} est={:.4} sig={}",
-                c["effect"],
-                c["delta_chi2"].as_f64().unwrap_or(f64::NAN),
-                c["delta_bic"].as_f64().unwrap_or(f64::NAN),
-                c["p_value_adjusted"].as_f64().unwrap_or(f64::NAN),
-                c["estimate"].as_f64().unwrap_or(f64::NAN),
-                c["significant"]
-            )
-        })
-        .collect::<Vec<_>>()
-        .join("\n")
 }
 
 /// How far a verdict is from flipping: the leader's Δχ² against the runner-up's, its adjusted

@@ -15,7 +15,7 @@ mod common;
 
 use std::time::{Duration, Instant};
 
-use common::{bed_dir, spawn_worker_with, Reaper};
+use common::{bed_dir, candidates_table as table, spawn_worker_with, Reaper};
 use serde_json::{json, Value};
 
 const DATA: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/data/foreign");
@@ -112,26 +112,6 @@ async fn calibrate_and_diagnose(
     let (status, d) = send(c.post(&url).json(&json!({"mass_flow_se_g_s": mdot_se}))).await;
     assert_eq!(status, 202, "{d}");
     poll(c, &url, limit, &["done", "failed"]).await
-}
-
-fn table(d: &Value) -> String {
-    d["candidates"]
-        .as_array()
-        .into_iter()
-        .flatten()
-        .map(|c| {
-            format!(
-                "{} Δχ²={:.1} ΔBIC={:.1} p={:.2e} est={:.4} sig={}",
-                c["effect"],
-                c["delta_chi2"].as_f64().unwrap_or(f64::NAN),
-                c["delta_bic"].as_f64().unwrap_or(f64::NAN),
-                c["p_value_adjusted"].as_f64().unwrap_or(f64::NAN),
-                c["estimate"].as_f64().unwrap_or(f64::NAN),
-                c["significant"]
-            )
-        })
-        .collect::<Vec<_>>()
-        .join("\n")
 }
 
 /// Not in CI yet (issue 15 stays open on it): it takes about 40 minutes here, and its last run

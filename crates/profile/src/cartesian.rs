@@ -24,6 +24,7 @@ use std::collections::BTreeMap;
 
 use crate::csv::{check_duplicate_columns, number, required_number, split_fields, Wedge};
 use crate::error::ProfileError;
+use crate::field::{finite, standard_error};
 use crate::{Bin, Profile};
 
 /// Column names of the Cartesian format.
@@ -57,36 +58,6 @@ struct Cell {
     vr_se: Option<f64>,
     vt: f64,
     vt_se: Option<f64>,
-}
-
-fn finite(v: f64, line: usize, column: &str) -> Result<f64, ProfileError> {
-    if v.is_finite() {
-        Ok(v)
-    } else {
-        Err(ProfileError::NotFinite {
-            line,
-            column: column.to_string(),
-            value: v,
-        })
-    }
-}
-
-fn positive_se(v: f64, line: usize, column: &str) -> Result<f64, ProfileError> {
-    finite(v, line, column)?;
-    if v < 0.0 {
-        Err(ProfileError::NegativeStandardError {
-            line,
-            column: column.to_string(),
-            value: v,
-        })
-    } else if v == 0.0 {
-        Err(ProfileError::ZeroStandardError {
-            line,
-            column: column.to_string(),
-        })
-    } else {
-        Ok(v)
-    }
 }
 
 /// The smallest gap between distinct values.
@@ -197,8 +168,8 @@ pub(crate) fn read(text: &str, wedge: Wedge) -> Result<Profile, ProfileError> {
             });
         }
         n_read += 1;
-        let x = finite(required_number(f[ix], line, col::X)?, line, col::X)?;
-        let y = finite(required_number(f[iy], line, col::Y)?, line, col::Y)?;
+        let x = finite(line, col::X, required_number(f[ix], line, col::X)?)?;
+        let y = finite(line, col::Y, required_number(f[iy], line, col::Y)?)?;
         xs.push(x);
         ys.push(y);
         let (vx, vy) = (
@@ -209,16 +180,15 @@ pub(crate) fn read(text: &str, wedge: Wedge) -> Result<Profile, ProfileError> {
             masked += 1;
             continue;
         };
-        let vx = finite(vx, line, col::VX)?;
-        let vy = finite(vy, line, col::VY)?;
+        let vx = finite(line, col::VX, vx)?;
+        let vy = finite(line, col::VY, vy)?;
         let se = match se_cols {
             Some((a, b)) => {
                 let sx = required_number(f[a], line, col::VX_SE)?;
                 let sy = required_number(f[b], line, col::VY_SE)?;
-                Some((
-                    positive_se(sx, line, col::VX_SE)?,
-                    positive_se(sy, line, col::VY_SE)?,
-                ))
+                standard_error(line, col::VX_SE, sx)?;
+                standard_error(line, col::VY_SE, sy)?;
+                Some((sx, sy))
             }
             None => None,
         };

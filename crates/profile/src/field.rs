@@ -300,7 +300,7 @@ pub(crate) fn check_theta_w(theta_w_deg: f64) -> Result<(), ProfileError> {
     }
 }
 
-fn finite(line: usize, column: &str, value: f64) -> Result<f64, ProfileError> {
+pub(crate) fn finite(line: usize, column: &str, value: f64) -> Result<f64, ProfileError> {
     if value.is_finite() {
         Ok(value)
     } else {
@@ -312,7 +312,7 @@ fn finite(line: usize, column: &str, value: f64) -> Result<f64, ProfileError> {
     }
 }
 
-fn standard_error(line: usize, column: &str, value: f64) -> Result<(), ProfileError> {
+pub(crate) fn standard_error(line: usize, column: &str, value: f64) -> Result<(), ProfileError> {
     finite(line, column, value)?;
     if value < 0.0 {
         Err(ProfileError::NegativeStandardError {

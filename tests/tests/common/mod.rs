@@ -160,3 +160,24 @@ pub async fn wait_job(
 pub fn done(v: &Value) -> bool {
     v["state"] == "done"
 }
+
+/// A diagnosis's candidates, one line each, for assertion messages and the test log.
+pub fn candidates_table(d: &Value) -> String {
+    d["candidates"]
+        .as_array()
+        .into_iter()
+        .flatten()
+        .map(|c| {
+            format!(
+                "{} Δχ²={:.1} ΔBIC={:.1} p={:.2e} est={:.4} sig={}",
+                c["effect"],
+                c["delta_chi2"].as_f64().unwrap_or(f64::NAN),
+                c["delta_bic"].as_f64().unwrap_or(f64::NAN),
+                c["p_value_adjusted"].as_f64().unwrap_or(f64::NAN),
+                c["estimate"].as_f64().unwrap_or(f64::NAN),
+                c["significant"]
+            )
+        })
+        .collect::<Vec<_>>()
+        .join("\n")
+}
