@@ -128,14 +128,19 @@ pub(crate) fn hooke_history(
                 let kr = 2.25 * law.kn * mu_r * mu_r * c.r_eff * c.r_eff;
                 rotate_into_plane(mk, &n);
                 *mk -= kr * dt * wr;
+                // Spring plus dashpot, capped together at μr R_eff |Fn| with the spring set to
+                // match, as the tangential force above. Capping the spring alone (Ai et al.
+                // 2011, model C) lets a fresh rolling contact add the dashpot on top of the
+                // cap while its spring fills, an angular impulse of about cap · cr/kr per
+                // contact (1.5 ms of the cap for mean beads), so μr would no longer be the
+                // bound on the rolling torque. LAMMPS's `rolling sds` caps the sum too.
                 let limit = mu_r * c.r_eff * fn_mag;
-                let mk_mag = mk.norm();
-                if mk_mag > limit {
-                    *mk *= limit / mk_mag;
-                    m_roll = *mk;
-                } else {
-                    let cr = eta_r * 2.0 * (c.i_roll * kr).sqrt();
-                    m_roll = *mk - cr * wr;
+                let cr = eta_r * 2.0 * (c.i_roll * kr).sqrt();
+                m_roll = *mk - cr * wr;
+                let m2 = m_roll.norm_squared();
+                if m2 > limit * limit {
+                    m_roll *= limit / m2.sqrt();
+                    *mk = m_roll + cr * wr;
                 }
             }
         }
@@ -145,5 +150,80 @@ pub(crate) fn hooke_history(
         force,
         n_cross_ft: n.cross(&ft),
         m_roll,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn input(w_rel: Vec3) -> ContactInput {
+        ContactInput {
+            n: Vec3::y(),
+            delta: 1e-6,
+            v_rel: Vec3::zeros(),
+            w_arm: Vec3::zeros(),
+            w_rel,
+            m_eff: 1e-4,
+            r_eff: 1e-3,
+            i_roll: 1.4e-4 * 1e-6,
+            inv_i_sum: 1.0,
+            mu: 0.5,
+        }
+    }
+
+    fn law() -> ContactLaw {
+        ContactLaw {
+            kn: 500.0,
+            kt: 250.0,
+            gamma_n: 1e3,
+            gamma_t: 5e2,
+        }
+    }
+
+    const EPSD: RollingModel = RollingModel::Epsd {
+        mu_r: 0.1,
+        eta_r: 0.3,
+    };
+
+    fn roll_step(c: &ContactInput, mk: &mut Vec3) -> Vec3 {
+        let mut shear = Vec3::zeros();
+        let a = Adhesion::default();
+        hooke_history(c, &law(), &EPSD, &a, 1e-6, &mut shear, Some(mk)).m_roll
+    }
+
+    /// The rolling torque never exceeds μr R_eff |Fn|, not even in a fresh contact whose
+    /// spring is still empty and whose dashpot alone would be many times the cap.
+    #[test]
+    fn epsd_torque_is_capped_with_its_dashpot() {
+        let c = input(Vec3::new(0.0, 0.0, 50.0));
+        let limit = 0.1 * c.r_eff * law().kn * c.delta;
+        let mut mk = Vec3::zeros();
+        for step in 0..200 {
+            let m = roll_step(&c, &mut mk);
+            assert!(
+                m.norm() <= limit * (1.0 + 1e-12),
+                "step {step}: {m} > {limit}"
+            );
+            // Steady rolling: the torque sits at the cap and opposes the rolling.
+            assert!((m.norm() / limit - 1.0).abs() < 1e-12 && m.z < 0.0, "{m}");
+        }
+    }
+
+    /// Below the cap the law is the spring plus the dashpot, and the spring holds a small
+    /// rotation elastically (the torque of a stopped contact is kr θ).
+    #[test]
+    fn epsd_below_the_cap_is_spring_and_dashpot() {
+        let slow = input(Vec3::new(0.0, 0.0, 1e-3));
+        let (l, dt) = (law(), 1e-6);
+        let kr = 2.25 * l.kn * 0.01 * slow.r_eff * slow.r_eff;
+        let cr = 0.3 * 2.0 * (slow.i_roll * kr).sqrt();
+        let mut mk = Vec3::zeros();
+        let m = roll_step(&slow, &mut mk);
+        let expect = -(kr * dt + cr) * 1e-3;
+        assert!((m.z / expect - 1.0).abs() < 1e-12, "{} vs {expect}", m.z);
+        let stopped = input(Vec3::zeros());
+        let held = roll_step(&stopped, &mut mk);
+        assert!((held.z / (-kr * dt * 1e-3) - 1.0).abs() < 1e-12, "{held}");
     }
 }

@@ -105,9 +105,11 @@ pub enum RollingModel {
     /// Constant directional torque (Ai et al. 2011, model A): M = −μr R_eff |Fn| ω̂_roll, limited
     /// so that one step cannot reverse the rolling motion (no chatter at rest).
     ConstantTorque { mu_r: f64 },
-    /// Elastic–plastic spring–dashpot (Ai et al. 2011, model C): a rolling spring
-    /// kr = 2.25 kn μr² R_eff² with history, capped at μr R_eff |Fn|, and a dashpot
-    /// η_r · 2√(I_r kr) active while the spring is below the cap.
+    /// Elastic–plastic spring–dashpot (after Ai et al. 2011, model C): a rolling spring
+    /// kr = 2.25 kn μr² R_eff² with history and a dashpot η_r · 2√(I_r kr), their sum capped
+    /// at μr R_eff |Fn| with the spring rescaled to match (as the tangential force of eq 3.1,
+    /// and LAMMPS `rolling sds`). Ai et al. cap the spring alone and drop the dashpot at the
+    /// cap; that lets a fresh rolling contact exceed μr R_eff |Fn| while its spring fills.
     Epsd { mu_r: f64, eta_r: f64 },
 }
 
