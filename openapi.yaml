@@ -447,6 +447,11 @@ paths:
       - {name: id, in: path, required: true, schema: {type: string}}
     post:
       summary: Post a case's result (accepted once per case id; later ones are duplicates)
+      description: >-
+        The lease token must be one of this case's attempts: the live lease, or one that
+        expired without a result (a late `done` is accepted while the case has no result,
+        even after its attempts were spent; a late failure is `stale` and changes nothing).
+        Any other token gets 409 and changes nothing.
       requestBody:
         required: true
         content:
@@ -480,8 +485,9 @@ paths:
               schema:
                 type: object
                 properties:
-                  status: {type: string, enum: [accepted, requeued, duplicate]}
+                  status: {type: string, enum: [accepted, requeued, duplicate, stale]}
         "404": {$ref: "#/components/responses/Error"}
+        "409": {$ref: "#/components/responses/Error"}
         "413": {$ref: "#/components/responses/Error"}
         "422": {$ref: "#/components/responses/Error"}
 components:
@@ -616,7 +622,7 @@ components:
         ended_at: {type: [number, "null"]}
         outcome:
           type: string
-          enum: [running, done, failed, requeued, duplicate, lost]
+          enum: [running, done, failed, requeued, duplicate, stale, lost]
           description: lost = the lease expired or was given up without a result (killed, node failure, preemption)
     Objectives:
       type: object

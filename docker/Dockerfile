@@ -28,5 +28,6 @@ VOLUME ["/data", "/beds"]
 EXPOSE 8080
 ENV RUST_LOG=info
 ENTRYPOINT ["/usr/bin/tini", "--", "/usr/local/bin/hopper"]
-# The API with no local workers: scale the `worker` service of compose.yaml instead.
+# The API with no local workers: scale the `worker` service of compose.yaml instead. On
+# 0.0.0.0 it refuses to start unless HOPPER_USER_TOKEN and HOPPER_WORKER_TOKEN are set.
 CMD ["serve", "--bind", "0.0.0.0:8080", "--db", "/data/hopper.db", "--workers", "0"]

@@ -1,6 +1,7 @@
 # The calibration service: one API (SQLite on a volume) and scalable workers.
 #   docker compose -f docker/compose.yaml up --build --scale worker=4
-# Tokens: set HOPPER_USER_TOKEN and HOPPER_WORKER_TOKEN in the environment or an .env file.
+# Tokens: set HOPPER_USER_TOKEN and HOPPER_WORKER_TOKEN in the environment or an .env file;
+# compose refuses to start without them (and `hopper serve` refuses 0.0.0.0 without them).
 services:
   api:
     build:
@@ -10,8 +11,8 @@ services:
     command: ["serve", "--bind", "0.0.0.0:8080", "--db", "/data/hopper.db", "--workers", "0"]
     environment:
       RUST_LOG: info
-      HOPPER_USER_TOKEN: ${HOPPER_USER_TOKEN:-}
-      HOPPER_WORKER_TOKEN: ${HOPPER_WORKER_TOKEN:-}
+      HOPPER_USER_TOKEN: ${HOPPER_USER_TOKEN:?set HOPPER_USER_TOKEN (a long random string)}
+      HOPPER_WORKER_TOKEN: ${HOPPER_WORKER_TOKEN:?set HOPPER_WORKER_TOKEN (a long random string)}
     ports:
       - "8080:8080"
     volumes:
@@ -25,7 +26,7 @@ services:
     command: ["worker", "--api", "http://api:8080", "--threads", "1", "--bed-dir", "/beds"]
     environment:
       RUST_LOG: info
-      HOPPER_WORKER_TOKEN: ${HOPPER_WORKER_TOKEN:-}
+      HOPPER_WORKER_TOKEN: ${HOPPER_WORKER_TOKEN:?set HOPPER_WORKER_TOKEN (a long random string)}
     volumes:
       - hopper-beds:/beds
     restart: unless-stopped

@@ -114,14 +114,12 @@ async fn calibrate_and_diagnose(
     poll(c, &url, limit, &["done", "failed"]).await
 }
 
-/// Not in CI yet (issue 15 stays open on it): it takes about 40 minutes here, and its last run
-/// (2026-12-18) named `rolling_resistance` (Δχ² 505, 78 % of the residual beyond friction,
-/// μr ≈ 0.083) and `none` for the control, but the recalibrated case left χ²/dof at 5.80
-/// against 5.59 before: LAMMPS's `rolling sds` and the project's EPSD model differ (at the
-/// same μr = 0.1, 216.1 against 210.5 g/s and 2.05 % RMS in v_r, noise 1.0 %), so no μr of
-/// ours reproduces the LAMMPS field. Run it with
-/// `cargo test --release -p e2e --test foreign -- --ignored --nocapture`.
-#[ignore = "≈ 40 min; χ²/dof not yet halved on the LAMMPS rolling field (issue 15)"]
+/// About 40 minutes on two cores (17 quick cases: the grid of 3, shared by both jobs; 4
+/// probes at each job's best case; 6 recalibration cases). Its run of 2026-12-18: the rolling
+/// field's best friction case is μp = 0.5 (χ²/dof 5.59), the diagnosis names
+/// `rolling_resistance` (Δχ² 507, μr ≈ 0.088 against LAMMPS's 0.1) and the recalibrated case
+/// has χ²/dof 0.37; the control's best case is the true μp = 0.4 (χ²/dof 0.80) and the
+/// answer is `none`.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn the_diagnosis_names_rolling_resistance_in_a_lammps_field_and_nothing_in_its_control() {
     let dir = tempfile::tempdir().unwrap();

@@ -18,6 +18,8 @@ use std::time::{Duration, Instant};
 use common::{bed_dir, dem_lock, done, get, start_with_job, wait_job, Started};
 use serde_json::{json, Value};
 
+/// Set in the server's environment only; a task that sees it exits with an error.
+const LEAK: &str = "HOPPER_E2E_SERVER_SECRET";
 const USER: &str = "e2e-user-secret";
 const WORKER: &str = "e2e-worker-secret";
 
@@ -87,7 +89,13 @@ fn slurm_config(dir: &Path, array_size: usize) -> api::SlurmConfig {
         time: "00:10:00".into(),
         partition: Some(slurm_partition()),
         extra_sbatch: vec!["--comment=hopper-e2e".into()],
-        setup: vec!["echo \"worker on $(hostname), task ${SLURM_ARRAY_TASK_ID}\"".into()],
+        setup: vec![
+            "echo \"worker on $(hostname), task ${SLURM_ARRAY_TASK_ID}\"".into(),
+            // Tasks get only what a worker needs, not sbatch's whole environment.
+            format!(
+                "if [ -n \"${{{LEAK}:-}}\" ]; then echo '{LEAK} reached the task' >&2; exit 3; fi"
+            ),
+        ],
         worker_command: vec![env!("CARGO_BIN_EXE_e2e-worker").into()],
         bed_dir: Some(bed_dir()),
         script_dir: dir.join("slurm"),
@@ -100,6 +108,10 @@ fn slurm_config(dir: &Path, array_size: usize) -> api::SlurmConfig {
 /// The API with the Slurm launcher (arrays of up to 2 tasks) and tokens, one smoke job
 /// submitted over `mu_g`.
 async fn slurm_job(lease_secs: f64, mu_g: &[f64]) -> Started {
+    // A variable of the server's environment that no worker may see (set once, before the
+    // first launcher runs sbatch).
+    static ENV: std::sync::Once = std::sync::Once::new();
+    ENV.call_once(|| std::env::set_var(LEAK, "server-only"));
     let config = api::Config {
         lease_secs,
         user_token: Some(USER.into()),

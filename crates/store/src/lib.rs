@@ -237,6 +237,10 @@ pub enum CompleteOutcome {
     Requeued,
     /// The case already had its result; this one is ignored.
     Duplicate,
+    /// A failure from an attempt whose lease expired: recorded on the attempt only.
+    Stale,
+    /// The lease token is none of this case's attempts: nothing is changed.
+    Refused,
 }
 
 /// Objectives of one case against one job's measured data.
@@ -529,14 +533,17 @@ impl Store {
         Ok(())
     }
 
-    /// Expired leases: the case goes back to the queue, or fails with its last error once its
-    /// attempts are spent. Returns how many leases expired.
+    /// Expired leases: the case goes back to the queue, or fails as `lease_expired` (with the
+    /// error before, if any) once its attempts are spent; a late result of its last attempt
+    /// is still accepted. Returns how many leases expired.
     pub async fn reap(&self, t: f64) -> Result<u64> {
         let mut tx = self.pool.begin().await?;
         let failed = sqlx::query(
             "UPDATE cases SET state = 'failed', finished_at = ?, lease_token = NULL, \
-             error_kind = COALESCE(error_kind, 'lease_expired'), \
-             error = COALESCE(error, 'the worker stopped renewing its lease') \
+             error_kind = 'lease_expired', \
+             error = 'the worker stopped renewing its lease' || \
+                 CASE WHEN error IS NULL OR error_kind = 'lease_expired' THEN '' \
+                 ELSE ' (before: ' || error_kind || ': ' || error || ')' END \
              WHERE state = 'running' AND lease_expires_at < ? AND attempts >= max_attempts",
         )
         .bind(t)
@@ -651,22 +658,57 @@ impl Store {
         })
     }
 
-    /// Records a worker's outcome. A result is accepted once: a case that is already done (or
-    /// failed for good) keeps its first result. A result from a worker whose lease expired is
-    /// still accepted while the case has none.
-    pub async fn complete(&self, case_id: &str, outcome: &Outcome) -> Result<CompleteOutcome> {
+    /// Records a worker's outcome, which must carry the lease token of one of this case's
+    /// attempts: the live one, or one whose lease expired without a result (a worker that was
+    /// slow, cut off or reaped). Any other token is [`CompleteOutcome::Refused`] and changes
+    /// nothing, so a worker-token holder cannot write a result for a case it never leased.
+    ///
+    /// A `done` result is accepted once, from the live attempt or an expired one, while the
+    /// case has no result: also when the reaper failed it for its spent attempts (the late
+    /// result of the last attempt). A failure counts only from the live attempt; from an
+    /// expired one it is [`CompleteOutcome::Stale`] and neither requeues nor fails a case that
+    /// another worker may be running.
+    pub async fn complete(
+        &self,
+        case_id: &str,
+        lease_token: &str,
+        outcome: &Outcome,
+    ) -> Result<CompleteOutcome> {
         let t = now();
         let mut tx = self.pool.begin().await?;
-        let state: Option<(String, i64, i64)> =
-            sqlx::query_as("SELECT state, attempts, max_attempts FROM cases WHERE id = ?")
-                .bind(case_id)
-                .fetch_optional(&mut *tx)
-                .await?;
-        let Some((state, attempts, max_attempts)) = state else {
+        type CaseRow = (String, i64, i64, Option<String>, Option<String>);
+        let row: Option<CaseRow> = sqlx::query_as(
+            "SELECT state, attempts, max_attempts, lease_token, error_kind FROM cases WHERE id = ?",
+        )
+        .bind(case_id)
+        .fetch_optional(&mut *tx)
+        .await?;
+        let Some((state, attempts, max_attempts, live_token, error_kind)) = row else {
             return Err(Error::NotFound(format!("case {case_id}")));
         };
-        if state == "done" || state == "failed" {
+        let attempt: Option<Option<String>> = sqlx::query_scalar(
+            "SELECT outcome FROM case_attempts WHERE case_id = ? AND lease_token = ?",
+        )
+        .bind(case_id)
+        .bind(lease_token)
+        .fetch_optional(&mut *tx)
+        .await?;
+        let Some(ended) = attempt else {
+            return Ok(CompleteOutcome::Refused);
+        };
+        if ended.is_some() {
+            // This attempt has posted before (a retry after a lost answer).
             return Ok(CompleteOutcome::Duplicate);
+        }
+        let live = state == "running" && live_token.as_deref() == Some(lease_token);
+        let reaped = state == "failed" && error_kind.as_deref() == Some("lease_expired");
+        if state == "done"
+            || (state == "failed" && !(reaped && matches!(outcome, Outcome::Done(_))))
+        {
+            return Ok(CompleteOutcome::Duplicate);
+        }
+        if !live && matches!(outcome, Outcome::Failed { .. }) {
+            return Ok(CompleteOutcome::Stale);
         }
         let out = match outcome {
             Outcome::Done(d) => {

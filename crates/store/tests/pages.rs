@@ -29,7 +29,7 @@ async fn aggregates_pages_and_profiles() {
     // a done in 10 s, b running at 40 %, c and d queued.
     let la = s.lease("w", 60.0).await.unwrap().unwrap();
     assert_eq!(la.case_id, "a");
-    s.complete("a", &done(10.0)).await.unwrap();
+    s.complete("a", &la.lease_token, &done(10.0)).await.unwrap();
     let lb = s.lease("w", 60.0).await.unwrap().unwrap();
     s.heartbeat("b", &lb.lease_token, 60.0, Some(0.4), None)
         .await

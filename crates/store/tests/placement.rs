@@ -62,7 +62,9 @@ async fn attempts_record_where_each_ran_and_a_lost_one() {
         .await
         .unwrap();
     assert_eq!(
-        s.complete("a", &done_in(5.0)).await.unwrap(),
+        s.complete("a", &l2.lease_token, &done_in(5.0))
+            .await
+            .unwrap(),
         CompleteOutcome::Accepted
     );
     s.end_attempt(&l2.lease_token, "done", &p1).await.unwrap();
@@ -109,7 +111,9 @@ async fn leases_keep_to_their_job_and_walltime() {
     // j1's first case took 100 s.
     let l = s.lease("w", 60.0).await.unwrap().unwrap();
     assert_eq!(l.case_id, "a");
-    s.complete("a", &done_in(100.0)).await.unwrap();
+    s.complete("a", &l.lease_token, &done_in(100.0))
+        .await
+        .unwrap();
     let q = |left| LeaseQuery {
         worker: "w",
         job_id: Some("j1"),

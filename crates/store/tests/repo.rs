@@ -37,11 +37,11 @@ async fn jobs_share_cases_and_results_are_accepted_once() {
         HeartbeatOutcome::Lost
     );
     assert_eq!(
-        s.complete("a", &done()).await.unwrap(),
+        s.complete("a", &l.lease_token, &done()).await.unwrap(),
         CompleteOutcome::Accepted
     );
     assert_eq!(
-        s.complete("a", &done()).await.unwrap(),
+        s.complete("a", &l.lease_token, &done()).await.unwrap(),
         CompleteOutcome::Duplicate
     );
     let c = s.job_counts("j1").await.unwrap();
@@ -71,7 +71,7 @@ async fn expired_leases_are_retried_then_failed() {
             .unwrap(),
         HeartbeatOutcome::Lost
     );
-    // Attempts spent: the reaper fails it with its last error.
+    // Attempts spent: the reaper fails it as expired.
     assert!(s.lease("w3", 60.0).await.unwrap().is_none());
     let c = s.get_case("a").await.unwrap();
     assert_eq!(c.state, "failed");
@@ -86,24 +86,24 @@ async fn expired_leases_are_retried_then_failed() {
 async fn failures_permanent_or_retried() {
     let s = Store::open_memory().await.unwrap();
     s.create_job(&job("j", &["a", "b"], 3)).await.unwrap();
-    s.lease("w", 60.0).await.unwrap().unwrap();
+    let l = s.lease("w", 60.0).await.unwrap().unwrap();
     let io = Outcome::Failed {
         kind: "io".into(),
         error: "disk".into(),
         permanent: false,
     };
     assert_eq!(
-        s.complete("a", &io).await.unwrap(),
+        s.complete("a", &l.lease_token, &io).await.unwrap(),
         CompleteOutcome::Requeued
     );
-    s.lease("w", 60.0).await.unwrap().unwrap();
+    let l = s.lease("w", 60.0).await.unwrap().unwrap();
     let nan = Outcome::Failed {
         kind: "non_finite".into(),
         error: "NaN at t=0.1".into(),
         permanent: true,
     };
     assert_eq!(
-        s.complete("a", &nan).await.unwrap(),
+        s.complete("a", &l.lease_token, &nan).await.unwrap(),
         CompleteOutcome::Accepted
     );
     let c = s.get_case("a").await.unwrap();
@@ -130,4 +130,113 @@ async fn cancelled_jobs_are_not_leased_and_delete_keeps_cases() {
         s.delete_job("j").await,
         Err(store::Error::NotFound(_))
     ));
+}
+
+/// A result must carry the lease token of one of the case's own attempts (issue 16): a
+/// forged token, or another case's, changes nothing.
+#[tokio::test]
+async fn results_without_a_lease_of_the_case_are_refused_and_change_nothing() {
+    let s = Store::open_memory().await.unwrap();
+    s.create_job(&job("j", &["a", "b"], 3)).await.unwrap();
+    let la = s.lease("w1", 60.0).await.unwrap().unwrap();
+    let lb = s.lease("w2", 60.0).await.unwrap().unwrap();
+    assert_eq!((la.case_id.as_str(), lb.case_id.as_str()), ("a", "b"));
+    let before = s.fingerprint().await.unwrap();
+    let fail = Outcome::Failed {
+        kind: "io".into(),
+        error: "forged".into(),
+        permanent: true,
+    };
+    for (token, outcome) in [
+        ("0123456789abcdef0123456789abcdef", &done()),
+        ("", &done()),
+        (lb.lease_token.as_str(), &done()),
+        (lb.lease_token.as_str(), &fail),
+    ] {
+        assert_eq!(
+            s.complete("a", token, outcome).await.unwrap(),
+            CompleteOutcome::Refused,
+            "{token:?}"
+        );
+    }
+    assert_eq!(s.fingerprint().await.unwrap(), before);
+    assert_eq!(s.get_case("a").await.unwrap().state, "running");
+}
+
+/// A stale attempt's failure cannot requeue or fail the case another worker now runs; its
+/// `done` is a real result and is taken; the live worker's later one is a duplicate.
+#[tokio::test]
+async fn a_stale_attempt_cannot_disturb_the_live_one() {
+    let s = Store::open_memory().await.unwrap();
+    s.create_job(&job("j", &["a"], 3)).await.unwrap();
+    let l1 = s.lease("w1", -1.0).await.unwrap().unwrap();
+    let l2 = s.lease("w2", 60.0).await.unwrap().unwrap();
+    assert_eq!(l2.attempt, 2);
+    let io = Outcome::Failed {
+        kind: "io".into(),
+        error: "late".into(),
+        permanent: false,
+    };
+    let before = s.fingerprint().await.unwrap();
+    assert_eq!(
+        s.complete("a", &l1.lease_token, &io).await.unwrap(),
+        CompleteOutcome::Stale
+    );
+    assert_eq!(
+        s.fingerprint().await.unwrap(),
+        before,
+        "a stale failure changed the case"
+    );
+    let c = s.get_case("a").await.unwrap();
+    assert_eq!((c.state.as_str(), c.attempts), ("running", 2));
+    assert_eq!(
+        s.heartbeat("a", &l2.lease_token, 60.0, None, None)
+            .await
+            .unwrap(),
+        HeartbeatOutcome::Renewed
+    );
+    // The slow first worker finishes after all: its result counts.
+    assert_eq!(
+        s.complete("a", &l1.lease_token, &done()).await.unwrap(),
+        CompleteOutcome::Accepted
+    );
+    assert_eq!(
+        s.complete("a", &l2.lease_token, &done()).await.unwrap(),
+        CompleteOutcome::Duplicate
+    );
+    assert_eq!(s.get_case("a").await.unwrap().state, "done");
+}
+
+/// The last attempt's lease expires and the reaper fails the case; its result, arriving
+/// late, is still accepted because the case has no result.
+#[tokio::test]
+async fn a_late_result_of_the_last_attempt_is_accepted() {
+    let s = Store::open_memory().await.unwrap();
+    s.create_job(&job("j", &["a"], 1)).await.unwrap();
+    let l = s.lease("w1", -1.0).await.unwrap().unwrap();
+    s.reap(store::now() + 1.0).await.unwrap();
+    let c = s.get_case("a").await.unwrap();
+    assert_eq!(
+        (c.state.as_str(), c.error_kind.as_deref()),
+        ("failed", Some("lease_expired"))
+    );
+    assert_eq!(
+        s.complete("a", &l.lease_token, &done()).await.unwrap(),
+        CompleteOutcome::Accepted
+    );
+    let c = s.get_case("a").await.unwrap();
+    assert_eq!((c.state.as_str(), c.error_kind), ("done", None));
+    // A physical failure is a result: a late done after it is a duplicate.
+    s.create_job(&job("k", &["b"], 1)).await.unwrap();
+    let l = s.lease("w1", 60.0).await.unwrap().unwrap();
+    let nan = Outcome::Failed {
+        kind: "non_finite".into(),
+        error: "NaN".into(),
+        permanent: true,
+    };
+    s.complete("b", &l.lease_token, &nan).await.unwrap();
+    assert_eq!(
+        s.complete("b", &l.lease_token, &done()).await.unwrap(),
+        CompleteOutcome::Duplicate
+    );
 }

@@ -4,6 +4,7 @@
 //! It also serves the dashboard at `/` and the figures as SVG (drawn by the report crate).
 //! Workers come from a launcher: local processes next to the API, or Slurm job arrays.
 
+pub mod auth;
 mod dashboard;
 pub mod diagnosis;
 mod error;
@@ -36,10 +37,13 @@ pub struct Config {
     pub body_limit: usize,
     /// Largest request body on worker routes (results carry the whole run).
     pub result_body_limit: usize,
-    /// Bearer token for user routes (none: open).
+    /// Bearer token for user routes (none: open only if there is no worker token either;
+    /// see [`auth`]).
     pub user_token: Option<String>,
     /// Bearer token for worker routes (the user token is accepted there too).
     pub worker_token: Option<String>,
+    /// Listen beyond loopback without tokens (logged as insecure at start).
+    pub insecure_no_auth: bool,
 }
 
 impl Default for Config {
@@ -51,6 +55,7 @@ impl Default for Config {
             result_body_limit: 64 << 20,
             user_token: None,
             worker_token: None,
+            insecure_no_auth: false,
         }
     }
 }
@@ -65,6 +70,8 @@ pub struct Metrics {
     pub results_accepted: AtomicU64,
     pub results_duplicate: AtomicU64,
     pub results_requeued: AtomicU64,
+    pub results_stale: AtomicU64,
+    pub results_refused: AtomicU64,
     pub bad_requests: AtomicU64,
 }
 
@@ -134,6 +141,33 @@ impl LocalLauncher {
     }
 }
 
+/// The variables of the server's environment that a worker inherits; nothing else does (the
+/// user token, credentials and whatever else the server's shell holds stay behind). The
+/// worker token is added by the launcher.
+pub const WORKER_ENV: &[&str] = &[
+    "PATH",
+    "HOME",
+    "USER",
+    "LOGNAME",
+    "TMPDIR",
+    "LANG",
+    "LC_ALL",
+    "LC_CTYPE",
+    "TZ",
+    "RUST_LOG",
+    "RUST_BACKTRACE",
+    "NO_COLOR",
+    "LD_LIBRARY_PATH",
+];
+
+/// The [`WORKER_ENV`] variables this process has, with their values.
+pub fn worker_environment() -> Vec<(&'static str, std::ffi::OsString)> {
+    WORKER_ENV
+        .iter()
+        .filter_map(|k| std::env::var_os(k).map(|v| (*k, v)))
+        .collect()
+}
+
 /// A running API server.
 pub struct Server {
     pub addr: SocketAddr,
@@ -165,8 +199,18 @@ pub async fn start(
     config: Config,
     launcher: Option<Launcher>,
 ) -> anyhow::Result<Server> {
+    let mut config = config;
+    auth::check_exposure(bind, &config)?;
     if let Some(Launcher::Slurm(cfg)) = &launcher {
         cfg.validate()?;
+    }
+    if config.user_token.is_some() && config.worker_token.is_none() && launcher.is_some() {
+        // The server's own workers must not carry the user token: they get one of their own.
+        tracing::info!(
+            "no worker token configured: this server's workers get a fresh one; workers \
+             started elsewhere need HOPPER_WORKER_TOKEN"
+        );
+        config.worker_token = Some(auth::fresh_token());
     }
     let store = store::Store::open(db)
         .await
@@ -199,11 +243,8 @@ pub async fn start(
         state.clone(),
         stop_rx.clone(),
     )));
-    let token = state
-        .config
-        .worker_token
-        .clone()
-        .or(state.config.user_token.clone());
+    // Workers are handed the worker token only, never the user token.
+    let token = state.config.worker_token.clone();
     match launcher {
         Some(Launcher::Local(l)) if l.workers > 0 => {
             tasks.push(tokio::spawn(scheduler::launch_local_workers(

@@ -6,7 +6,7 @@ use std::sync::atomic::Ordering;
 use axum::body::{Body, Bytes};
 use axum::extract::rejection::BytesRejection;
 use axum::extract::{Path, Query, Request, State};
-use axum::http::{header, HeaderMap, StatusCode};
+use axum::http::{header, StatusCode};
 use axum::middleware::{self, Next};
 use axum::response::{IntoResponse, Response};
 use axum::routing::{get, post};
@@ -170,62 +170,15 @@ async fn no_method() -> ApiError {
     )
 }
 
-fn bearer(headers: &HeaderMap) -> Option<&str> {
-    headers
-        .get(header::AUTHORIZATION)?
-        .to_str()
-        .ok()?
-        .strip_prefix("Bearer ")
-        .map(str::trim)
-}
-
-fn check_token(headers: &HeaderMap, accepted: &[&Option<String>]) -> Result<(), ApiError> {
-    let required: Vec<&String> = accepted.iter().filter_map(|t| t.as_ref()).collect();
-    if required.is_empty() {
-        return Ok(());
-    }
-    match bearer(headers) {
-        None => Err(ApiError::new(
-            StatusCode::UNAUTHORIZED,
-            "unauthorized",
-            Some("authorization".into()),
-            "a bearer token is required",
-        )),
-        Some(t) if required.iter().any(|r| r.as_str() == t) => Ok(()),
-        Some(_) => Err(ApiError::new(
-            StatusCode::FORBIDDEN,
-            "forbidden",
-            Some("authorization".into()),
-            "this token may not use this route",
-        )),
-    }
-}
-
 async fn auth_user(State(s): State<SharedState>, req: Request, next: Next) -> Response {
-    // With only a worker token configured, user routes still refuse worker tokens.
-    let user = &s.config.user_token;
-    if user.is_none()
-        && s.config.worker_token.is_some()
-        && bearer(req.headers()) == s.config.worker_token.as_deref()
-    {
-        return ApiError::new(
-            StatusCode::FORBIDDEN,
-            "forbidden",
-            Some("authorization".into()),
-            "a worker token may not use this route",
-        )
-        .into_response();
-    }
-    match check_token(req.headers(), &[user]) {
+    match crate::auth::check_user(req.headers(), &s.config) {
         Ok(()) => next.run(req).await,
         Err(e) => e.into_response(),
     }
 }
 
 async fn auth_worker(State(s): State<SharedState>, req: Request, next: Next) -> Response {
-    let (w, u) = (&s.config.worker_token, &s.config.user_token);
-    let accepted: Vec<&Option<String>> = if w.is_some() { vec![w, u] } else { vec![u] };
-    match check_token(req.headers(), &accepted) {
+    match crate::auth::check_worker(req.headers(), &s.config) {
         Ok(()) => next.run(req).await,
         Err(e) => e.into_response(),
     }
@@ -297,6 +250,16 @@ async fn metrics(State(s): State<SharedState>) -> Result<Response, ApiError> {
             "hopper_results_requeued_total",
             "Retryable failures sent back to the queue.",
             &m.results_requeued,
+        ),
+        (
+            "hopper_results_stale_total",
+            "Failures from attempts whose lease had expired (the case left as it was).",
+            &m.results_stale,
+        ),
+        (
+            "hopper_results_refused_total",
+            "Results whose lease token is none of the case's attempts (409).",
+            &m.results_refused,
         ),
     ];
     for (name, help, v) in counters {
@@ -770,8 +733,22 @@ async fn post_result(
             ))
         }
     };
-    let out = s.store.complete(&id, &outcome).await?;
+    let out = s.store.complete(&id, &req.lease_token, &outcome).await?;
     let status = match out {
+        CompleteOutcome::Refused => {
+            s.metrics.results_refused.fetch_add(1, Ordering::Relaxed);
+            tracing::warn!(case = %id, "result refused: its lease token is none of the case's");
+            return Err(ApiError::new(
+                StatusCode::CONFLICT,
+                "lease_mismatch",
+                Some("lease_token".into()),
+                "this lease token is not one of this case's attempts; nothing was changed",
+            ));
+        }
+        CompleteOutcome::Stale => {
+            s.metrics.results_stale.fetch_add(1, Ordering::Relaxed);
+            "stale"
+        }
         CompleteOutcome::Accepted => {
             s.metrics.results_accepted.fetch_add(1, Ordering::Relaxed);
             scheduler::case_finished(&s, &id).await?;

@@ -349,7 +349,9 @@ pub async fn launch_local_workers(
             .arg(format!("local-{slot}"))
             .stdin(std::process::Stdio::null())
             .stdout(std::process::Stdio::null())
-            .kill_on_drop(true);
+            .kill_on_drop(true)
+            .env_clear()
+            .envs(crate::worker_environment());
         if let Some(t) = &token {
             cmd.env("HOPPER_WORKER_TOKEN", t);
         }

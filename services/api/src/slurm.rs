@@ -202,7 +202,7 @@ pub struct ScriptParams<'a> {
 }
 
 /// The batch script of one array of workers for a job. The token is not in it: it travels
-/// in sbatch's environment (exported to the tasks by default), out of the script and of `ps`.
+/// in sbatch's environment (exported to the tasks by name), out of the script and of `ps`.
 pub fn batch_script(cfg: &SlurmConfig, p: &ScriptParams<'_>) -> String {
     let name = job_name(p.job_id);
     let logs = cfg.script_dir.join("logs");
@@ -324,6 +324,9 @@ async fn slurm_cmd(
     if let Some(dir) = cwd {
         cmd.current_dir(dir);
     }
+    // Slurm's commands keep their own configuration variables; the user token is removed
+    // all the same, in case a site's sbatch wrapper exports more than it is told.
+    cmd.env_remove("HOPPER_USER_TOKEN");
     if let Some(t) = token {
         cmd.env("HOPPER_WORKER_TOKEN", t);
     }
@@ -589,9 +592,24 @@ impl Reconciler {
             .map_or(0, |d| d.as_millis());
         let path = dir.join(format!("{}-{stamp}.sh", job_name(job)));
         tokio::fs::write(&path, script).await.map_err(io(&path))?;
+        // The tasks get these variables and SLURM_*, not sbatch's whole environment (its
+        // default, `--export=ALL`, would hand them the user token and whatever else the
+        // server's shell holds).
+        let mut export: Vec<&str> = crate::worker_environment()
+            .into_iter()
+            .map(|(k, _)| k)
+            .collect();
+        if self.token.is_some() {
+            export.push("HOPPER_WORKER_TOKEN");
+        }
+        let export = if export.is_empty() {
+            "--export=NIL".to_string()
+        } else {
+            format!("--export={}", export.join(","))
+        };
         let out = slurm_cmd(
             &self.cfg.sbatch,
-            &["--parsable".into(), path.display().to_string()],
+            &["--parsable".into(), export, path.display().to_string()],
             Some(dir),
             self.token.as_deref(),
         )

@@ -21,6 +21,10 @@ pub struct ServeArgs {
     pub launcher: LauncherKind,
     #[command(flatten)]
     pub slurm: SlurmArgs,
+    /// Listen on a non-loopback address without both tokens. Anyone who can reach the
+    /// address can then create, delete and forge jobs; logged as insecure at start.
+    #[arg(long)]
+    pub insecure_no_auth: bool,
 }
 
 #[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
@@ -238,7 +242,18 @@ pub fn run(args: ServeArgs) -> anyhow::Result<std::process::ExitCode> {
                 (api::Launcher::Slurm(Box::new(c)), what)
             }
         };
-        let server = api::start(&args.db, args.bind, args.service.config(), Some(launcher)).await?;
+        let config = api::Config {
+            insecure_no_auth: args.insecure_no_auth,
+            ..args.service.config()
+        };
+        if args.insecure_no_auth && !args.bind.ip().is_loopback() {
+            eprintln!(
+                "hopper serve: WARNING: --insecure-no-auth on {}: anyone who can reach it can \
+                 create, delete and forge jobs",
+                args.bind
+            );
+        }
+        let server = api::start(&args.db, args.bind, config, Some(launcher)).await?;
         println!("listening on {}", server.url());
         eprintln!("hopper serve: {what}, database {}", args.db.display());
         shutdown_signal().await;
