@@ -51,8 +51,8 @@ function badge(state) {
   return `<span class="badge ${esc(state)}">${esc(state)}</span>`;
 }
 function bar(fraction, id, wide) {
-  const pct = Math.max(0, Math.min(1, fraction || 0)) * 100;
-  return `<span class="progress${wide ? " wide" : ""}"><span class="bar"${id ? ` id="${id}"` : ""} data-progress="${(fraction || 0).toFixed(4)}" style="width:${pct.toFixed(1)}%"></span></span>`;
+  const f = typeof fraction === "number" && isFinite(fraction) ? Math.max(0, Math.min(1, fraction)) : 0;
+  return `<span class="progress${wide ? " wide" : ""}"><span class="bar"${id ? ` id="${esc(id)}"` : ""} data-progress="${f.toFixed(4)}" style="width:${(100 * f).toFixed(1)}%"></span></span>`;
 }
 function params(p) {
   return Object.entries(p || {}).map(([k, v]) => `${esc(k)} = ${esc(v)}`).join(", ");
@@ -141,8 +141,8 @@ function jobsView() {
       <tr data-job="${esc(j.id)}"><td class="l"><a href="/jobs/${esc(j.id)}">${esc(j.name || j.id.slice(0, 12))}</a></td>
       <td class="l">${esc(j.preset)}</td><td class="l">${badge(j.state)}</td>
       <td class="l">${bar(j.progress)} ${num(100 * j.progress, 0)} %</td>
-      <td>${j.counts.done} / ${j.total}${j.counts.failed ? ` (${j.counts.failed} failed)` : ""}</td>
-      <td>${finished(j.state) ? "–" : duration(j.eta_s)}</td><td class="l">${when(j.created_at)}</td></tr>`).join("")
+      <td>${esc(j.counts.done)} / ${esc(j.total)}${j.counts.failed ? ` (${esc(j.counts.failed)} failed)` : ""}</td>
+      <td>${finished(j.state) ? "–" : duration(j.eta_s)}</td><td class="l">${esc(when(j.created_at))}</td></tr>`).join("")
       || `<tr><td class="l" colspan="7">no job yet</td></tr>`;
     $("#jobs-range").textContent = total ? `jobs ${offset + 1}–${offset + page.jobs.length} of ${total}` : "";
     $("#jobs-prev").disabled = offset === 0;
@@ -156,7 +156,7 @@ function jobsView() {
       const body = JSON.parse($("#job-json").value);
       const r = await api("/v1/jobs", { method: "POST", headers: { "Content-Type": "application/json" }, body: JSON.stringify(body) });
       const job = await r.json();
-      location.href = `/jobs/${job.id}`;
+      location.href = `/jobs/${encodeURIComponent(job.id)}`;
     } catch (e) {
       $("#submit-error").textContent = e.message;
     }
@@ -173,8 +173,8 @@ function rankingRows(entries) {
     if (e.reentry_blocked === true) notes.push("re-entry blocked");
     for (const k of ["field_error", "fit_error", "error"]) if (e[k]) notes.push(e[k]);
     if (e.rank == null) notes.push(e.state);
-    return `<tr class="${e.within_tolerance ? "ok" : ""}" data-case="${esc(e.case_id)}">
-      <td>${e.rank ?? "–"}</td><td>${num(e.mu_g, 2)}</td><td>${num(e.mu_p, 2)}</td><td>${num(e.mu_w, 2)}</td>
+    return `<tr class="${e.within_tolerance === true ? "ok" : ""}" data-case="${esc(e.case_id)}">
+      <td>${esc(e.rank ?? "–")}</td><td>${num(e.mu_g, 2)}</td><td>${num(e.mu_p, 2)}</td><td>${num(e.mu_w, 2)}</td>
       <td>${num(e.mass_flow_g_s, 1)}</td><td>${num(e.mass_flow_rel_err == null ? null : 100 * e.mass_flow_rel_err, 1)}</td>
       <td>${num(e.vr_rmse_cm_s, 2)}</td><td>${num(e.chi2_per_dof, 2)}</td><td>${num(e.score, 2)}</td>
       <td>${num(e.a0, 1)}</td><td>${num(e.a1, 2)}</td><td>${num(e.b0, 3)}</td><td>${num(e.b1, 4)}</td>
@@ -231,7 +231,7 @@ function jobView(id) {
   let diagShown = null;
   const loadDiagnosis = async (jobState) => {
     const el = $("#diagnosis");
-    const r = await fetch(`/v1/jobs/${id}/diagnosis`, { headers: authHeaders() });
+    const r = await fetch(`/v1/jobs/${encodeURIComponent(id)}/diagnosis`, { headers: authHeaders() });
     if (r.status === 404) {
       if (jobState === "done" && diagShown !== "start") {
         diagShown = "start";
@@ -239,7 +239,7 @@ function jobView(id) {
           <span class="muted">probes each missing effect around the best case, then recalibrates with the one the residual points to</span></p>`;
         $("#diagnose").onclick = async () => {
           $("#diagnose").disabled = true;
-          await api(`/v1/jobs/${id}/diagnosis`, { method: "POST", headers: { "content-type": "application/json" }, body: "{}" });
+          await api(`/v1/jobs/${encodeURIComponent(id)}/diagnosis`, { method: "POST", headers: { "content-type": "application/json" }, body: "{}" });
           diagShown = null;
         };
       }
@@ -251,13 +251,13 @@ function jobView(id) {
     if (key === diagShown) return d.state === "done" || d.state === "failed";
     diagShown = key;
     if (d.state !== "done") {
-      el.innerHTML = `<p id="diagnosis-state">${badge(d.state)} ${d.cases_finished} of ${d.cases_total} probe and recalibration cases finished
+      el.innerHTML = `<p id="diagnosis-state">${badge(d.state)} ${esc(d.cases_finished)} of ${esc(d.cases_total)} probe and recalibration cases finished
         ${d.error ? `<span class="error">${esc(d.error)}</span>` : ""}</p>`;
       return d.state === "failed";
     }
     const rows = (d.candidates || []).map((c) => `<tr data-effect="${esc(c.effect)}"><td class="l">${esc(c.effect)}</td><td class="l">${esc(c.param)}</td>
       <td>${num(c.probe_value, 3)}</td><td>${num(c.delta_chi2, 1)}</td><td>${num(100 * c.explained_fraction, 0)} %</td><td>${num(c.delta_bic, 1)}</td>
-      <td>${c.p_value_adjusted < 1e-3 ? c.p_value_adjusted.toExponential(1) : num(c.p_value_adjusted, 3)}</td><td>${num(c.estimate, 4)}</td>
+      <td>${typeof c.p_value_adjusted === "number" && c.p_value_adjusted < 1e-3 ? esc(c.p_value_adjusted.toExponential(1)) : num(c.p_value_adjusted, 3)}</td><td>${num(c.estimate, 4)}</td>
       <td>${num(c.chi2_dof_recalibrated, 2)}</td><td class="l">${esc(c.why)}</td></tr>`).join("");
     const figs = [["before", id, d.before && d.before.case_id]];
     if (d.after && d.recalibration_job_id) figs.push(["after", d.recalibration_job_id, d.after.case_id]);
@@ -277,12 +277,12 @@ function jobView(id) {
   };
 
   const loadCases = async () => {
-    const page = await getJson(`/v1/jobs/${id}/cases?limit=${PAGE}&offset=${offset}`);
+    const page = await getJson(`/v1/jobs/${encodeURIComponent(id)}/cases?limit=${PAGE}&offset=${offset}`);
     $("#cases tbody").innerHTML = page.cases.map((c) => `
-      <tr data-case="${esc(c.case_id)}" data-state="${esc(c.state)}"><td>${c.ord + 1}</td>
+      <tr data-case="${esc(c.case_id)}" data-state="${esc(c.state)}"><td>${esc(Number(c.ord) + 1)}</td>
       <td class="l"><a href="/cases/${esc(c.case_id)}?job=${esc(id)}">${params(c.params)}</a></td>
       <td class="l">${badge(c.state)}</td><td class="l">${bar(c.state === "done" ? 1 : c.progress)} ${num(100 * (c.state === "done" ? 1 : c.progress || 0), 0)} %</td>
-      <td class="l">${esc(c.phase || "")}</td><td>${c.attempts} / ${c.max_attempts}</td><td>${num(c.mass_flow_g_s, 1)}</td>
+      <td class="l">${esc(c.phase || "")}</td><td>${esc(c.attempts)} / ${esc(c.max_attempts)}</td><td>${num(c.mass_flow_g_s, 1)}</td>
       <td>${num(c.a0, 1)}</td><td>${num(c.a1, 2)}</td><td>${num(c.b0, 3)}</td><td>${num(c.b1, 4)}</td><td>${num(c.wall_time_s, 0)}</td></tr>`).join("");
     $("#cases-range").textContent = `cases ${page.total ? offset + 1 : 0}–${offset + page.cases.length} of ${page.total}`;
     $("#cases-prev").disabled = offset === 0;
@@ -292,26 +292,26 @@ function jobView(id) {
   $("#cases-next").onclick = () => { offset += PAGE; loadCases(); };
 
   const loadRanking = async () => {
-    const r = await getJson(`/v1/jobs/${id}/ranking?limit=50`);
+    const r = await getJson(`/v1/jobs/${encodeURIComponent(id)}/ranking?limit=50`);
     $("#ranking-procedure").textContent = `${r.procedure}${r.complete ? "" : " (partial)"}; r ∈ [${num(r.r_range_cm[0], 2)}, ${num(r.r_range_cm[1], 2)}] cm`;
     if (r.entries.some((e) => e.rank != null)) $("#ranking tbody").innerHTML = rankingRows(r.entries);
   };
 
   $("#report-download").onclick = async () => {
-    const blob = await (await api(`/v1/jobs/${id}/report`)).blob();
+    const blob = await (await api(`/v1/jobs/${encodeURIComponent(id)}/report`)).blob();
     const a = document.createElement("a");
     a.href = URL.createObjectURL(blob);
     a.download = `hopper-report-${id}.html`;
     a.click();
   };
   $("#job-cancel").onclick = async () => {
-    await api(`/v1/jobs/${id}/cancel`, { method: "POST" });
+    await api(`/v1/jobs/${encodeURIComponent(id)}/cancel`, { method: "POST" });
   };
 
   poll(1000, async () => {
-    const j = await getJson(`/v1/jobs/${id}`);
+    const j = await getJson(`/v1/jobs/${encodeURIComponent(id)}`);
     $("#job-title").textContent = `Job ${j.name || j.id}`;
-    $("#job-meta").innerHTML = `${badge(j.state)} preset ${esc(j.preset)} · ${j.total} cases · created ${esc(when(j.created_at))} · id ${esc(j.id)}`;
+    $("#job-meta").innerHTML = `${badge(j.state)} preset ${esc(j.preset)} · ${esc(j.total)} cases · created ${esc(when(j.created_at))} · id ${esc(j.id)}`;
     const b = $("#job-progress-bar");
     b.style.width = `${(100 * j.progress).toFixed(1)}%`;
     b.dataset.progress = j.progress.toFixed(4);
@@ -326,7 +326,7 @@ function jobView(id) {
     if (nFinished !== seenFinished) {
       seenFinished = nFinished;
       await loadRanking();
-      await loadFigures($("#job-figures"), (k) => `/v1/jobs/${id}/figures/${k}.svg?v=${nFinished}`);
+      await loadFigures($("#job-figures"), (k) => `/v1/jobs/${encodeURIComponent(id)}/figures/${k}.svg?v=${nFinished}`);
     }
     const stop = finished(j.state) && last !== null && finished(last);
     last = j.state;
@@ -351,17 +351,17 @@ function caseView(id) {
     ${vsMeasured.length ? `<h2>This case against the measurement</h2>${figureGrid(vsMeasured, "case-vs-measured")}` : ""}`;
   let drawn = false;
   poll(2000, async () => {
-    const c = await getJson(`/v1/cases/${id}?view=summary`);
+    const c = await getJson(`/v1/cases/${encodeURIComponent(id)}?view=summary`);
     const s = c.spec || {};
     const r = c.result || {};
     $("#case-title").textContent = `Case μg = ${num(s.mu_g, 2)}, μp = ${num(s.mu_p, 2)}, μw = ${num(s.mu_w, 2)}`;
     $("#case-meta").innerHTML = `${badge(c.state)} preset ${esc(s.preset)} · ṁ = ${num(r.mass_flow_g_s, 1)} ± ${num(r.mass_flow_se_g_s, 1)} g/s` +
       ` · ${r.mass_flow && r.mass_flow.steady === false ? "unsteady ṁ" : "steady ṁ"}` +
       ` · a0 = ${num(c.a0, 1)}, a1 = ${num(c.a1, 2)}, b0 = ${num(c.b0, 3)}, b1 = ${num(c.b1, 4)}` +
-      ` · ${r.particles ?? "–"} beads · wall ${num(r.wall_time_s, 0)} s${c.error ? ` · ${esc(c.error_kind)}: ${esc(c.error)}` : ""}`;
+      ` · ${esc(r.particles ?? "–")} beads · wall ${num(r.wall_time_s, 0)} s${c.error ? ` · ${esc(c.error_kind)}: ${esc(c.error)}` : ""}`;
     if (c.state === "done" && !drawn) {
       drawn = true;
-      await loadFigures($("#case-figures"), (k) => `/v1/cases/${id}/figures/${k}.svg${q}`);
+      await loadFigures($("#case-figures"), (k) => `/v1/cases/${encodeURIComponent(id)}/figures/${k}.svg${q}`);
       if (vsMeasured.length) {
         await loadFigures($("#case-vs-measured"), (k) => `/v1/jobs/${encodeURIComponent(job)}/figures/${k}.svg?case=${encodeURIComponent(id)}`);
       }
