@@ -1,0 +1,122 @@
+// Stored XSS (issue 16): every string a user or a worker can store — job name, worker name,
+// heartbeat phase, result fields (`particles`), profile CSV, error kind and text — is posted
+// with markup that would run script if it reached innerHTML unescaped. The dashboard's list,
+// job, case and diagnosis pages are then opened in headless Chromium; none may execute, and
+// the strings must show as text. `hopper serve --workers 0` on loopback: this script is the
+// user and the worker.
+import { spawn } from "node:child_process";
+import { mkdtempSync, rmSync, existsSync } from "node:fs";
+import { tmpdir } from "node:os";
+import { join, resolve, dirname } from "node:path";
+import { fileURLToPath } from "node:url";
+import { createInterface } from "node:readline";
+import { chromium } from "playwright-core";
+
+const ROOT = resolve(dirname(fileURLToPath(import.meta.url)), "../..");
+const HOPPER = process.env.HOPPER_BIN || join(ROOT, "target/release/hopper");
+const CHROMIUM = process.env.CHROMIUM || "/usr/bin/chromium";
+const log = (...a) => console.log("[hostile]", ...a);
+const fail = (msg) => { throw new Error(msg); };
+
+// Each payload bumps window.__xss if it runs, by a different route into the DOM.
+const PAYLOADS = [
+  `<img src=x onerror="window.__xss=(window.__xss||0)+1">`,
+  `"><svg onload="window.__xss=(window.__xss||0)+1">`,
+  `'><script>window.__xss=(window.__xss||0)+1</script>`,
+  `</td></tr><iframe srcdoc="<script>parent.__xss=(parent.__xss||0)+1</script>">`,
+];
+const H = (i) => `h${i} ${PAYLOADS[i % PAYLOADS.length]}`;
+
+function startServer(dir) {
+  if (!existsSync(HOPPER)) fail(`no hopper binary at ${HOPPER}`);
+  const child = spawn(HOPPER, ["serve", "--bind", "127.0.0.1:0", "--db", join(dir, "hopper.db"), "--workers", "0"],
+    { stdio: ["ignore", "pipe", "pipe"] });
+  let stderr = "";
+  child.stderr.on("data", (d) => { stderr = (stderr + d).slice(-4000); });
+  const url = new Promise((ok, ko) => {
+    createInterface({ input: child.stdout }).on("line", (l) => {
+      const m = l.match(/listening on (http:\/\/\S+)/);
+      if (m) ok(m[1]);
+    });
+    child.on("exit", (code) => ko(new Error(`hopper serve exited (${code}): ${stderr}`)));
+    setTimeout(() => ko(new Error(`hopper serve did not start in 30 s: ${stderr}`)), 30000);
+  });
+  return { child, url };
+}
+
+async function post(base, path, body) {
+  const r = await fetch(base + path, { method: "POST", headers: { "content-type": "application/json" }, body: JSON.stringify(body) });
+  const text = await r.text();
+  let json = null;
+  try { json = JSON.parse(text); } catch (_) { /* 204 or not JSON */ }
+  return { status: r.status, json, text };
+}
+
+async function main() {
+  const dir = mkdtempSync(join(tmpdir(), "hopper-hostile-"));
+  const server = startServer(dir);
+  let browser;
+  try {
+    const base = await server.url;
+    // The user's strings.
+    const job = await post(base, "/v1/jobs", { name: H(0), preset: "smoke", grid: { mu_g: [0.1, 0.2, 0.3] } });
+    if (job.status !== 201) fail(`job: ${job.status} ${job.text}`);
+    const jobId = job.json.id;
+    // The worker's strings: a done case with hostile result fields, a failed one, a running one.
+    const stored = [];
+    const lease = async (i) => {
+      const l = await post(base, "/v1/worker/lease", { worker: H(i) });
+      if (l.status !== 200) fail(`lease: ${l.status} ${l.text}`);
+      const hb = await post(base, `/v1/worker/cases/${l.json.case_id}/heartbeat`, { lease_token: l.json.lease_token, progress: 0.5, phase: H(i + 1) });
+      stored.push(`heartbeat ${hb.status}`);
+      return l.json;
+    };
+    const a = await lease(1);
+    const done = await post(base, `/v1/worker/cases/${a.case_id}/result`, {
+      lease_token: a.lease_token, outcome: "done", profile_csv: H(2), fit_error: H(3),
+      result: { mass_flow_g_s: 228.0, mass_flow_se_g_s: 1.0, wall_time_s: 1.0, particles: H(0), preset: H(1) },
+    });
+    stored.push(`done ${done.status}`);
+    const b = await lease(2);
+    const failed = await post(base, `/v1/worker/cases/${b.case_id}/result`, {
+      lease_token: b.lease_token, outcome: "failed", error_kind: H(3), error: H(0), permanent: true,
+    });
+    stored.push(`failed ${failed.status}`);
+    const c = await lease(3);
+    log("stored:", stored.join(", "));
+
+    try {
+      browser = await chromium.launch({ executablePath: CHROMIUM, args: ["--no-sandbox", "--disable-dev-shm-usage"] });
+    } catch (e) {
+      fail(`Chromium at ${CHROMIUM} did not start: ${e.message}`);
+    }
+    const page = await browser.newPage();
+    const dialogs = [];
+    page.on("dialog", (d) => { dialogs.push(d.message()); d.dismiss(); });
+    const pages = [`/`, `/jobs/${jobId}`, `/cases/${a.case_id}?job=${jobId}`, `/cases/${b.case_id}?job=${jobId}`, `/cases/${c.case_id}`];
+    let shown = 0;
+    for (const p of pages) {
+      await page.goto(base + p);
+      await page.waitForFunction(() => window.hopperDashboard && window.hopperDashboard.polls >= 2, null, { timeout: 30000 });
+      await page.waitForTimeout(500);
+      const r = await page.evaluate(() => ({ xss: window.__xss || 0, frames: document.querySelectorAll("iframe, script:not([src])").length, text: document.body.innerText }));
+      if (r.xss || r.frames) fail(`${p}: hostile markup ran (xss ${r.xss}, injected frames/scripts ${r.frames})`);
+      const visible = PAYLOADS.filter((s) => r.text.includes(s.slice(0, 12))).length;
+      shown += visible;
+      log(`${p}: nothing ran; ${visible} payload(s) shown as text`);
+    }
+    if (dialogs.length) fail(`dialogs opened: ${dialogs.join("; ")}`);
+    if (shown === 0) fail("no hostile string was shown at all: the test did not reach the pages");
+    log("ok");
+  } finally {
+    if (browser) await browser.close();
+    server.child.kill("SIGTERM");
+    await new Promise((ok) => { server.child.once("exit", ok); setTimeout(ok, 5000); });
+    rmSync(dir, { recursive: true, force: true });
+  }
+}
+
+main().catch((e) => {
+  console.error("[hostile] FAILED:", e.message);
+  process.exit(1);
+});
