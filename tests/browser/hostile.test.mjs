@@ -97,8 +97,9 @@ async function main() {
     let shown = 0;
     for (const p of pages) {
       await page.goto(base + p);
-      await page.waitForFunction(() => window.hopperDashboard && window.hopperDashboard.polls >= 2, null, { timeout: 30000 });
-      await page.waitForTimeout(500);
+      // A finished case's page polls once; the others keep polling.
+      await page.waitForFunction(() => window.hopperDashboard && window.hopperDashboard.polls >= 1, null, { timeout: 30000 });
+      await page.waitForTimeout(2500);
       const r = await page.evaluate(() => ({ xss: window.__xss || 0, frames: document.querySelectorAll("iframe, script:not([src])").length, text: document.body.innerText }));
       if (r.xss || r.frames) fail(`${p}: hostile markup ran (xss ${r.xss}, injected frames/scripts ${r.frames})`);
       const visible = PAYLOADS.filter((s) => r.text.includes(s.slice(0, 12))).length;
