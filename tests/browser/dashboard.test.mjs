@@ -4,17 +4,12 @@
 // the figures, check each figure's drawn points against its metadata, open the best case's
 // page, and save screenshots under target/ci-artifacts/. Any failure — Chromium not starting
 // included — exits non-zero with the reason.
-import { spawn } from "node:child_process";
-import { mkdirSync, mkdtempSync, rmSync, existsSync } from "node:fs";
+import { mkdirSync, mkdtempSync } from "node:fs";
 import { tmpdir } from "node:os";
-import { join, resolve, dirname } from "node:path";
-import { fileURLToPath } from "node:url";
-import { createInterface } from "node:readline";
+import { join } from "node:path";
 import { chromium } from "playwright-core";
+import { ROOT, CHROMIUM, startServer, shutDown } from "./server.mjs";
 
-const ROOT = resolve(dirname(fileURLToPath(import.meta.url)), "../..");
-const HOPPER = process.env.HOPPER_BIN || join(ROOT, "target/release/hopper");
-const CHROMIUM = process.env.CHROMIUM || "/usr/bin/chromium";
 const ARTIFACTS = join(ROOT, "target/ci-artifacts");
 const BEDS = join(ROOT, "target/browser-beds");
 const JOB_TIMEOUT_MS = Number(process.env.BROWSER_JOB_TIMEOUT_S || 900) * 1000;
@@ -24,24 +19,6 @@ function fail(msg) {
   throw new Error(msg);
 }
 
-/** Starts `hopper serve` on port 0 and resolves with its URL once it prints it. */
-function startServer(dir) {
-  if (!existsSync(HOPPER)) fail(`no hopper binary at ${HOPPER} (cargo build --release -p hopper-cli)`);
-  const child = spawn(HOPPER, ["serve", "--bind", "127.0.0.1:0", "--db", join(dir, "hopper.db"),
-    "--workers", "1", "--threads", "2", "--bed-dir", BEDS], { stdio: ["ignore", "pipe", "pipe"] });
-  let stderr = "";
-  child.stderr.on("data", (d) => { stderr = (stderr + d).slice(-4000); });
-  const url = new Promise((ok, ko) => {
-    const lines = createInterface({ input: child.stdout });
-    lines.on("line", (l) => {
-      const m = l.match(/listening on (http:\/\/\S+)/);
-      if (m) ok(m[1]);
-    });
-    child.on("exit", (code) => ko(new Error(`hopper serve exited (${code}): ${stderr}`)));
-    setTimeout(() => ko(new Error(`hopper serve did not start in 30 s: ${stderr}`)), 30000);
-  });
-  return { child, url };
-}
 
 /** In the page: each loaded figure's marks, counted by the rules of report::verify. */
 function countFigures() {
@@ -68,7 +45,7 @@ async function main() {
   mkdirSync(ARTIFACTS, { recursive: true });
   mkdirSync(BEDS, { recursive: true });
   const dir = mkdtempSync(join(tmpdir(), "hopper-browser-"));
-  const server = startServer(dir);
+  const server = startServer(dir, ["--workers", "1", "--threads", "2", "--bed-dir", BEDS]);
   let browser;
   const t0 = Date.now();
   try {
@@ -156,10 +133,7 @@ async function main() {
     if (errors.length) fail(`script errors in the page: ${errors.join("; ")}`);
     log(`ok in ${((Date.now() - t0) / 1000).toFixed(0)} s; screenshots in ${ARTIFACTS}`);
   } finally {
-    if (browser) await browser.close();
-    server.child.kill("SIGTERM");
-    await new Promise((ok) => { server.child.once("exit", ok); setTimeout(ok, 5000); });
-    rmSync(dir, { recursive: true, force: true });
+    await shutDown(browser, server, dir);
   }
 }
 

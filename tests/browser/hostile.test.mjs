@@ -4,17 +4,12 @@
 // job, case and diagnosis pages are then opened in headless Chromium; none may execute, and
 // the strings must show as text. `hopper serve --workers 0` on loopback: this script is the
 // user and the worker.
-import { spawn } from "node:child_process";
-import { mkdtempSync, rmSync, existsSync } from "node:fs";
+import { mkdtempSync } from "node:fs";
 import { tmpdir } from "node:os";
-import { join, resolve, dirname } from "node:path";
-import { fileURLToPath } from "node:url";
-import { createInterface } from "node:readline";
+import { join } from "node:path";
 import { chromium } from "playwright-core";
+import { CHROMIUM, startServer, shutDown } from "./server.mjs";
 
-const ROOT = resolve(dirname(fileURLToPath(import.meta.url)), "../..");
-const HOPPER = process.env.HOPPER_BIN || join(ROOT, "target/release/hopper");
-const CHROMIUM = process.env.CHROMIUM || "/usr/bin/chromium";
 const log = (...a) => console.log("[hostile]", ...a);
 const fail = (msg) => { throw new Error(msg); };
 
@@ -27,22 +22,6 @@ const PAYLOADS = [
 ];
 const H = (i) => `h${i} ${PAYLOADS[i % PAYLOADS.length]}`;
 
-function startServer(dir) {
-  if (!existsSync(HOPPER)) fail(`no hopper binary at ${HOPPER}`);
-  const child = spawn(HOPPER, ["serve", "--bind", "127.0.0.1:0", "--db", join(dir, "hopper.db"), "--workers", "0"],
-    { stdio: ["ignore", "pipe", "pipe"] });
-  let stderr = "";
-  child.stderr.on("data", (d) => { stderr = (stderr + d).slice(-4000); });
-  const url = new Promise((ok, ko) => {
-    createInterface({ input: child.stdout }).on("line", (l) => {
-      const m = l.match(/listening on (http:\/\/\S+)/);
-      if (m) ok(m[1]);
-    });
-    child.on("exit", (code) => ko(new Error(`hopper serve exited (${code}): ${stderr}`)));
-    setTimeout(() => ko(new Error(`hopper serve did not start in 30 s: ${stderr}`)), 30000);
-  });
-  return { child, url };
-}
 
 async function post(base, path, body) {
   const r = await fetch(base + path, { method: "POST", headers: { "content-type": "application/json" }, body: JSON.stringify(body) });
@@ -54,7 +33,7 @@ async function post(base, path, body) {
 
 async function main() {
   const dir = mkdtempSync(join(tmpdir(), "hopper-hostile-"));
-  const server = startServer(dir);
+  const server = startServer(dir, ["--workers", "0"]);
   let browser;
   try {
     const base = await server.url;
@@ -110,10 +89,7 @@ async function main() {
     if (shown === 0) fail("no hostile string was shown at all: the test did not reach the pages");
     log("ok");
   } finally {
-    if (browser) await browser.close();
-    server.child.kill("SIGTERM");
-    await new Promise((ok) => { server.child.once("exit", ok); setTimeout(ok, 5000); });
-    rmSync(dir, { recursive: true, force: true });
+    await shutDown(browser, server, dir);
   }
 }
 
