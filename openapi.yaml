@@ -9,6 +9,11 @@ info:
     measured data. Errors are JSON: {"error": KIND, "field": PATH|null, "reason": TEXT}.
     With tokens configured, user routes need `Authorization: Bearer USER_TOKEN` and worker
     routes the worker (or user) token; a worker token cannot use user routes.
+    Every request with a body must be `application/json` (else 415, field `content-type`);
+    a state-changing request from another site (`Origin`, `Sec-Fetch-Site`) is 403
+    `cross_origin`; a server bound to loopback answers 421 `bad_host` to a non-loopback
+    `Host`. A database that cannot be written (disk full, read-only) is 503
+    `storage_unavailable`.
 servers:
   - url: http://127.0.0.1:8080
 security:
@@ -28,6 +33,13 @@ paths:
                 properties:
                   status: {type: string}
                   simulator_version: {type: string}
+        "503":
+          description: >-
+            The database cannot be written (disk full, read-only): error
+            `storage_unavailable`
+          content:
+            application/json:
+              schema: {$ref: "#/components/schemas/Error"}
   /metrics:
     get:
       summary: Prometheus text metrics (cases per state, jobs, requests, leases, results)
@@ -87,6 +99,8 @@ paths:
         "403": {$ref: "#/components/responses/Error"}
         "413": {$ref: "#/components/responses/Error"}
         "422": {$ref: "#/components/responses/Error"}
+        "415": {$ref: "#/components/responses/Error"}
+        "429": {$ref: "#/components/responses/Error"}
     get:
       summary: List jobs, newest first, a page at a time (counts and progress aggregated in SQL)
       parameters:
@@ -379,14 +393,19 @@ paths:
               additionalProperties: false
               required: [worker]
               properties:
-                worker: {type: string}
-                job_id: {type: string, description: lease only this job's cases (the Slurm launcher's workers serve one job each)}
+                worker: {type: string, minLength: 1, maxLength: 128}
+                job_id: {type: string, maxLength: 128, description: lease only this job's cases (the Slurm launcher's workers serve one job each)}
                 time_left_s:
                   type: number
                   description: >-
                     seconds of walltime the worker has left; cases of a job whose longest
                     finished case took longer are not leased
                 placement: {$ref: "#/components/schemas/Placement"}
+                simulator_version:
+                  type: string
+                  description: >-
+                    the worker's simulator version; an API of another version answers 409
+                    simulator_mismatch (a case id names its simulator version)
       responses:
         "200":
           description: A lease
@@ -413,6 +432,9 @@ paths:
               description: the worker's job_id has nothing queued or running (done, cancelled or deleted; the worker exits)
               schema: {type: string, enum: ["true"]}
         "401": {$ref: "#/components/responses/Error"}
+        "409": {$ref: "#/components/responses/Error"}
+        "413": {$ref: "#/components/responses/Error"}
+        "415": {$ref: "#/components/responses/Error"}
         "422": {$ref: "#/components/responses/Error"}
   /v1/worker/cases/{id}/heartbeat:
     parameters:
@@ -428,7 +450,7 @@ paths:
               additionalProperties: false
               required: [lease_token]
               properties:
-                lease_token: {type: string}
+                lease_token: {type: string, minLength: 1, maxLength: 128}
                 progress: {type: number, minimum: 0, maximum: 1}
                 phase: {type: string, enum: [filling, warmup, measuring]}
                 placement: {$ref: "#/components/schemas/Placement"}
@@ -441,6 +463,42 @@ paths:
                 type: object
                 properties:
                   status: {type: string, enum: [renewed, lost, cancelled]}
+        "401": {$ref: "#/components/responses/Error"}
+        "413": {$ref: "#/components/responses/Error"}
+        "415": {$ref: "#/components/responses/Error"}
+        "422": {$ref: "#/components/responses/Error"}
+  /v1/worker/cases/{id}/release:
+    parameters:
+      - {name: id, in: path, required: true, schema: {type: string}}
+    post:
+      summary: Hand a live lease back unfinished
+      description: >-
+        What a worker does on SIGTERM (preemption, scancel, shutdown): the case is queued
+        again at once and the attempt spends none of the case's max_attempts. Only the live
+        lease can be released; any other token is `not_held` and changes nothing.
+      requestBody:
+        required: true
+        content:
+          application/json:
+            schema:
+              type: object
+              additionalProperties: false
+              required: [lease_token]
+              properties:
+                lease_token: {type: string, minLength: 1, maxLength: 128}
+      responses:
+        "200":
+          description: Outcome
+          content:
+            application/json:
+              schema:
+                type: object
+                properties:
+                  status: {type: string, enum: [released, not_held]}
+        "401": {$ref: "#/components/responses/Error"}
+        "404": {$ref: "#/components/responses/Error"}
+        "413": {$ref: "#/components/responses/Error"}
+        "415": {$ref: "#/components/responses/Error"}
         "422": {$ref: "#/components/responses/Error"}
   /v1/worker/cases/{id}/result:
     parameters:
@@ -461,9 +519,13 @@ paths:
               additionalProperties: false
               required: [lease_token, outcome]
               properties:
-                lease_token: {type: string}
+                lease_token: {type: string, minLength: 1, maxLength: 128}
                 outcome: {type: string, enum: [done, failed]}
-                result: {type: object, description: hopper RunResult (done)}
+                result:
+                  type: object
+                  description: >-
+                    hopper RunResult (done); its simulator_version must be the API's (else
+                    409 simulator_mismatch)
                 profile_csv: {type: string}
                 fit:
                   type: object
@@ -473,8 +535,8 @@ paths:
                     b0: {type: number}
                     b1: {type: number}
                 fit_error: {type: string}
-                error_kind: {type: string, description: "non_finite, blown_up_overlap, not_settled, no_flow, invalid_spec, io, …"}
-                error: {type: string}
+                error_kind: {type: string, pattern: "^[a-z0-9_]{1,64}$", description: "non_finite, blown_up_overlap, not_settled, no_flow, invalid_spec, io, …"}
+                error: {type: string, description: kept up to 4096 bytes (longer ones are cut and marked)}
                 permanent: {type: boolean, description: retrying would fail the same way}
                 placement: {$ref: "#/components/schemas/Placement"}
       responses:
@@ -489,6 +551,7 @@ paths:
         "404": {$ref: "#/components/responses/Error"}
         "409": {$ref: "#/components/responses/Error"}
         "413": {$ref: "#/components/responses/Error"}
+        "415": {$ref: "#/components/responses/Error"}
         "422": {$ref: "#/components/responses/Error"}
 components:
   securitySchemes:
@@ -506,7 +569,7 @@ components:
       type: object
       required: [error, reason]
       properties:
-        error: {type: string, description: "malformed_json, invalid_request, body_too_large, unauthorized, forbidden, not_found, no_route, …"}
+        error: {type: string, description: "malformed_json, invalid_request, body_too_large, unsupported_media_type, unauthorized, forbidden, cross_origin, bad_host, not_found, no_route, conflict, lease_mismatch, simulator_mismatch, storage_unavailable, internal, …"}
         field: {type: [string, "null"], description: "dotted path into the request, e.g. grid.mu_g, measured.profile_csv, body"}
         reason: {type: string}
     JobRequest:
@@ -553,8 +616,8 @@ components:
           properties:
             mass_flow_tolerance: {type: number, default: 0.05}
             metric: {type: string, enum: [rmse, chi2, score], default: rmse}
-            r_min_cm: {type: number}
-            r_max_cm: {type: number}
+            r_min_cm: {type: [number, "null"]}
+            r_max_cm: {type: [number, "null"]}
             field_tolerance: {type: number, default: 0.05}
         max_attempts: {type: integer, minimum: 1, maximum: 20, default: 3}
     CaseState:
@@ -584,6 +647,11 @@ components:
         eta_s: {type: [number, "null"]}
         preset: {type: string}
         request: {$ref: "#/components/schemas/JobRequest"}
+        error:
+          type: string
+          description: >-
+            why housekeeping could not refresh the job last time (its objectives or ranking
+            are missing meanwhile); absent once a refresh succeeds
         slurm_arrays:
           type: array
           description: the Slurm job arrays submitted for the job (GET /v1/jobs/{id}; absent when none)
@@ -604,9 +672,9 @@ components:
       additionalProperties: false
       description: where a worker runs
       properties:
-        host: {type: [string, "null"]}
-        slurm_job_id: {type: [string, "null"], description: "SLURM_ARRAY_JOB_ID for an array task, else SLURM_JOB_ID"}
-        slurm_array_task_id: {type: [integer, "null"]}
+        host: {type: [string, "null"], maxLength: 128}
+        slurm_job_id: {type: [string, "null"], maxLength: 128, description: "SLURM_ARRAY_JOB_ID for an array task, else SLURM_JOB_ID"}
+        slurm_array_task_id: {type: [integer, "null"], minimum: 0}
     Run:
       type: object
       description: one attempt at a case (one lease)

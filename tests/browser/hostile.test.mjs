@@ -1,6 +1,8 @@
 // Stored XSS (issue 16): every string a user or a worker can store — job name, worker name,
 // heartbeat phase, result fields (`particles`), profile CSV, error kind and text — is posted
-// with markup that would run script if it reached innerHTML unescaped. The dashboard's list,
+// with markup that would run script if it reached innerHTML unescaped. Those the API bounds
+// refuse (a phase outside its enum, an error kind that is not a key) must be refused (4xx);
+// the rest are stored and must show as text. The dashboard's list,
 // job, case and diagnosis pages are then opened in headless Chromium; none may execute, and
 // the strings must show as text. `hopper serve --workers 0` on loopback: this script is the
 // user and the worker.
@@ -37,6 +39,7 @@ async function main() {
   let browser;
   try {
     const base = await server.url;
+    const health = await (await fetch(base + "/healthz")).json();
     // The user's strings.
     const job = await post(base, "/v1/jobs", { name: H(0), preset: "smoke", grid: { mu_g: [0.1, 0.2, 0.3] } });
     if (job.status !== 201) fail(`job: ${job.status} ${job.text}`);
@@ -47,18 +50,24 @@ async function main() {
       const l = await post(base, "/v1/worker/lease", { worker: H(i) });
       if (l.status !== 200) fail(`lease: ${l.status} ${l.text}`);
       const hb = await post(base, `/v1/worker/cases/${l.json.case_id}/heartbeat`, { lease_token: l.json.lease_token, progress: 0.5, phase: H(i + 1) });
-      stored.push(`heartbeat ${hb.status}`);
+      if (hb.status !== 422) fail(`a hostile phase must be refused: ${hb.status} ${hb.text}`);
+      const hb2 = await post(base, `/v1/worker/cases/${l.json.case_id}/heartbeat`, { lease_token: l.json.lease_token, progress: 0.5, phase: "warmup" });
+      stored.push(`heartbeat ${hb2.status}`);
       return l.json;
     };
     const a = await lease(1);
     const done = await post(base, `/v1/worker/cases/${a.case_id}/result`, {
       lease_token: a.lease_token, outcome: "done", profile_csv: H(2), fit_error: H(3),
-      result: { mass_flow_g_s: 228.0, mass_flow_se_g_s: 1.0, wall_time_s: 1.0, particles: H(0), preset: H(1) },
+      result: { mass_flow_g_s: 228.0, mass_flow_se_g_s: 1.0, wall_time_s: 1.0, particles: H(0), preset: H(1), simulator_version: health.simulator_version },
     });
     stored.push(`done ${done.status}`);
     const b = await lease(2);
-    const failed = await post(base, `/v1/worker/cases/${b.case_id}/result`, {
+    const badKind = await post(base, `/v1/worker/cases/${b.case_id}/result`, {
       lease_token: b.lease_token, outcome: "failed", error_kind: H(3), error: H(0), permanent: true,
+    });
+    if (badKind.status !== 422) fail(`a hostile error kind must be refused: ${badKind.status} ${badKind.text}`);
+    const failed = await post(base, `/v1/worker/cases/${b.case_id}/result`, {
+      lease_token: b.lease_token, outcome: "failed", error_kind: "hostile_test", error: H(0), permanent: true,
     });
     stored.push(`failed ${failed.status}`);
     const c = await lease(3);

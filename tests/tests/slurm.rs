@@ -332,7 +332,9 @@ async fn scancel_of_one_task_mid_case_still_completes_the_job() {
     assert_eq!(runs.len(), 2, "{again}");
     assert_eq!(runs[0]["slurm_job_id"], sj.as_str());
     assert_eq!(runs[0]["slurm_array_task_id"], task);
-    assert_eq!(runs[0]["outcome"], "lost", "{again}");
+    // scancel sends SIGTERM: the worker cancels the case and releases its lease (issue 16),
+    // rather than leaving it to expire.
+    assert_eq!(runs[0]["outcome"], "released", "{again}");
     assert_eq!(runs[1]["outcome"], "done", "{again}");
     let elsewhere = (
         runs[1]["slurm_job_id"].as_str(),
@@ -417,7 +419,8 @@ async fn a_worker_short_of_walltime_gets_no_case_and_stops() {
         ))
         .json(
             &json!({"lease_token": lease["lease_token"], "outcome": "done",
-                      "result": {"mass_flow_g_s": 200.0, "wall_time_s": 100.0},
+                      "result": {"mass_flow_g_s": 200.0, "wall_time_s": 100.0,
+                                 "simulator_version": hopper::SIMULATOR_VERSION},
                       "profile_csv": "r_cm,theta_deg,vr_cm_s\n", "placement": placement}),
         )
         .send()

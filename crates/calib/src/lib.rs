@@ -263,30 +263,7 @@ pub fn plan(req: &JobRequest, max_cases: usize) -> Result<JobPlan> {
         }
     }
 
-    // Base overrides: system, then explicit overrides, then the seed.
-    let mut base = match serde_json::to_value(&req.system) {
-        Ok(Value::Object(m)) => m,
-        _ => Map::new(),
-    };
-    for (k, v) in &req.overrides {
-        if k == "preset" {
-            return Err(Invalid::new(
-                "overrides.preset",
-                "give the preset at the top level",
-            ));
-        }
-        base.insert(k.clone(), v.clone());
-    }
-    base.insert("seed".into(), Value::from(seed));
-    let base_spec = CaseSpec::from_overrides(preset, &base).map_err(|e| {
-        let Invalid { field, reason } = hopper_invalid("", e);
-        let prefix = if req.system_has(&field) {
-            "system."
-        } else {
-            "overrides."
-        };
-        Invalid::new(format!("{prefix}{field}"), reason)
-    })?;
+    let (base, base_spec) = base_of(&req, preset, seed)?;
 
     // Grid.
     let grid = req.grid.clone().unwrap_or_else(paper_grid);
@@ -402,6 +379,44 @@ pub fn plan(req: &JobRequest, max_cases: usize) -> Result<JobPlan> {
         measured_mass_flow_g_s: mdot,
         max_attempts,
     })
+}
+
+/// The spec every case of a request starts from (system, then overrides, then the seed),
+/// before its grid point is applied. The measured field is read against this hopper — its θw
+/// and orifice — for every case, so that a grid over `theta_w_deg` compares each case with
+/// the same measured field that [`plan`] validated.
+pub fn base_spec(req: &JobRequest) -> Result<CaseSpec> {
+    let preset_name = req.preset.as_deref().unwrap_or(DEFAULT_PRESET);
+    let preset = Preset::parse(preset_name).map_err(|e| hopper_invalid("", e))?;
+    Ok(base_of(req, preset, req.seed.unwrap_or(1))?.1)
+}
+
+fn base_of(req: &JobRequest, preset: Preset, seed: u64) -> Result<(Map<String, Value>, CaseSpec)> {
+    // Base overrides: system, then explicit overrides, then the seed.
+    let mut base = match serde_json::to_value(&req.system) {
+        Ok(Value::Object(m)) => m,
+        _ => Map::new(),
+    };
+    for (k, v) in &req.overrides {
+        if k == "preset" {
+            return Err(Invalid::new(
+                "overrides.preset",
+                "give the preset at the top level",
+            ));
+        }
+        base.insert(k.clone(), v.clone());
+    }
+    base.insert("seed".into(), Value::from(seed));
+    let spec = CaseSpec::from_overrides(preset, &base).map_err(|e| {
+        let Invalid { field, reason } = hopper_invalid("", e);
+        let prefix = if req.system_has(&field) {
+            "system."
+        } else {
+            "overrides."
+        };
+        Invalid::new(format!("{prefix}{field}"), reason)
+    })?;
+    Ok((base, spec))
 }
 
 impl JobRequest {
@@ -948,6 +963,16 @@ pub mod wire {
         pub time_left_s: Option<f64>,
         #[serde(default)]
         pub placement: Option<Placement>,
+        /// The worker's `hopper::SIMULATOR_VERSION`: an API of another version refuses it.
+        #[serde(default)]
+        pub simulator_version: Option<String>,
+    }
+
+    /// A worker hands its live lease back unfinished (`POST /v1/worker/cases/{id}/release`).
+    #[derive(Clone, Debug, Serialize, Deserialize)]
+    #[serde(deny_unknown_fields)]
+    pub struct ReleaseRequest {
+        pub lease_token: String,
     }
 
     /// Set on a `204` lease answer when queued cases exist but none fits the worker's

@@ -146,6 +146,17 @@ pub enum RollingKind {
     Epsd,
 }
 
+/// Tallest hopper (and thickest gap) a case may ask for, cm.
+pub const MAX_HEIGHT_CM: f64 = 200.0;
+/// Most beads a case's bed may hold (estimated from its geometry and fill fraction).
+pub const MAX_PARTICLES: f64 = 1.0e6;
+/// Longest simulated time of a case, warm-up plus measurement, s.
+pub const MAX_SIMULATED_S: f64 = 600.0;
+/// Shortest explicit time step, s.
+pub const MIN_DT_S: f64 = 1.0e-7;
+/// Most field samples, and most mass-flow bins, of a case.
+pub const MAX_SAMPLES: f64 = 1.0e6;
+
 /// One hopper run. Keys use the paper's names; units are in the names where they are not
 /// the paper's dimensionless coefficients.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -281,6 +292,69 @@ impl CaseSpec {
     }
 
     /// Checks every range; the message names the field and the reason.
+    /// Upper bounds, so that no request can make a worker run out of memory or compute for
+    /// days: the height, the particle count of the bed, the simulated time, the time step and
+    /// the number of samples and mass-flow bins. Far above every preset (the paper's 38.5 cm
+    /// wedge holds ~10⁵ beads) and still within one machine.
+    fn check_budget(&self) -> Result<()> {
+        let over = |name: &'static str, v: f64, max: f64, what: &str| -> Result<()> {
+            if v <= max {
+                Ok(())
+            } else {
+                Err(Error::invalid(
+                    name,
+                    format!("{what} {v:.4} exceeds the limit of {max}"),
+                ))
+            }
+        };
+        over(
+            "height_cm",
+            self.height_cm,
+            MAX_HEIGHT_CM,
+            "the height (cm)",
+        )?;
+        over("b_cm", self.b_cm, MAX_HEIGHT_CM, "the thickness (cm)")?;
+        // The bed: a trapezoid from the orifice to the fill height, b thick, at the fill
+        // fraction, of mean beads.
+        let h = self.fill_height_cm;
+        let area_cm2 = h * (self.d0_cm + h * self.theta_w_deg.to_radians().tan());
+        let d_cm = self.d_mean_mm / 10.0;
+        let bead_cm3 = std::f64::consts::PI / 6.0 * d_cm.powi(3);
+        let beads = self.fill_fraction * area_cm2 * self.b_cm / bead_cm3;
+        over(
+            "fill_height_cm",
+            beads,
+            MAX_PARTICLES,
+            "the bed's estimated bead count",
+        )?;
+        over(
+            "measure_s",
+            self.warmup_s + self.measure_s,
+            MAX_SIMULATED_S,
+            "the simulated time warmup_s + measure_s (s)",
+        )?;
+        if let Some(dt) = self.dt_s {
+            if dt < MIN_DT_S {
+                return Err(Error::invalid(
+                    "dt_s",
+                    format!("must be at least {MIN_DT_S} s, got {dt}"),
+                ));
+            }
+        }
+        over(
+            "sample_interval_s",
+            self.measure_s / self.sample_interval_s,
+            MAX_SAMPLES,
+            "the number of field samples measure_s / sample_interval_s",
+        )?;
+        over(
+            "massflow_bin_s",
+            self.measure_s / self.massflow_bin_s,
+            MAX_SAMPLES,
+            "the number of mass-flow bins measure_s / massflow_bin_s",
+        )
+    }
+
     pub fn validate(&self) -> Result<()> {
         let pos = |name: &'static str, v: f64| -> Result<()> {
             if v > 0.0 && v.is_finite() {
@@ -389,6 +463,7 @@ impl CaseSpec {
         pos("measure_s", self.measure_s)?;
         pos("sample_interval_s", self.sample_interval_s)?;
         pos("massflow_bin_s", self.massflow_bin_s)?;
+        self.check_budget()?;
         if self.measure_s < 5.0 * self.massflow_bin_s {
             return Err(Error::invalid(
                 "measure_s",

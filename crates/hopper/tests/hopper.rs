@@ -77,6 +77,41 @@ fn bad_specs_name_the_field() {
     assert!(e.contains("1/10 of the binary collision time"), "{e}");
 }
 
+/// Issue 16: no request can make a worker run out of memory or compute for days. Every
+/// preset is well inside the bounds; each bound is named when crossed.
+#[test]
+fn specs_beyond_the_work_budget_are_refused_and_presets_are_inside_it() {
+    for p in Preset::ALL {
+        CaseSpec::from_overrides(p, &Map::new()).unwrap();
+    }
+    for (over, field, says) in [
+        (
+            json!({"height_cm": 250.0, "fill_height_cm": 4.0}),
+            "height_cm:",
+            "exceeds the limit of 200",
+        ),
+        (
+            json!({"height_cm": 190.0, "fill_height_cm": 180.0}),
+            "fill_height_cm:",
+            "bead count",
+        ),
+        (json!({"measure_s": 1000.0}), "measure_s:", "simulated time"),
+        (
+            json!({"sample_interval_s": 1e-7, "measure_s": 1.0}),
+            "sample_interval_s:",
+            "field samples",
+        ),
+        (
+            json!({"massflow_bin_s": 1e-7, "measure_s": 1.0}),
+            "massflow_bin_s:",
+            "mass-flow bins",
+        ),
+    ] {
+        let e = err_of(over.clone());
+        assert!(e.starts_with(field) && e.contains(says), "{over}: {e}");
+    }
+}
+
 #[test]
 fn presets_follow_the_issue() {
     let q = Preset::Quick.spec();

@@ -179,6 +179,7 @@ pub fn fake_run(scale: f64, mass_flow_g_s: f64) -> (Value, String) {
         "reentry": {"blocked": false},
         "maps": sample_maps(24, 30),
         "spec": {"theta_w_deg": 20.0, "d0_cm": 2.5},
+        "simulator_version": hopper::SIMULATOR_VERSION,
     });
     (result, csv)
 }

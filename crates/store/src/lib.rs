@@ -39,6 +39,25 @@ pub enum Error {
 
 pub type Result<T, E = Error> = std::result::Result<T, E>;
 
+impl Error {
+    /// The database cannot take writes now — disk or quota full, a read-only file or
+    /// directory, an I/O error — as opposed to a bug or a bad request: the API answers 503.
+    pub fn is_storage_unavailable(&self) -> bool {
+        let Error::Db(sqlx::Error::Database(e)) = self else {
+            return matches!(self, Error::Db(sqlx::Error::Io(_)));
+        };
+        // The primary result code is the low byte of SQLite's extended code.
+        let code = e.code().and_then(|c| c.parse::<i64>().ok()).unwrap_or(0) & 0xff;
+        // SQLITE_READONLY 8, SQLITE_IOERR 10, SQLITE_FULL 13, SQLITE_CANTOPEN 14.
+        matches!(code, 8 | 10 | 13 | 14)
+    }
+}
+
+/// How many lost leases (expired without a result) a case may have per attempt before it
+/// fails as `lease_expired`: lost leases do not spend attempts, but a case that kills every
+/// worker it lands on must end.
+pub const LOST_LEASES_PER_ATTEMPT: i64 = 4;
+
 /// Now, in seconds since the epoch.
 pub fn now() -> f64 {
     SystemTime::now()
@@ -89,6 +108,8 @@ pub struct JobRow {
     pub cancelled: bool,
     pub finished_at: Option<f64>,
     pub ranking_json: Option<String>,
+    /// Why housekeeping last failed to refresh the job; `None` once a refresh succeeds.
+    pub error: Option<String>,
 }
 
 /// Cases of a job per state (a case of a cancelled job that had not finished counts as
@@ -312,6 +333,21 @@ impl Store {
         Ok(Self { pool })
     }
 
+    /// A write transaction that takes the write lock at `BEGIN`. A deferred transaction that
+    /// reads and then writes must upgrade its lock, and SQLite fails that upgrade at once with
+    /// SQLITE_BUSY (the busy timeout does not apply) when another writer got there first;
+    /// `BEGIN IMMEDIATE` waits for the lock up to the busy timeout instead.
+    pub(crate) async fn write(&self) -> Result<sqlx::Transaction<'static, sqlx::Sqlite>> {
+        Ok(self.pool.begin_with("BEGIN IMMEDIATE").await?)
+    }
+
+    /// The journal mode the database runs in (`wal` for [`Store::open`]).
+    pub async fn journal_mode(&self) -> Result<String> {
+        Ok(sqlx::query_scalar("PRAGMA journal_mode")
+            .fetch_one(&self.pool)
+            .await?)
+    }
+
     pub async fn close(&self) {
         self.pool.close().await;
     }
@@ -320,7 +356,7 @@ impl Store {
     /// case is never run twice across jobs.
     pub async fn create_job(&self, job: &NewJob) -> Result<()> {
         let t = now();
-        let mut tx = self.pool.begin().await?;
+        let mut tx = self.write().await?;
         sqlx::query(
             "INSERT INTO jobs (id, created_at, spec_json, measured_csv, measured_mass_flow_g_s) VALUES (?, ?, ?, ?, ?)",
         )
@@ -345,8 +381,8 @@ impl Store {
             // A case that failed for a reason that may pass (an expired lease, an I/O error)
             // gets a fresh set of attempts from a new job; a physical failure stays failed.
             sqlx::query(
-                "UPDATE cases SET state = 'queued', attempts = 0, finished_at = NULL, max_attempts = ? \
-                 WHERE id = ? AND state = 'failed' AND error_kind IN ('lease_expired', 'io')",
+                "UPDATE cases SET state = 'queued', attempts = 0, leases_lost = 0, leases_released = 0, finished_at = NULL, \
+                 max_attempts = ? WHERE id = ? AND state = 'failed' AND error_kind IN ('lease_expired', 'io')",
             )
             .bind(job.max_attempts)
             .bind(&c.case_id)
@@ -533,27 +569,30 @@ impl Store {
         Ok(())
     }
 
-    /// Expired leases: the case goes back to the queue, or fails as `lease_expired` (with the
-    /// error before, if any) once its attempts are spent; a late result of its last attempt
-    /// is still accepted. Returns how many leases expired.
+    /// Expired leases: the case goes back to the queue without spending an attempt (the
+    /// worker, its node or the API went away: not the case's fault), or fails as
+    /// `lease_expired` (with the error before, if any) once it has lost
+    /// [`LOST_LEASES_PER_ATTEMPT`] × `max_attempts` leases; a late result of the lost lease is
+    /// still accepted. Returns how many leases expired.
     pub async fn reap(&self, t: f64) -> Result<u64> {
-        let mut tx = self.pool.begin().await?;
+        let mut tx = self.write().await?;
         let failed = sqlx::query(
             "UPDATE cases SET state = 'failed', finished_at = ?, lease_token = NULL, \
-             error_kind = 'lease_expired', \
-             error = 'the worker stopped renewing its lease' || \
+             leases_lost = leases_lost + 1, error_kind = 'lease_expired', \
+             error = 'the workers stopped renewing its lease ' || (leases_lost + 1) || ' times' || \
                  CASE WHEN error IS NULL OR error_kind = 'lease_expired' THEN '' \
                  ELSE ' (before: ' || error_kind || ': ' || error || ')' END \
-             WHERE state = 'running' AND lease_expires_at < ? AND attempts >= max_attempts",
+             WHERE state = 'running' AND lease_expires_at < ? AND leases_lost + 1 >= ? * max_attempts",
         )
         .bind(t)
         .bind(t)
+        .bind(LOST_LEASES_PER_ATTEMPT)
         .execute(&mut *tx)
         .await?
         .rows_affected();
         let requeued = sqlx::query(
             "UPDATE cases SET state = 'queued', lease_token = NULL, worker = NULL, progress = NULL, phase = NULL, \
-             error_kind = 'lease_expired', error = 'the worker stopped renewing its lease' \
+             leases_lost = leases_lost + 1, error_kind = 'lease_expired', error = 'the worker stopped renewing its lease' \
              WHERE state = 'running' AND lease_expires_at < ?",
         )
         .bind(t)
@@ -562,6 +601,48 @@ impl Store {
         .rows_affected();
         tx.commit().await?;
         Ok(failed + requeued)
+    }
+
+    /// A worker gives its lease back unfinished (SIGTERM, preemption, shutdown): the case goes
+    /// back to the queue at once, without spending an attempt, and the attempt is recorded as
+    /// `released`. Only the live lease can be released; anything else changes nothing.
+    pub async fn release(&self, case_id: &str, lease_token: &str) -> Result<bool> {
+        let mut tx = self.write().await?;
+        let r = sqlx::query(
+            "UPDATE cases SET state = 'queued', lease_token = NULL, worker = NULL, progress = NULL, phase = NULL, \
+             leases_released = leases_released + 1 WHERE id = ? AND state = 'running' AND lease_token = ?",
+        )
+        .bind(case_id)
+        .bind(lease_token)
+        .execute(&mut *tx)
+        .await?;
+        let released = r.rows_affected() == 1;
+        if released {
+            sqlx::query(
+                "UPDATE case_attempts SET outcome = 'released', ended_at = ? \
+                 WHERE case_id = ? AND lease_token = ?",
+            )
+            .bind(now())
+            .bind(case_id)
+            .bind(lease_token)
+            .execute(&mut *tx)
+            .await?;
+        }
+        tx.commit().await?;
+        Ok(released)
+    }
+
+    /// Pushes every running lease's expiry to at least `until` (a restarted API's grace
+    /// period: its workers may not have reached it while it was down). Returns how many.
+    pub async fn extend_running_leases(&self, until: f64) -> Result<u64> {
+        Ok(sqlx::query(
+            "UPDATE cases SET lease_expires_at = ? WHERE state = 'running' AND lease_expires_at < ?",
+        )
+        .bind(until)
+        .bind(until)
+        .execute(&self.pool)
+        .await?
+        .rows_affected())
     }
 
     /// Leases the next queued case of a live job (oldest job first, grid order) to `worker`.
@@ -582,7 +663,7 @@ impl Store {
         self.reap(t).await?;
         let token = random_token();
         let expires = t + q.lease_secs;
-        let mut tx = self.pool.begin().await?;
+        let mut tx = self.write().await?;
         let row = sqlx::query(&format!(
             "UPDATE cases SET state = 'running', attempts = attempts + 1, lease_token = ?, lease_expires_at = ?, \
              worker = ?, progress = 0, phase = NULL, started_at = ? \
@@ -675,10 +756,12 @@ impl Store {
         outcome: &Outcome,
     ) -> Result<CompleteOutcome> {
         let t = now();
-        let mut tx = self.pool.begin().await?;
+        let mut tx = self.write().await?;
         type CaseRow = (String, i64, i64, Option<String>, Option<String>);
+        // Attempts spent: leases that ended with a result (lost and released ones do not count).
         let row: Option<CaseRow> = sqlx::query_as(
-            "SELECT state, attempts, max_attempts, lease_token, error_kind FROM cases WHERE id = ?",
+            "SELECT state, attempts - leases_lost - leases_released, max_attempts, lease_token, error_kind \
+             FROM cases WHERE id = ?",
         )
         .bind(case_id)
         .fetch_optional(&mut *tx)
@@ -811,17 +894,40 @@ impl Store {
         Ok(())
     }
 
-    /// Stores the final ranking of a finished job.
-    pub async fn set_ranking(&self, job_id: &str, ranking_json: &str) -> Result<()> {
-        sqlx::query(
-            "UPDATE jobs SET ranking_json = ?, finished_at = COALESCE(finished_at, ?) WHERE id = ?",
+    /// Stores the final ranking of a finished job, unless one is stored already: the first
+    /// complete ranking stays. Returns whether this call stored it.
+    pub async fn set_ranking(&self, job_id: &str, ranking_json: &str) -> Result<bool> {
+        let r = sqlx::query(
+            "UPDATE jobs SET ranking_json = ?, finished_at = COALESCE(finished_at, ?), error = NULL \
+             WHERE id = ? AND ranking_json IS NULL",
         )
         .bind(ranking_json)
         .bind(now())
         .bind(job_id)
         .execute(&self.pool)
         .await?;
+        Ok(r.rows_affected() == 1)
+    }
+
+    /// Records (or, with `None`, clears) why housekeeping could not refresh a job.
+    pub async fn set_job_error(&self, job_id: &str, error: Option<&str>) -> Result<()> {
+        sqlx::query("UPDATE jobs SET error = ? WHERE id = ? AND error IS NOT ?")
+            .bind(error)
+            .bind(job_id)
+            .bind(error)
+            .execute(&self.pool)
+            .await?;
         Ok(())
+    }
+
+    /// The live jobs without a stored ranking, oldest first: what housekeeping refreshes. Only
+    /// ids are read, not the jobs' specs and measured CSVs.
+    pub async fn unranked_jobs(&self) -> Result<Vec<String>> {
+        Ok(sqlx::query_scalar(
+            "SELECT id FROM jobs WHERE ranking_json IS NULL AND cancelled = 0 ORDER BY created_at, id",
+        )
+        .fetch_all(&self.pool)
+        .await?)
     }
 
     /// Cases per stored state, over all jobs (metrics).
@@ -831,6 +937,20 @@ impl Store {
                 .fetch_all(&self.pool)
                 .await?,
         )
+    }
+
+    /// Writes one row (the health check): fails as [`Error::is_storage_unavailable`] when
+    /// the database cannot take writes — full disk, read-only file — even with no job or
+    /// result arriving to find out.
+    pub async fn probe_write(&self) -> Result<()> {
+        sqlx::query(
+            "INSERT INTO health (id, checked_at) VALUES (1, ?) \
+             ON CONFLICT (id) DO UPDATE SET checked_at = excluded.checked_at",
+        )
+        .bind(now())
+        .execute(&self.pool)
+        .await?;
+        Ok(())
     }
 
     pub async fn job_total(&self) -> Result<i64> {

@@ -13,10 +13,14 @@ async fn file_store_is_wal_and_migrated() {
     let path = dir.path().join("t.db");
     let s = Store::open(&path).await.unwrap();
     s.create_job(&job("j1", &["a"], 3)).await.unwrap();
+    // The journal mode as SQLite reports it (a rollback-journal database says `delete`), and
+    // the write-ahead log beside the file while a connection is open.
+    assert_eq!(s.journal_mode().await.unwrap(), "wal");
+    assert!(dir.path().join("t.db-wal").exists());
     s.close().await;
     let s = Store::open(&path).await.unwrap();
     assert_eq!(s.job_counts("j1").await.unwrap().queued, 1);
-    assert!(dir.path().join("t.db-wal").exists() || dir.path().join("t.db").exists());
+    assert_eq!(s.journal_mode().await.unwrap(), "wal");
 }
 
 #[tokio::test]
@@ -58,12 +62,12 @@ async fn jobs_share_cases_and_results_are_accepted_once() {
 }
 
 #[tokio::test]
-async fn expired_leases_are_retried_then_failed() {
+async fn expired_leases_are_retried_without_spending_attempts_then_failed() {
     let s = Store::open_memory().await.unwrap();
     s.create_job(&job("j", &["a"], 2)).await.unwrap();
     let l1 = s.lease("w1", -1.0).await.unwrap().unwrap();
-    // Expired immediately: the next lease takes it again (attempt 2).
-    let l2 = s.lease("w2", -1.0).await.unwrap().unwrap();
+    // Expired immediately: the next lease takes it again (lease 2).
+    let l2 = s.lease("w2", 60.0).await.unwrap().unwrap();
     assert_eq!((l2.case_id.as_str(), l2.attempt), ("a", 2));
     assert_eq!(
         s.heartbeat("a", &l1.lease_token, 60.0, None, None)
@@ -71,15 +75,98 @@ async fn expired_leases_are_retried_then_failed() {
             .unwrap(),
         HeartbeatOutcome::Lost
     );
-    // Attempts spent: the reaper fails it as expired.
-    assert!(s.lease("w3", 60.0).await.unwrap().is_none());
+    // The lost lease spent no attempt (the worker went away: infrastructure, not the case):
+    // a retryable failure of lease 2 is the first of the two allowed, and requeues.
+    let io = common::io();
+    assert_eq!(
+        s.complete("a", &l2.lease_token, &io).await.unwrap(),
+        CompleteOutcome::Requeued
+    );
+    // A case that loses every worker it lands on still ends: after
+    // LOST_LEASES_PER_ATTEMPT × max_attempts lost leases it fails as expired.
+    let cap = store::LOST_LEASES_PER_ATTEMPT * 2;
+    s.lease("w", -1.0).await.unwrap().unwrap();
+    // Leases lost so far or about to be: l1 and this one.
+    let mut lost = 2;
+    while s.lease("w", -1.0).await.unwrap().is_some() {
+        lost += 1;
+        assert!(lost <= cap, "lost {lost} leases");
+    }
+    assert_eq!(lost, cap);
     let c = s.get_case("a").await.unwrap();
     assert_eq!(c.state, "failed");
     assert_eq!(c.error_kind.as_deref(), Some("lease_expired"));
+    assert!(
+        c.error.as_deref().unwrap().contains("8 times"),
+        "{:?}",
+        c.error
+    );
     // A new job that holds the case gives it fresh attempts.
     s.create_job(&job("j2", &["a"], 2)).await.unwrap();
     let c = s.get_case("a").await.unwrap();
     assert_eq!((c.state.as_str(), c.attempts), ("queued", 0));
+    assert_eq!(s.lease("w", 60.0).await.unwrap().unwrap().attempt, 1);
+}
+
+#[tokio::test]
+async fn a_released_lease_requeues_at_once_without_spending_an_attempt() {
+    let s = Store::open_memory().await.unwrap();
+    s.create_job(&job("j", &["a"], 1)).await.unwrap();
+    let l = s.lease("w1", 600.0).await.unwrap().unwrap();
+    // Only the live lease can be released.
+    assert!(!s.release("a", "not-the-token").await.unwrap());
+    assert_eq!(s.get_case("a").await.unwrap().state, "running");
+    assert!(s.release("a", &l.lease_token).await.unwrap());
+    assert_eq!(s.get_case("a").await.unwrap().state, "queued");
+    // With one attempt allowed, the case can still run — and fail for good only now.
+    let l2 = s.lease("w2", 600.0).await.unwrap().unwrap();
+    assert_eq!(l2.attempt, 2);
+    let attempts = s.case_attempts("a").await.unwrap();
+    assert_eq!(attempts[0].outcome, "released");
+    // The released attempt cannot post a result afterwards.
+    assert_eq!(
+        s.complete("a", &l.lease_token, &done()).await.unwrap(),
+        CompleteOutcome::Duplicate
+    );
+    assert_eq!(s.get_case("a").await.unwrap().state, "running");
+    let io = common::io();
+    assert_eq!(
+        s.complete("a", &l2.lease_token, &io).await.unwrap(),
+        CompleteOutcome::Accepted
+    );
+    assert_eq!(s.get_case("a").await.unwrap().state, "failed");
+}
+
+#[tokio::test]
+async fn a_restart_extends_running_leases_by_a_grace_period() {
+    let s = Store::open_memory().await.unwrap();
+    s.create_job(&job("j", &["a", "b"], 1)).await.unwrap();
+    let l = s.lease("w1", -1.0).await.unwrap().unwrap();
+    // Expired while the API was away; the restart gives it time to heartbeat again.
+    assert_eq!(
+        s.extend_running_leases(store::now() + 60.0).await.unwrap(),
+        1
+    );
+    s.reap(store::now()).await.unwrap();
+    assert_eq!(
+        s.heartbeat(&l.case_id, &l.lease_token, 60.0, None, None)
+            .await
+            .unwrap(),
+        HeartbeatOutcome::Renewed
+    );
+}
+
+#[tokio::test]
+async fn the_first_ranking_stored_stays() {
+    let s = Store::open_memory().await.unwrap();
+    s.create_job(&job("j", &["a"], 1)).await.unwrap();
+    assert!(s.set_ranking("j", "first").await.unwrap());
+    assert!(!s.set_ranking("j", "second").await.unwrap());
+    assert_eq!(
+        s.get_job("j").await.unwrap().ranking_json.as_deref(),
+        Some("first")
+    );
+    assert!(s.unranked_jobs().await.unwrap().is_empty());
 }
 
 #[tokio::test]
@@ -87,11 +174,7 @@ async fn failures_permanent_or_retried() {
     let s = Store::open_memory().await.unwrap();
     s.create_job(&job("j", &["a", "b"], 3)).await.unwrap();
     let l = s.lease("w", 60.0).await.unwrap().unwrap();
-    let io = Outcome::Failed {
-        kind: "io".into(),
-        error: "disk".into(),
-        permanent: false,
-    };
+    let io = common::io();
     assert_eq!(
         s.complete("a", &l.lease_token, &io).await.unwrap(),
         CompleteOutcome::Requeued
@@ -207,14 +290,18 @@ async fn a_stale_attempt_cannot_disturb_the_live_one() {
     assert_eq!(s.get_case("a").await.unwrap().state, "done");
 }
 
-/// The last attempt's lease expires and the reaper fails the case; its result, arriving
-/// late, is still accepted because the case has no result.
+/// The last lease a case may lose expires and the reaper fails the case; its result,
+/// arriving late, is still accepted because the case has no result.
 #[tokio::test]
 async fn a_late_result_of_the_last_attempt_is_accepted() {
     let s = Store::open_memory().await.unwrap();
     s.create_job(&job("j", &["a"], 1)).await.unwrap();
-    let l = s.lease("w1", -1.0).await.unwrap().unwrap();
-    s.reap(store::now() + 1.0).await.unwrap();
+    let mut last = None;
+    for _ in 0..store::LOST_LEASES_PER_ATTEMPT {
+        last = Some(s.lease("w1", -1.0).await.unwrap().unwrap());
+        s.reap(store::now() + 1.0).await.unwrap();
+    }
+    let l = last.unwrap();
     let c = s.get_case("a").await.unwrap();
     assert_eq!(
         (c.state.as_str(), c.error_kind.as_deref()),

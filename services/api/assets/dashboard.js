@@ -58,14 +58,19 @@ function params(p) {
   return Object.entries(p || {}).map(([k, v]) => `${esc(k)} = ${esc(v)}`).join(", ");
 }
 
-// A token given once as ?token=… is kept in this browser and removed from the address bar.
+// A token given once in the fragment (#token=…) is kept in this browser and removed from the
+// address bar. The fragment never leaves the browser: no request line, proxy or server log
+// sees it. (?token=… still works, but that reaches the server's access path.)
 (function takeToken() {
   const u = new URL(location.href);
-  const t = u.searchParams.get("token");
+  const h = new URLSearchParams(u.hash.replace(/^#/, ""));
+  const t = h.get("token") ?? u.searchParams.get("token");
   if (t !== null) {
     localStorage.setItem("hopperToken", t);
     u.searchParams.delete("token");
-    history.replaceState(null, "", u.pathname + u.search);
+    h.delete("token");
+    const rest = h.toString();
+    history.replaceState(null, "", u.pathname + u.search + (rest ? "#" + rest : ""));
   }
 })();
 

@@ -198,7 +198,7 @@ pub async fn start(
     let best_case = state.store.get_case(&best.case_id).await?;
     let best_spec: CaseSpec =
         serde_json::from_str(&best_case.spec_json).map_err(ApiError::internal)?;
-    let measured = measured_profile(&job.measured_csv, &best_spec)?;
+    let measured = measured_profile(&job, &req)?;
     // The residual must exist before any probe runs: a field the best case cannot be compared
     // with would cost every probe's DEM time and then fail.
     let best_csv = best_case
@@ -309,8 +309,8 @@ async fn view(state: &SharedState, row: &DiagnosisRow) -> Result<DiagnosisView, 
     })
 }
 
-fn measured_profile(csv: &str, spec: &CaseSpec) -> Result<Profile, ApiError> {
-    let p = calib::measured_profile(csv, spec).map_err(ApiError::internal)?;
+fn measured_profile(job: &store::JobRow, req: &calib::JobRequest) -> Result<Profile, ApiError> {
+    let p = crate::scheduler::measured_of(job, req)?;
     if !p.has_vr_se() {
         return Err(bad(
             "measured.profile_csv",
@@ -508,7 +508,7 @@ async fn advance(state: &SharedState, row: &DiagnosisRow) -> Result<(), ApiError
     let best_case = state.store.get_case(&plan.best_case_id).await?;
     let best_spec: CaseSpec =
         serde_json::from_str(&best_case.spec_json).map_err(ApiError::internal)?;
-    let measured = measured_profile(&job.measured_csv, &best_spec)?;
+    let measured = measured_profile(&job, &req)?;
     let m_se = opts
         .mass_flow_se_g_s
         .unwrap_or(0.01 * job.measured_mass_flow_g_s);

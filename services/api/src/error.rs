@@ -12,6 +12,18 @@ pub struct ApiError {
     pub error: &'static str,
     pub field: Option<String>,
     pub reason: String,
+    /// What a 5xx hides from the client: kept for the log and for errors recorded on a job.
+    pub detail: Option<String>,
+}
+
+impl std::fmt::Display for ApiError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let reason = self.detail.as_deref().unwrap_or(&self.reason);
+        match &self.field {
+            Some(field) => write!(f, "{}: {field}: {reason}", self.error),
+            None => write!(f, "{}: {reason}", self.error),
+        }
+    }
 }
 
 impl ApiError {
@@ -26,6 +38,7 @@ impl ApiError {
             error,
             field,
             reason: reason.into(),
+            detail: None,
         }
     }
     pub fn invalid(field: impl Into<String>, reason: impl Into<String>) -> Self {
@@ -57,12 +70,27 @@ impl ApiError {
     }
     pub fn internal(e: impl std::fmt::Display) -> Self {
         tracing::error!("internal error: {e}");
-        Self::new(
+        let mut err = Self::new(
             StatusCode::INTERNAL_SERVER_ERROR,
             "internal",
             None,
             "internal server error",
-        )
+        );
+        err.detail = Some(e.to_string());
+        err
+    }
+    /// The database cannot take writes (disk full, read-only file, I/O error): the request is
+    /// refused whole, nothing stored before is touched, and `/healthz` says the same.
+    pub fn storage_unavailable(e: impl std::fmt::Display) -> Self {
+        tracing::error!("storage unavailable: {e}");
+        let mut err = Self::new(
+            StatusCode::SERVICE_UNAVAILABLE,
+            "storage_unavailable",
+            None,
+            "the database cannot be written now (disk full or read-only); retry later",
+        );
+        err.detail = Some(e.to_string());
+        err
     }
 }
 
@@ -73,6 +101,7 @@ impl From<store::Error> for ApiError {
             store::Error::Conflict(what) => {
                 ApiError::new(StatusCode::CONFLICT, "conflict", None, what)
             }
+            other if other.is_storage_unavailable() => ApiError::storage_unavailable(other),
             other => ApiError::internal(other),
         }
     }
@@ -119,6 +148,33 @@ pub fn parse_json<T: serde::de::DeserializeOwned>(body: &[u8]) -> Result<T, ApiE
                     Err(ApiError::invalid(path, msg))
                 }
             }
+        }
+    }
+}
+
+/// `axum::extract::Query` whose rejection is the JSON error (400 `invalid_query`, field
+/// `query`) rather than axum's plain-text body, so every error of the API has one shape.
+pub struct Query<T>(pub T);
+
+impl<T, S> axum::extract::FromRequestParts<S> for Query<T>
+where
+    T: serde::de::DeserializeOwned,
+    S: Send + Sync,
+{
+    type Rejection = ApiError;
+
+    async fn from_request_parts(
+        parts: &mut axum::http::request::Parts,
+        state: &S,
+    ) -> Result<Self, Self::Rejection> {
+        match axum::extract::Query::<T>::from_request_parts(parts, state).await {
+            Ok(axum::extract::Query(v)) => Ok(Query(v)),
+            Err(e) => Err(ApiError::new(
+                StatusCode::BAD_REQUEST,
+                "invalid_query",
+                Some("query".into()),
+                e.body_text(),
+            )),
         }
     }
 }

@@ -47,14 +47,7 @@ pub async fn job_inputs(
     let preset = scheduler::preset_of(&req);
     let rows = state.store.job_cases(job_id).await?;
     let theta_w = theta_w_of(&rows);
-    let measured = match rows
-        .first()
-        .and_then(|r| serde_json::from_str::<hopper::CaseSpec>(&r.spec_json).ok())
-    {
-        Some(spec) => calib::measured_profile(&job.measured_csv, &spec),
-        None => profile::Profile::from_csv_str(&job.measured_csv, theta_w),
-    }
-    .map_err(ApiError::internal)?;
+    let measured = scheduler::measured_of(&job, &req)?;
     let flow_points = rows
         .iter()
         .filter(|r| r.state == "done")

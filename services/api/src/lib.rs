@@ -5,18 +5,22 @@
 //! Workers come from a launcher: local processes next to the API, or Slurm job arrays.
 
 pub mod auth;
+pub mod bounds;
 mod dashboard;
 pub mod diagnosis;
 mod error;
 pub mod figures;
+mod guard;
 mod routes;
 pub mod scheduler;
+pub mod serve;
 pub mod slurm;
 
 use std::net::SocketAddr;
 use std::path::PathBuf;
 use std::sync::atomic::AtomicU64;
 use std::sync::Arc;
+use std::time::Duration;
 
 use anyhow::Context;
 use tokio::sync::watch;
@@ -33,6 +37,9 @@ pub struct Config {
     pub lease_secs: f64,
     /// Largest grid a job may expand to.
     pub max_cases: usize,
+    /// Most cases queued or running over all jobs: a job that would take the queue past it
+    /// is refused (429 `queue_full`) until the queue drains.
+    pub max_open_cases: usize,
     /// Largest request body on user routes (bytes).
     pub body_limit: usize,
     /// Largest request body on worker routes (results carry the whole run).
@@ -44,6 +51,11 @@ pub struct Config {
     pub worker_token: Option<String>,
     /// Listen beyond loopback without tokens (logged as insecure at start).
     pub insecure_no_auth: bool,
+    /// Answer only to loopback `Host` names (set by [`start`] for a loopback bind: DNS
+    /// rebinding cannot reach the API through a browser).
+    pub loopback_hosts_only: bool,
+    /// Header and body read timeouts and the connection cap of the server loop.
+    pub limits: serve::Limits,
 }
 
 impl Default for Config {
@@ -51,11 +63,14 @@ impl Default for Config {
         Self {
             lease_secs: 30.0,
             max_cases: calib::DEFAULT_MAX_CASES,
+            max_open_cases: 10 * calib::DEFAULT_MAX_CASES,
             body_limit: 4 << 20,
             result_body_limit: 64 << 20,
             user_token: None,
             worker_token: None,
             insecure_no_auth: false,
+            loopback_hosts_only: false,
+            limits: serve::Limits::default(),
         }
     }
 }
@@ -73,6 +88,8 @@ pub struct Metrics {
     pub results_stale: AtomicU64,
     pub results_refused: AtomicU64,
     pub bad_requests: AtomicU64,
+    /// Answers with a 5xx status (each is also logged as `server error`).
+    pub server_errors: AtomicU64,
 }
 
 pub struct AppState {
@@ -168,12 +185,18 @@ pub fn worker_environment() -> Vec<(&'static str, std::ffi::OsString)> {
         .collect()
 }
 
+/// How long a shutdown waits for open requests and the local workers.
+pub const SHUTDOWN_GRACE: Duration = Duration::from_secs(10);
+
 /// A running API server.
 pub struct Server {
     pub addr: SocketAddr,
     pub state: SharedState,
     stop: watch::Sender<bool>,
     tasks: Vec<tokio::task::JoinHandle<()>>,
+    /// The exclusive lock on `<db>.lock`, held while the server runs (released by the OS
+    /// however the process ends).
+    _db_lock: std::fs::File,
 }
 
 impl Server {
@@ -181,11 +204,17 @@ impl Server {
         format!("http://{}", self.addr)
     }
 
-    /// Stops accepting requests, stops the local workers and closes the database.
+    /// Stops accepting requests, stops the local workers and closes the database. Bounded:
+    /// requests still open after [`SHUTDOWN_GRACE`] (a client that never reads its answer)
+    /// are dropped rather than holding the process up.
     pub async fn shutdown(self) {
         let _ = self.stop.send(true);
-        for t in self.tasks {
-            let _ = t.await;
+        let until = tokio::time::Instant::now() + SHUTDOWN_GRACE;
+        for mut t in self.tasks {
+            if tokio::time::timeout_at(until, &mut t).await.is_err() {
+                tracing::warn!("shutdown: a task outlived the grace period; aborted");
+                t.abort();
+            }
         }
         self.state.store.close().await;
     }
@@ -201,6 +230,7 @@ pub async fn start(
 ) -> anyhow::Result<Server> {
     let mut config = config;
     auth::check_exposure(bind, &config)?;
+    config.loopback_hosts_only = bind.ip().is_loopback();
     if let Some(Launcher::Slurm(cfg)) = &launcher {
         cfg.validate()?;
     }
@@ -212,9 +242,22 @@ pub async fn start(
         );
         config.worker_token = Some(auth::fresh_token());
     }
+    let db_lock = lock_database(db)?;
     let store = store::Store::open(db)
         .await
         .with_context(|| format!("opening {}", db.display()))?;
+    // A restart must not cost the cases that ran on through it: their workers kept computing
+    // while the API was down and will heartbeat again within a lease, so every running lease
+    // gets one lease of grace from now before the reaper may take it.
+    let held = store
+        .extend_running_leases(store::now() + config.lease_secs)
+        .await?;
+    if held > 0 {
+        tracing::info!(
+            cases = held,
+            "running leases kept for one lease period after the restart"
+        );
+    }
     let state = Arc::new(AppState {
         store,
         config,
@@ -227,17 +270,8 @@ pub async fn start(
     let addr = listener.local_addr()?;
     let (stop, stop_rx) = watch::channel(false);
     let app = router(state.clone());
-    let mut rx = stop_rx.clone();
-    let http = tokio::spawn(async move {
-        let res = axum::serve(listener, app)
-            .with_graceful_shutdown(async move {
-                let _ = rx.wait_for(|s| *s).await;
-            })
-            .await;
-        if let Err(e) = res {
-            tracing::error!("server: {e}");
-        }
-    });
+    let limits = state.config.limits;
+    let http = tokio::spawn(serve::serve(listener, app, limits, stop_rx.clone()));
     let mut tasks = vec![http];
     tasks.push(tokio::spawn(scheduler::housekeeping(
         state.clone(),
@@ -276,5 +310,31 @@ pub async fn start(
         state,
         stop,
         tasks,
+        _db_lock: db_lock,
     })
+}
+
+/// Takes the exclusive lock on `<db>.lock` beside the database, so a second API on the same
+/// file is refused rather than running two schedulers (and two reapers) over one queue.
+fn lock_database(db: &std::path::Path) -> anyhow::Result<std::fs::File> {
+    let mut name = db.as_os_str().to_owned();
+    name.push(".lock");
+    let path = PathBuf::from(name);
+    let file = std::fs::OpenOptions::new()
+        .create(true)
+        .truncate(false)
+        .write(true)
+        .open(&path)
+        .with_context(|| format!("opening {}", path.display()))?;
+    match file.try_lock() {
+        Ok(()) => Ok(file),
+        Err(std::fs::TryLockError::WouldBlock) => anyhow::bail!(
+            "another hopper API is serving {} (it holds {}); stop it first or give another --db",
+            db.display(),
+            path.display()
+        ),
+        Err(std::fs::TryLockError::Error(e)) => {
+            Err(e).with_context(|| format!("locking {}", path.display()))
+        }
+    }
 }

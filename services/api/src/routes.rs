@@ -5,7 +5,7 @@ use std::sync::atomic::Ordering;
 
 use axum::body::{Body, Bytes};
 use axum::extract::rejection::BytesRejection;
-use axum::extract::{Path, Query, Request, State};
+use axum::extract::{Path, Request, State};
 use axum::http::{header, StatusCode};
 use axum::middleware::{self, Next};
 use axum::response::{IntoResponse, Response};
@@ -23,7 +23,7 @@ use store::{AttemptRow, CompleteOutcome, DoneResult, HeartbeatOutcome, LeaseQuer
 use tower_http::trace::TraceLayer;
 
 use crate::diagnosis;
-use crate::error::parse_json;
+use crate::error::{parse_json, Query};
 use crate::scheduler::{self, job_view};
 use crate::{ApiError, SharedState};
 
@@ -54,6 +54,7 @@ pub const ROUTES: &[(&str, &str)] = &[
     ("post", "/v1/worker/lease"),
     ("post", "/v1/worker/cases/{id}/heartbeat"),
     ("post", "/v1/worker/cases/{id}/result"),
+    ("post", "/v1/worker/cases/{id}/release"),
 ];
 
 pub fn router(state: SharedState) -> Router {
@@ -79,15 +80,26 @@ pub fn router(state: SharedState) -> Router {
             limit_body(cfg.body_limit, req, next)
         }))
         .route_layer(middleware::from_fn_with_state(state.clone(), auth_user));
-    let worker = Router::new()
+    // Leases, heartbeats and releases carry a name and a token: a small body limit, so only
+    // the result route can make the server buffer a run's worth of data.
+    let small = crate::bounds::SMALL_BODY_LIMIT;
+    let worker_small = Router::new()
         .route("/v1/worker/lease", post(lease))
         .route("/v1/worker/cases/{id}/heartbeat", post(heartbeat))
+        .route("/v1/worker/cases/{id}/release", post(release))
+        .layer(axum::extract::DefaultBodyLimit::max(small))
+        .layer(middleware::from_fn(move |req, next| {
+            limit_body(small, req, next)
+        }))
+        .route_layer(middleware::from_fn_with_state(state.clone(), auth_worker));
+    let worker = Router::new()
         .route("/v1/worker/cases/{id}/result", post(post_result))
         .layer(axum::extract::DefaultBodyLimit::max(cfg.result_body_limit))
         .layer(middleware::from_fn(move |req, next| {
             limit_body(cfg.result_body_limit, req, next)
         }))
-        .route_layer(middleware::from_fn_with_state(state.clone(), auth_worker));
+        .route_layer(middleware::from_fn_with_state(state.clone(), auth_worker))
+        .merge(worker_small);
     Router::new()
         .route("/healthz", get(healthz))
         .route("/metrics", get(metrics))
@@ -98,17 +110,30 @@ pub fn router(state: SharedState) -> Router {
         .method_not_allowed_fallback(no_method)
         .layer(middleware::from_fn_with_state(
             state.clone(),
+            crate::guard::guard,
+        ))
+        .layer(middleware::from_fn_with_state(
+            state.clone(),
             count_requests,
         ))
-        .layer(TraceLayer::new_for_http())
+        // Spans name the path, never the query: nothing a client put there (a token pasted
+        // into a link) reaches the log.
+        .layer(TraceLayer::new_for_http().make_span_with(|req: &Request| {
+            tracing::debug_span!("request", method = %req.method(), path = %req.uri().path())
+        }))
         .with_state(state)
 }
 
 async fn count_requests(State(s): State<SharedState>, req: Request, next: Next) -> Response {
     s.metrics.http_requests.fetch_add(1, Ordering::Relaxed);
+    let path = req.uri().path().to_string();
     let resp = next.run(req).await;
     if resp.status().is_client_error() {
         s.metrics.bad_requests.fetch_add(1, Ordering::Relaxed);
+    }
+    if resp.status().is_server_error() {
+        s.metrics.server_errors.fetch_add(1, Ordering::Relaxed);
+        tracing::error!(status = resp.status().as_u16(), %path, "server error");
     }
     resp
 }
@@ -194,8 +219,11 @@ fn body_of(body: Result<Bytes, BytesRejection>, limit: usize) -> Result<Bytes, A
     })
 }
 
+/// 200 when the database answers and takes a write; 503 `storage_unavailable` when it cannot
+/// be written (disk full, read-only), so a load balancer or an operator sees it at once.
 async fn healthz(State(s): State<SharedState>) -> Result<Json<Value>, ApiError> {
     s.store.job_total().await?;
+    s.store.probe_write().await?;
     Ok(Json(
         json!({"status": "ok", "simulator_version": hopper::SIMULATOR_VERSION}),
     ))
@@ -224,6 +252,11 @@ async fn metrics(State(s): State<SharedState>) -> Result<Response, ApiError> {
             "hopper_http_client_errors_total",
             "Requests answered with a 4xx.",
             &m.bad_requests,
+        ),
+        (
+            "hopper_http_server_errors_total",
+            "Requests answered with a 5xx.",
+            &m.server_errors,
         ),
         (
             "hopper_jobs_created_total",
@@ -585,15 +618,11 @@ async fn lease(
     State(s): State<SharedState>,
     body: Result<Bytes, BytesRejection>,
 ) -> Result<Response, ApiError> {
-    let body = body_of(body, s.config.result_body_limit)?;
+    let body = body_of(body, crate::bounds::SMALL_BODY_LIMIT)?;
     let req: LeaseRequest = parse_json(&body)?;
+    crate::bounds::lease(&req)?;
+    check_simulator(req.simulator_version.as_deref())?;
     let lease_secs = s.config.lease_secs;
-    if let Some(t) = req.time_left_s.filter(|t| !t.is_finite()) {
-        return Err(ApiError::invalid(
-            "time_left_s",
-            format!("must be a number, got {t}"),
-        ));
-    }
     let placement = store_placement(req.placement);
     if let Some(j) = &placement.slurm_job_id {
         if let Ok(mut seen) = s.launcher_state.slurm_contacts.lock() {
@@ -663,8 +692,9 @@ async fn heartbeat(
     Path(id): Path<String>,
     body: Result<Bytes, BytesRejection>,
 ) -> Result<Json<HeartbeatResponse>, ApiError> {
-    let body = body_of(body, s.config.result_body_limit)?;
+    let body = body_of(body, crate::bounds::SMALL_BODY_LIMIT)?;
     let req: HeartbeatRequest = parse_json(&body)?;
+    crate::bounds::heartbeat(&req)?;
     s.metrics.heartbeats.fetch_add(1, Ordering::Relaxed);
     let out = s
         .store
@@ -698,12 +728,25 @@ async fn post_result(
 ) -> Result<Json<ResultResponse>, ApiError> {
     let body = body_of(body, s.config.result_body_limit)?;
     let req: ResultRequest = parse_json(&body)?;
+    crate::bounds::token(&req.lease_token)?;
+    crate::bounds::placement(req.placement.as_ref())?;
     let placement = store_placement(req.placement.clone());
     let outcome = match req.outcome.as_str() {
         "done" => {
             let result = req
                 .result
                 .ok_or_else(|| ApiError::invalid("result", "required when outcome is done"))?;
+            // A case id names the simulator version (see `calib::case_id`): a result from a
+            // worker of another version is another simulator's answer and must not be stored
+            // under it.
+            check_simulator(Some(
+                result
+                    .get("simulator_version")
+                    .and_then(Value::as_str)
+                    .ok_or_else(|| {
+                        ApiError::invalid("result.simulator_version", "missing or not a string")
+                    })?,
+            ))?;
             let csv = req
                 .profile_csv
                 .ok_or_else(|| ApiError::invalid("profile_csv", "required when outcome is done"))?;
@@ -721,11 +764,18 @@ async fn post_result(
                 fit_error: req.fit_error,
             })
         }
-        "failed" => Outcome::Failed {
-            kind: req.error_kind.unwrap_or_else(|| "error".into()),
-            error: req.error.unwrap_or_default(),
-            permanent: req.permanent,
-        },
+        "failed" => {
+            let kind = req.error_kind.unwrap_or_else(|| "error".into());
+            crate::bounds::error_kind(&kind)?;
+            Outcome::Failed {
+                kind,
+                error: crate::bounds::clip(
+                    &req.error.unwrap_or_default(),
+                    crate::bounds::MAX_ERROR,
+                ),
+                permanent: req.permanent,
+            }
+        }
         other => {
             return Err(ApiError::invalid(
                 "outcome",
@@ -751,7 +801,12 @@ async fn post_result(
         }
         CompleteOutcome::Accepted => {
             s.metrics.results_accepted.fetch_add(1, Ordering::Relaxed);
-            scheduler::case_finished(&s, &id).await?;
+            // The result is stored: a failing refresh must not turn its answer into a 5xx
+            // (the worker would retry a result that is already in). Housekeeping refreshes
+            // the job again and records the error on it.
+            if let Err(e) = scheduler::case_finished(&s, &id).await {
+                tracing::warn!(case = %id, "refreshing the jobs of the case: {e}");
+            }
             "accepted"
         }
         CompleteOutcome::Requeued => {
@@ -775,4 +830,40 @@ async fn post_result(
     Ok(Json(ResultResponse {
         status: status.into(),
     }))
+}
+
+/// Refuses a worker of another simulator version (409 `simulator_mismatch`). A worker that
+/// does not say (older ones) is let through at the lease; its result still names the version.
+fn check_simulator(theirs: Option<&str>) -> Result<(), ApiError> {
+    match theirs {
+        Some(v) if v != hopper::SIMULATOR_VERSION => Err(ApiError::new(
+            StatusCode::CONFLICT,
+            "simulator_mismatch",
+            Some("simulator_version".into()),
+            format!(
+                "this API runs simulator {}, the worker {}: upgrade the worker",
+                hopper::SIMULATOR_VERSION,
+                crate::bounds::clip(v, 64)
+            ),
+        )),
+        _ => Ok(()),
+    }
+}
+
+/// `POST /v1/worker/cases/{id}/release`: the worker gives its live lease back unfinished
+/// (SIGTERM, preemption); the case is queued again at once without spending an attempt.
+async fn release(
+    State(s): State<SharedState>,
+    Path(id): Path<String>,
+    body: Result<Bytes, BytesRejection>,
+) -> Result<Json<Value>, ApiError> {
+    let body = body_of(body, crate::bounds::SMALL_BODY_LIMIT)?;
+    let req: calib::wire::ReleaseRequest = parse_json(&body)?;
+    crate::bounds::token(&req.lease_token)?;
+    s.store.get_case(&id).await?;
+    let released = s.store.release(&id, &req.lease_token).await?;
+    tracing::info!(case = %id, released, "lease released by its worker");
+    Ok(Json(json!({
+        "status": if released { "released" } else { "not_held" }
+    })))
 }

@@ -2,7 +2,7 @@
 //! expired leases back to the queue, and the local worker launcher. Every decision is a row in
 //! the store, so a restarted API picks up where it stopped.
 
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 use calib::{JobRequest, Objectives, RankInput, Ranking};
 use hopper::Preset;
@@ -29,6 +29,10 @@ pub struct JobView {
     pub eta_s: Option<f64>,
     pub preset: String,
     pub request: Value,
+    /// Why housekeeping could not refresh the job last time (its objectives or ranking are
+    /// then missing); absent once a refresh succeeds.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub error: Option<String>,
     /// The Slurm job arrays submitted for the job (single-job views; none with local workers).
     #[serde(skip_serializing_if = "Vec::is_empty")]
     pub slurm_arrays: Vec<store::SlurmArrayRow>,
@@ -114,6 +118,7 @@ pub fn view_from_agg(job: &JobRow, agg: &JobAgg) -> JobView {
             .unwrap_or("quick")
             .into(),
         request: req,
+        error: job.error.clone(),
         slurm_arrays: Vec::new(),
     }
 }
@@ -145,6 +150,27 @@ pub async fn submit(state: &SharedState, req: &JobRequest) -> Result<Submitted, 
         if state.store.get_case(&c.id).await.is_ok() {
             reused += 1;
         }
+    }
+    let open: i64 = state
+        .store
+        .case_state_totals()
+        .await?
+        .iter()
+        .filter(|(st, _)| st == "queued" || st == "running")
+        .map(|(_, n)| n)
+        .sum();
+    let adding = (plan.cases.len() - reused) as i64;
+    let cap = state.config.max_open_cases as i64;
+    if adding > 0 && open + adding > cap {
+        return Err(ApiError::new(
+            axum::http::StatusCode::TOO_MANY_REQUESTS,
+            "queue_full",
+            Some("grid".into()),
+            format!(
+                "{open} cases are queued or running and this job adds {adding}: more than the \
+                 limit of {cap}; retry once the queue drains"
+            ),
+        ));
     }
     let id = store::random_token();
     let new = NewJob {
@@ -191,12 +217,7 @@ pub async fn refresh_job(state: &SharedState, job_id: &str) -> Result<(), ApiErr
         .filter(|r| r.state == "done" && r.objectives_json.is_none())
         .collect();
     if !pending.is_empty() {
-        let spec = rows
-            .first()
-            .and_then(|r| serde_json::from_str::<hopper::CaseSpec>(&r.spec_json).ok())
-            .ok_or_else(|| ApiError::internal("the job's cases have no readable spec"))?;
-        let measured =
-            calib::measured_profile(&job.measured_csv, &spec).map_err(ApiError::internal)?;
+        let measured = measured_of(&job, &req)?;
         for r in pending {
             let case = state.store.get_case(&r.case_id).await?;
             let mut o = calib::evaluate(
@@ -221,14 +242,37 @@ pub async fn refresh_job(state: &SharedState, job_id: &str) -> Result<(), ApiErr
                 .await?;
         }
     }
-    let finished = raw_finished(&job, &state.store.job_cases(job_id).await?);
-    if finished && job.ranking_json.is_none() {
-        let ranking = ranking_of(state, job_id).await?;
+    // The ranking is a function of the stored objectives: it is stored only once every case
+    // has finished *and* every done case has its objectives, read back after this call wrote
+    // its own. Two last results refreshing the job together each see the other's case either
+    // with objectives (and rank it) or without (and store nothing); whichever sees all of them
+    // stores the ranking, and `set_ranking` keeps the first one stored. Housekeeping calls this
+    // again for every job without a ranking, so a job is never left with a partial one.
+    let rows = state.store.job_cases(job_id).await?;
+    if job.ranking_json.is_none() && ranking_complete(&job, &rows) {
+        let ranking = rank_rows(&job, &req, &rows, true);
         let text = serde_json::to_string(&ranking).map_err(ApiError::internal)?;
-        state.store.set_ranking(job_id, &text).await?;
-        tracing::info!(job = %job_id, "job finished, ranking stored");
+        if state.store.set_ranking(job_id, &text).await? {
+            tracing::info!(job = %job_id, "job finished, ranking stored");
+        }
     }
     Ok(())
+}
+
+/// The job's measured field, read against its base hopper ([`calib::base_spec`]) whatever the
+/// grid varies, as [`calib::plan`] validated it.
+pub(crate) fn measured_of(job: &JobRow, req: &JobRequest) -> Result<profile::Profile, ApiError> {
+    let spec = calib::base_spec(req).map_err(|e| ApiError::internal(e.to_string()))?;
+    calib::measured_profile(&job.measured_csv, &spec).map_err(ApiError::internal)
+}
+
+/// Every case has finished and every done case carries its objectives: the ranking drawn from
+/// these rows is final.
+pub(crate) fn ranking_complete(job: &JobRow, rows: &[JobCaseRow]) -> bool {
+    raw_finished(job, rows)
+        && rows
+            .iter()
+            .all(|r| r.state != "done" || r.objectives_json.is_some())
 }
 
 fn objective_cols(o: &Objectives) -> ObjectiveCols {
@@ -259,15 +303,18 @@ pub async fn ranking_of(state: &SharedState, job_id: &str) -> Result<Ranking, Ap
     }
     let req = request_of(&job)?;
     let rows = state.store.job_cases(job_id).await?;
-    let complete = raw_finished(&job, &rows);
-    let inputs = rows.iter().map(rank_input).collect();
-    Ok(calib::rank(
-        inputs,
-        preset_of(&req),
+    let complete = ranking_complete(&job, &rows);
+    Ok(rank_rows(&job, &req, &rows, complete))
+}
+
+fn rank_rows(job: &JobRow, req: &JobRequest, rows: &[JobCaseRow], complete: bool) -> Ranking {
+    calib::rank(
+        rows.iter().map(rank_input).collect(),
+        preset_of(req),
         job.measured_mass_flow_g_s,
         &req.ranking,
         complete,
-    ))
+    )
 }
 
 fn rank_input(r: &JobCaseRow) -> RankInput {
@@ -312,20 +359,35 @@ pub async fn housekeeping(state: SharedState, mut stop: watch::Receiver<bool>) {
             _ = stop.wait_for(|s| *s) => return,
             _ = tokio::time::sleep(every) => {}
         }
-        if let Err(e) = tick(&state).await {
-            tracing::warn!("housekeeping: {e:?}");
-        }
+        tick(&state).await;
     }
 }
 
-async fn tick(state: &SharedState) -> Result<(), ApiError> {
-    state.store.reap(store::now()).await?;
-    for job in state.store.list_jobs(1000).await? {
-        if job.ranking_json.is_none() && !job.cancelled {
-            refresh_job(state, &job.id).await?;
-        }
+/// One round of housekeeping. Each step and each job stands alone: a job whose refresh
+/// fails is logged and recorded on the job (`error`, shown by `GET /v1/jobs/{id}`), and
+/// the others are refreshed all the same.
+pub async fn tick(state: &SharedState) {
+    if let Err(e) = state.store.reap(store::now()).await {
+        tracing::warn!("housekeeping: reaping leases: {e:?}");
     }
-    crate::diagnosis::advance_all(state).await
+    match state.store.unranked_jobs().await {
+        Ok(ids) => {
+            for id in ids {
+                let outcome = refresh_job(state, &id).await;
+                let error = outcome.as_ref().err().map(|e| e.to_string());
+                if let Some(e) = &error {
+                    tracing::warn!(job = %id, "housekeeping: refreshing the job: {e}");
+                }
+                if let Err(e) = state.store.set_job_error(&id, error.as_deref()).await {
+                    tracing::warn!(job = %id, "housekeeping: recording the job's error: {e:?}");
+                }
+            }
+        }
+        Err(e) => tracing::warn!("housekeeping: listing jobs: {e:?}"),
+    }
+    if let Err(e) = crate::diagnosis::advance_all(state).await {
+        tracing::warn!("housekeeping: diagnoses: {e:?}");
+    }
 }
 
 /// Starts `launcher.workers` worker processes against `api` and restarts any that exits, until
@@ -363,25 +425,119 @@ pub async fn launch_local_workers(
             }
         }
     };
-    let mut children: Vec<Option<tokio::process::Child>> =
-        (0..launcher.workers).map(spawn).collect();
+    let mut slots: Vec<Slot> = (0..launcher.workers)
+        .map(|i| Slot::new(spawn(i), Instant::now()))
+        .collect();
     loop {
         tokio::select! {
             _ = stop.wait_for(|s| *s) => break,
             _ = tokio::time::sleep(Duration::from_secs(1)) => {}
         }
-        for (slot, c) in children.iter_mut().enumerate() {
-            let dead = match c {
-                Some(ch) => !matches!(ch.try_wait(), Ok(None)),
-                None => true,
-            };
-            if dead {
-                tracing::warn!(slot, "worker exited; restarting");
-                *c = spawn(slot);
+        let now = Instant::now();
+        for (i, slot) in slots.iter_mut().enumerate() {
+            if let Some(ch) = &mut slot.child {
+                if matches!(ch.try_wait(), Ok(None)) {
+                    continue;
+                }
+                slot.child = None;
+                let wait = slot.backoff.exited(now.duration_since(slot.started));
+                slot.next_start = now + wait;
+                if wait.is_zero() {
+                    tracing::warn!(slot = i, "worker exited; restarting");
+                } else {
+                    tracing::warn!(slot = i, "worker keeps exiting; next start in {wait:?}");
+                }
+            }
+            if now >= slot.next_start {
+                slot.child = spawn(i);
+                slot.started = now;
+                if slot.child.is_none() {
+                    slot.next_start = now + slot.backoff.exited(Duration::ZERO);
+                }
             }
         }
     }
-    for mut ch in children.into_iter().flatten() {
-        let _ = ch.kill().await;
+    let children: Vec<tokio::process::Child> = slots.into_iter().filter_map(|s| s.child).collect();
+    // SIGTERM first, so each worker cancels its case and releases its lease (queued again at
+    // once, no attempt spent); whoever has not exited within the grace period is killed.
+    for ch in &children {
+        if let Some(pid) = ch.id() {
+            let _ = tokio::process::Command::new("kill")
+                .args(["-TERM", &pid.to_string()])
+                .status()
+                .await;
+        }
+    }
+    for mut ch in children {
+        if tokio::time::timeout(WORKER_STOP_GRACE, ch.wait())
+            .await
+            .is_err()
+        {
+            let _ = ch.kill().await;
+        }
+    }
+}
+
+/// How long a local worker has after SIGTERM to release its lease and exit.
+const WORKER_STOP_GRACE: Duration = Duration::from_secs(5);
+
+/// One local worker slot: its process, when it started, and when it may start again.
+struct Slot {
+    child: Option<tokio::process::Child>,
+    started: Instant,
+    next_start: Instant,
+    backoff: Backoff,
+}
+
+impl Slot {
+    fn new(child: Option<tokio::process::Child>, now: Instant) -> Self {
+        Self {
+            child,
+            started: now,
+            next_start: now,
+            backoff: Backoff::default(),
+        }
+    }
+}
+
+/// Restart back-off of a local worker: a worker that exits soon after starting (a bad
+/// binary, an API that refuses it, a full disk) waits 1 s, 2 s, 4 s … up to a minute before
+/// the next start, instead of being restarted every second; one that ran for a while is
+/// restarted at once and resets the back-off.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Backoff {
+    quick_exits: u32,
+}
+
+impl Backoff {
+    /// A worker that ran at least this long before exiting counts as healthy.
+    pub const HEALTHY: Duration = Duration::from_secs(30);
+    pub const MAX: Duration = Duration::from_secs(60);
+
+    /// Records an exit after `ran`; returns how long to wait before the next start.
+    pub fn exited(&mut self, ran: Duration) -> Duration {
+        if ran >= Self::HEALTHY {
+            self.quick_exits = 0;
+            return Duration::ZERO;
+        }
+        self.quick_exits = self.quick_exits.saturating_add(1);
+        let secs = 1u64 << (self.quick_exits - 1).min(6);
+        Duration::from_secs(secs).min(Self::MAX)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn quick_exits_back_off_to_a_minute_and_a_healthy_run_resets() {
+        let mut b = Backoff::default();
+        let waits: Vec<u64> = (0..8)
+            .map(|_| b.exited(Duration::from_millis(100)).as_secs())
+            .collect();
+        assert_eq!(waits, [1, 2, 4, 8, 16, 32, 60, 60]);
+        assert_eq!(b.exited(Duration::from_secs(31)), Duration::ZERO);
+        assert_eq!(b.exited(Duration::from_millis(1)), Duration::from_secs(1));
     }
 }

@@ -2,42 +2,15 @@
 //! token is not one of the case's attempts gets 409 and changes nothing.
 #![allow(clippy::unwrap_used)]
 
-use std::sync::Arc;
+mod common;
 
-use axum::body::Body;
-use axum::http::Request;
-use http_body_util::BodyExt;
-use serde_json::{json, Value};
-use tower::ServiceExt;
-
-async fn call(s: &api::SharedState, method: &str, path: &str, body: Value) -> (u16, Value) {
-    let req = Request::builder()
-        .method(method)
-        .uri(path)
-        .header("content-type", "application/json")
-        .body(Body::from(body.to_string()))
-        .unwrap();
-    let resp = api::router(s.clone()).oneshot(req).await.unwrap();
-    let status = resp.status().as_u16();
-    let bytes = resp.into_body().collect().await.unwrap().to_bytes();
-    (
-        status,
-        serde_json::from_slice(&bytes).unwrap_or(Value::Null),
-    )
-}
+use common::{call, state_with};
+use serde_json::json;
 
 #[tokio::test]
 async fn a_result_without_the_cases_lease_is_409_and_changes_nothing() {
     let dir = tempfile::tempdir().unwrap();
-    let store = store::Store::open(&dir.path().join("results.db"))
-        .await
-        .unwrap();
-    let s = Arc::new(api::AppState {
-        store,
-        config: api::Config::default(),
-        metrics: Default::default(),
-        launcher_state: Default::default(),
-    });
+    let s = state_with(&dir, "results.db", api::Config::default()).await;
     let job = json!({"preset": "smoke", "grid": {"mu_g": [0.1, 0.2]}});
     let (status, created) = call(&s, "POST", "/v1/jobs", job).await;
     assert_eq!(status, 201, "{created}");
@@ -48,7 +21,7 @@ async fn a_result_without_the_cases_lease_is_409_and_changes_nothing() {
     let before = s.store.fingerprint().await.unwrap();
     let forged = json!({
         "outcome": "done",
-        "result": {"mass_flow_g_s": 1.0},
+        "result": {"mass_flow_g_s": 1.0, "simulator_version": hopper::SIMULATOR_VERSION},
         "profile_csv": "r_cm,theta_deg,vr_cm_s\n",
     });
     for (what, token) in [

@@ -6,6 +6,10 @@
 //! and array index) with every message, stops leasing when its walltime left is shorter than
 //! the job's cases take, and exits when its job is finished or no case came for
 //! `--idle-secs`.
+//!
+//! SIGTERM (or SIGINT) stops it cleanly: the running case is cancelled, its lease handed back
+//! (`release`, which spends no attempt) and the worker exits — what Slurm does at preemption
+//! or `scancel`, and a service manager at shutdown.
 
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -15,7 +19,7 @@ use std::time::{Duration, Instant};
 use anyhow::Context;
 use calib::wire::{
     Fit, HeartbeatRequest, HeartbeatResponse, LeaseRequest, LeaseResponse, Placement,
-    ResultRequest, ResultResponse, EXPECTED_CASE_SECS_HEADER, JOB_FINISHED_HEADER,
+    ReleaseRequest, ResultRequest, ResultResponse, EXPECTED_CASE_SECS_HEADER, JOB_FINISHED_HEADER,
 };
 use hopper::{CaseSpec, RunOptions};
 use reqwest::blocking::Client;
@@ -177,6 +181,12 @@ pub fn run(args: WorkerArgs) -> anyhow::Result<()> {
     if let Some(d) = deadline {
         tracing::info!("walltime: {:.0} s left", d - now());
     }
+    // SIGTERM and SIGINT set this flag; the loops below look at it between steps.
+    let terminate = Arc::new(AtomicBool::new(false));
+    for sig in [signal_hook::consts::SIGTERM, signal_hook::consts::SIGINT] {
+        signal_hook::flag::register(sig, terminate.clone())
+            .context("installing a signal handler")?;
+    }
     let api = Api {
         client: Client::builder()
             .timeout(Duration::from_secs(60))
@@ -191,6 +201,10 @@ pub fn run(args: WorkerArgs) -> anyhow::Result<()> {
     let mut longest = 0.0f64;
     let mut idle_since = Instant::now();
     loop {
+        if terminate.load(Ordering::Relaxed) {
+            tracing::info!("stopping: terminated");
+            return Ok(());
+        }
         if args.max_cases.is_some_and(|m| done >= m) {
             return Ok(());
         }
@@ -210,6 +224,7 @@ pub fn run(args: WorkerArgs) -> anyhow::Result<()> {
                 job_id: args.job.clone(),
                 time_left_s,
                 placement: Some(api.placement.clone()),
+                simulator_version: Some(hopper::SIMULATOR_VERSION.into()),
             },
         ) {
             Ok(r) if r.status() == StatusCode::NO_CONTENT => {
@@ -239,13 +254,19 @@ pub fn run(args: WorkerArgs) -> anyhow::Result<()> {
             {
                 anyhow::bail!("the API refused this worker's token ({})", r.status())
             }
+            Ok(r) if r.status() == StatusCode::CONFLICT => {
+                // The API runs another simulator version: this worker's results would be
+                // another code's answers.
+                let body = r.text().unwrap_or_default();
+                anyhow::bail!("the API refused this worker: {body}")
+            }
             Ok(r) => {
                 tracing::warn!("lease: HTTP {}", r.status());
                 None
             }
             Err(e) => {
                 tracing::warn!("lease: API unreachable: {e}");
-                std::thread::sleep(Duration::from_secs_f64(args.poll_secs));
+                pause(args.poll_secs, &terminate);
                 continue;
             }
         };
@@ -255,11 +276,11 @@ pub fn run(args: WorkerArgs) -> anyhow::Result<()> {
                 if args.exit_when_idle || args.idle_secs.is_some_and(|s| idle >= s) {
                     return Ok(());
                 }
-                std::thread::sleep(Duration::from_secs_f64(args.poll_secs));
+                pause(args.poll_secs, &terminate);
             }
             Some(l) => {
                 let t0 = Instant::now();
-                run_one(&api, &args, l);
+                run_one(&api, &args, l, &terminate);
                 longest = longest.max(t0.elapsed().as_secs_f64());
                 done += 1;
                 idle_since = Instant::now();
@@ -268,7 +289,15 @@ pub fn run(args: WorkerArgs) -> anyhow::Result<()> {
     }
 }
 
-fn run_one(api: &Api, args: &WorkerArgs, lease: LeaseResponse) {
+/// Sleeps `secs`, waking early when the worker is terminated.
+fn pause(secs: f64, terminate: &AtomicBool) {
+    let until = Instant::now() + Duration::from_secs_f64(secs.max(0.0));
+    while Instant::now() < until && !terminate.load(Ordering::Relaxed) {
+        std::thread::sleep(Duration::from_millis(50).min(until - Instant::now()));
+    }
+}
+
+fn run_one(api: &Api, args: &WorkerArgs, lease: LeaseResponse, terminate: &Arc<AtomicBool>) {
     let case_id = lease.case_id.clone();
     tracing::info!(case = %case_id, attempt = lease.attempt, "running");
     let progress = Arc::new(Mutex::new((0.0f64, String::from("filling"))));
@@ -285,10 +314,14 @@ fn run_one(api: &Api, args: &WorkerArgs, lease: LeaseResponse) {
         let lease_token = lease.lease_token.clone();
         let placement = api.placement.clone();
         let every = Duration::from_secs_f64(lease.heartbeat_secs.max(0.05));
+        let terminate = terminate.clone();
         std::thread::spawn(move || {
             let mut last = Instant::now();
             while !finished.load(Ordering::Relaxed) {
                 std::thread::sleep(Duration::from_millis(50));
+                if terminate.load(Ordering::Relaxed) {
+                    stop.store(true, Ordering::Relaxed);
+                }
                 if last.elapsed() < every {
                     continue;
                 }
@@ -296,10 +329,10 @@ fn run_one(api: &Api, args: &WorkerArgs, lease: LeaseResponse) {
                 let (p, phase) = progress
                     .lock()
                     .map(|g| g.clone())
-                    .unwrap_or((0.0, String::new()));
+                    .unwrap_or((0.0, String::from("filling")));
                 let body = HeartbeatRequest {
                     lease_token: lease_token.clone(),
-                    progress: Some(p),
+                    progress: Some(p.clamp(0.0, 1.0)),
                     phase: Some(phase),
                     placement: Some(placement.clone()),
                 };
@@ -325,6 +358,23 @@ fn run_one(api: &Api, args: &WorkerArgs, lease: LeaseResponse) {
         Some(mut body) => {
             body.placement = Some(api.placement.clone());
             post_result(api, &case_id, &body)
+        }
+        None if terminate.load(Ordering::Relaxed) => {
+            // Terminated mid-run: hand the lease back so the case is queued now, not after
+            // the lease expires, and without spending one of its attempts.
+            let released = api.post(
+                &format!("/v1/worker/cases/{case_id}/release"),
+                &ReleaseRequest {
+                    lease_token: lease.lease_token.clone(),
+                },
+            );
+            match released {
+                Ok(r) if r.status().is_success() => {
+                    tracing::info!(case = %case_id, "terminated: lease released")
+                }
+                Ok(r) => tracing::warn!(case = %case_id, "release: HTTP {}", r.status()),
+                Err(e) => tracing::warn!(case = %case_id, "release: {e}"),
+            }
         }
         None => tracing::info!(case = %case_id, "stopped: the lease is no longer ours"),
     }

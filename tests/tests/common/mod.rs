@@ -76,6 +76,18 @@ pub async fn get(c: &reqwest::Client, url: &str) -> Value {
     r.json().await.expect("json")
 }
 
+/// POSTs `body` as JSON to `url`; the answer's JSON, whatever its status.
+pub async fn post_json(c: &reqwest::Client, url: &str, body: &Value) -> Value {
+    c.post(url)
+        .json(body)
+        .send()
+        .await
+        .expect("POST")
+        .json()
+        .await
+        .expect("json")
+}
+
 pub async fn post_job(c: &reqwest::Client, base: &str, job: &Value) -> Value {
     let r = c
         .post(format!("{base}/v1/jobs"))

@@ -30,3 +30,12 @@ pub fn done() -> Outcome {
         ..Default::default()
     })
 }
+
+/// A retryable failure (an I/O error).
+pub fn io() -> Outcome {
+    Outcome::Failed {
+        kind: "io".into(),
+        error: "disk".into(),
+        permanent: false,
+    }
+}

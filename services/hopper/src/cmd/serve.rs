@@ -171,6 +171,9 @@ pub struct ServiceArgs {
     /// Largest grid a job may have.
     #[arg(long, default_value_t = calib::DEFAULT_MAX_CASES)]
     pub max_cases: usize,
+    /// Most cases queued or running over all jobs (a job past it is refused with 429).
+    #[arg(long, default_value_t = 10 * calib::DEFAULT_MAX_CASES)]
+    pub max_open_cases: usize,
     /// Largest request body on user routes, bytes.
     #[arg(long, default_value_t = 4 << 20)]
     pub body_limit: usize,
@@ -191,6 +194,7 @@ impl ServiceArgs {
         api::Config {
             lease_secs: self.lease_secs,
             max_cases: self.max_cases,
+            max_open_cases: self.max_open_cases,
             body_limit: self.body_limit,
             // An empty variable (compose's `${X:-}`) means no token.
             user_token: self.user_token.clone().filter(|t| !t.is_empty()),
