@@ -17,7 +17,7 @@ info:
 servers:
   - url: http://127.0.0.1:8080
 security:
-  - bearer: []
+  - user: []
 paths:
   /healthz:
     get:
@@ -383,7 +383,8 @@ paths:
     post:
       summary: Lease the next queued case
       security:
-        - bearer: []
+        - worker: []
+        - user: []
       requestBody:
         required: true
         content:
@@ -441,6 +442,9 @@ paths:
       - {name: id, in: path, required: true, schema: {type: string}}
     post:
       summary: Renew a lease and report progress
+      security:
+        - worker: []
+        - user: []
       requestBody:
         required: true
         content:
@@ -472,6 +476,9 @@ paths:
       - {name: id, in: path, required: true, schema: {type: string}}
     post:
       summary: Hand a live lease back unfinished
+      security:
+        - worker: []
+        - user: []
       description: >-
         What a worker does on SIGTERM (preemption, scancel, shutdown): the case is queued
         again at once and the attempt spends none of the case's max_attempts. Only the live
@@ -505,6 +512,9 @@ paths:
       - {name: id, in: path, required: true, schema: {type: string}}
     post:
       summary: Post a case's result (accepted once per case id; later ones are duplicates)
+      security:
+        - worker: []
+        - user: []
       description: >-
         The lease token must be one of this case's attempts: the live lease, or one that
         expired without a result (a late `done` is accepted while the case has no result,
@@ -555,9 +565,14 @@ paths:
         "422": {$ref: "#/components/responses/Error"}
 components:
   securitySchemes:
-    bearer:
+    user:
       type: http
       scheme: bearer
+      description: The user token (`hopper serve --user-token`, `HOPPER_USER_TOKEN`).
+    worker:
+      type: http
+      scheme: bearer
+      description: The worker token (`hopper serve --worker-token`, `HOPPER_WORKER_TOKEN`).
   responses:
     Error:
       description: An error naming the field and the reason

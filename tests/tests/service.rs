@@ -315,12 +315,14 @@ async fn bad_input_is_4xx_and_changes_nothing() {
     server.shutdown().await;
 }
 
-/// `openapi.yaml`'s paths and methods, read by indentation (two spaces: a path, four: a method).
-fn openapi_routes() -> Vec<(String, String)> {
+/// `openapi.yaml`'s operations, read by indentation (two spaces: a path, four: a method),
+/// each with the access its `security` declares: `security: []` is open, the document's
+/// default is the user token, a `worker` requirement marks a worker route.
+fn openapi_routes() -> Vec<(String, String, String)> {
     let text =
         std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("../openapi.yaml"))
             .expect("openapi.yaml");
-    let mut out = Vec::new();
+    let mut out: Vec<(String, String, String)> = Vec::new();
     let mut in_paths = false;
     let mut path = None;
     for line in text.lines() {
@@ -336,7 +338,14 @@ fn openapi_routes() -> Vec<(String, String)> {
         } else if let Some(m) = line.strip_prefix("    ").filter(|l| !l.starts_with(' ')) {
             let m = m.trim_end().trim_end_matches(':');
             if ["get", "post", "put", "delete", "patch"].contains(&m) {
-                out.push((m.to_string(), path.clone().expect("a method under a path")));
+                let p = path.clone().expect("a method under a path");
+                out.push((m.to_string(), p, "user".to_string()));
+            }
+        } else if let Some(op) = out.last_mut() {
+            match line.trim() {
+                "security: []" => op.2 = "open".to_string(),
+                "- worker: []" => op.2 = "worker".to_string(),
+                _ => {}
             }
         }
     }
@@ -344,22 +353,51 @@ fn openapi_routes() -> Vec<(String, String)> {
     out
 }
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn router_and_openapi_agree() {
-    let mut spec = openapi_routes();
-    let mut routes: Vec<(String, String)> = api::ROUTES
-        .iter()
-        .map(|(m, p)| (m.to_string(), p.to_string()))
+/// The router's routes, with their access named as `openapi_routes` names it.
+fn router_routes() -> Vec<(String, String, String)> {
+    let mut routes: Vec<(String, String, String)> = api::routes()
+        .into_iter()
+        .map(|(m, p, access)| {
+            let access = match access {
+                api::Access::Open => "open",
+                api::Access::User => "user",
+                api::Access::WorkerResult | api::Access::WorkerSmall => "worker",
+            };
+            (m.to_string(), p.to_string(), access.to_string())
+        })
         .collect();
     routes.sort();
-    spec.dedup();
-    assert_eq!(spec, routes, "openapi.yaml and api::ROUTES differ");
+    routes
+}
+
+#[test]
+fn a_route_missing_from_either_side_is_named() {
+    let spec = openapi_routes();
+    let routes = router_routes();
+    let only_router: Vec<_> = routes.iter().filter(|r| !spec.contains(r)).collect();
+    let only_spec: Vec<_> = spec.iter().filter(|r| !routes.contains(r)).collect();
+    assert!(
+        only_router.is_empty() && only_spec.is_empty(),
+        "routes (method, path, access) only in the router: {only_router:?}; only in \
+         openapi.yaml: {only_spec:?}"
+    );
+    assert_eq!(spec.len(), routes.len(), "a route is listed twice");
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn router_and_openapi_agree() {
+    let routes = router_routes();
+    assert_eq!(
+        openapi_routes(),
+        routes,
+        "openapi.yaml and the router differ"
+    );
     // Every listed route is served by the router (no fallback), and an unlisted one is not.
     let dir = tempfile::tempdir().unwrap();
     let server = spawn_app(&dir.path().join("hopper.db"), api::Config::default()).await;
     let base = server.url();
     let c = reqwest::Client::new();
-    for (m, p) in &routes {
+    for (m, p, _) in &routes {
         let url = format!("{base}{}", p.replace("{id}", "x"));
         let method = reqwest::Method::from_bytes(m.to_uppercase().as_bytes()).unwrap();
         let r = c

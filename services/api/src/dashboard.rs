@@ -5,30 +5,17 @@
 
 use axum::http::header;
 use axum::response::{Html, IntoResponse, Response};
-use axum::routing::get;
-use axum::Router;
-
-use crate::SharedState;
 
 const PAGE: &str = include_str!("../assets/dashboard.html");
 const SCRIPT: &str = include_str!("../assets/dashboard.js");
 const STYLE: &str = include_str!("../assets/dashboard.css");
 
-pub fn pages() -> Router<SharedState> {
-    Router::new()
-        .route("/", get(page))
-        .route("/jobs/{id}", get(page))
-        .route("/cases/{id}", get(page))
-        .route("/assets/dashboard.js", get(script))
-        .route("/assets/dashboard.css", get(style))
-}
-
 /// The same shell for every page: the script picks the view from the path.
-async fn page() -> Html<&'static str> {
+pub(crate) async fn page() -> Html<&'static str> {
     Html(PAGE)
 }
 
-async fn script() -> Response {
+pub(crate) async fn script() -> Response {
     (
         [(header::CONTENT_TYPE, "text/javascript; charset=utf-8")],
         SCRIPT,
@@ -36,6 +23,6 @@ async fn script() -> Response {
         .into_response()
 }
 
-async fn style() -> Response {
+pub(crate) async fn style() -> Response {
     ([(header::CONTENT_TYPE, "text/css; charset=utf-8")], STYLE).into_response()
 }

@@ -26,7 +26,7 @@ use anyhow::Context;
 use tokio::sync::watch;
 
 pub use error::ApiError;
-pub use routes::{router, ROUTES};
+pub use routes::{router, routes, Access};
 pub use scheduler::{job_view, ranking_of, submit, JobView};
 pub use slurm::{SlurmConfig, SlurmError};
 

@@ -1,5 +1,6 @@
 //! The routes under `/v1`, `/healthz` and `/metrics`, bearer-token checks and body limits.
-//! `ROUTES` lists every route; a test holds it, the router and `openapi.yaml` together.
+//! `table()` lists every route once; the router is built from it, and a test holds it and
+//! `openapi.yaml` together in both directions.
 
 use std::sync::atomic::Ordering;
 
@@ -9,7 +10,7 @@ use axum::extract::{Path, Request, State};
 use axum::http::{header, StatusCode};
 use axum::middleware::{self, Next};
 use axum::response::{IntoResponse, Response};
-use axum::routing::{get, post};
+use axum::routing::MethodRouter;
 use axum::{Json, Router};
 use calib::wire::{
     HeartbeatRequest, HeartbeatResponse, LeaseRequest, LeaseResponse, Placement, ResultRequest,
@@ -27,85 +28,114 @@ use crate::error::{parse_json, Query};
 use crate::scheduler::{self, job_view};
 use crate::{ApiError, SharedState};
 
-/// Every route: (method, path) in OpenAPI's path syntax.
-pub const ROUTES: &[(&str, &str)] = &[
-    ("get", "/healthz"),
-    ("get", "/metrics"),
-    ("get", "/v1/datasets"),
-    ("post", "/v1/jobs"),
-    ("get", "/v1/jobs"),
-    ("get", "/v1/jobs/{id}"),
-    ("delete", "/v1/jobs/{id}"),
-    ("post", "/v1/jobs/{id}/cancel"),
-    ("get", "/v1/jobs/{id}/cases"),
-    ("get", "/v1/jobs/{id}/ranking"),
-    ("post", "/v1/jobs/{id}/diagnosis"),
-    ("get", "/v1/jobs/{id}/diagnosis"),
-    ("get", "/v1/cases/{id}"),
-    ("get", "/v1/cases/{id}/profile"),
-    ("get", "/v1/jobs/{id}/figures/{figure}"),
-    ("get", "/v1/jobs/{id}/report"),
-    ("get", "/v1/cases/{id}/figures/{figure}"),
-    ("get", "/"),
-    ("get", "/jobs/{id}"),
-    ("get", "/cases/{id}"),
-    ("get", "/assets/dashboard.js"),
-    ("get", "/assets/dashboard.css"),
-    ("post", "/v1/worker/lease"),
-    ("post", "/v1/worker/cases/{id}/heartbeat"),
-    ("post", "/v1/worker/cases/{id}/result"),
-    ("post", "/v1/worker/cases/{id}/release"),
-];
+/// Who may call a route: which token it needs and how large a body it may send.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Access {
+    /// Health, metrics and the dashboard's static pages: no token.
+    Open,
+    /// The user token; request bodies up to `Config::body_limit`.
+    User,
+    /// The worker token; bodies up to `Config::result_body_limit` (a run's result).
+    WorkerResult,
+    /// The worker token; bodies up to `bounds::SMALL_BODY_LIMIT` (a name and a token).
+    WorkerSmall,
+}
+
+/// One route: what `openapi.yaml` must list, and the handler that serves it.
+pub struct Route {
+    pub method: &'static str,
+    pub path: &'static str,
+    pub access: Access,
+    handler: MethodRouter<SharedState>,
+}
+
+/// `route!(Access method "path" => handler)`: the method is named once, for the table and
+/// for axum, so the two cannot disagree.
+macro_rules! route {
+    ($access:ident $method:ident $path:literal => $handler:expr) => {
+        Route {
+            method: stringify!($method),
+            path: $path,
+            access: Access::$access,
+            handler: axum::routing::$method($handler),
+        }
+    };
+}
+
+/// The route table, written once: the router is built from it and only from it, and a
+/// test holds it to `openapi.yaml` in both directions.
+fn table() -> Vec<Route> {
+    use crate::dashboard;
+    vec![
+        route!(Open get "/healthz" => healthz),
+        route!(Open get "/metrics" => metrics),
+        route!(Open get "/" => dashboard::page),
+        route!(Open get "/jobs/{id}" => dashboard::page),
+        route!(Open get "/cases/{id}" => dashboard::page),
+        route!(Open get "/assets/dashboard.js" => dashboard::script),
+        route!(Open get "/assets/dashboard.css" => dashboard::style),
+        route!(User get "/v1/datasets" => datasets),
+        route!(User post "/v1/jobs" => create_job),
+        route!(User get "/v1/jobs" => list_jobs),
+        route!(User get "/v1/jobs/{id}" => get_job),
+        route!(User delete "/v1/jobs/{id}" => delete_job),
+        route!(User post "/v1/jobs/{id}/cancel" => cancel_job),
+        route!(User get "/v1/jobs/{id}/cases" => job_cases),
+        route!(User get "/v1/jobs/{id}/ranking" => ranking),
+        route!(User post "/v1/jobs/{id}/diagnosis" => start_diagnosis),
+        route!(User get "/v1/jobs/{id}/diagnosis" => get_diagnosis),
+        route!(User get "/v1/cases/{id}" => get_case),
+        route!(User get "/v1/cases/{id}/profile" => case_profile),
+        route!(User get "/v1/jobs/{id}/figures/{figure}" => job_figure),
+        route!(User get "/v1/jobs/{id}/report" => job_report),
+        route!(User get "/v1/cases/{id}/figures/{figure}" => case_figure),
+        route!(WorkerSmall post "/v1/worker/lease" => lease),
+        route!(WorkerSmall post "/v1/worker/cases/{id}/heartbeat" => heartbeat),
+        route!(WorkerSmall post "/v1/worker/cases/{id}/release" => release),
+        route!(WorkerResult post "/v1/worker/cases/{id}/result" => post_result),
+    ]
+}
+
+/// Every route the router serves: (method, path, access) in OpenAPI's path syntax.
+pub fn routes() -> Vec<(&'static str, &'static str, Access)> {
+    table()
+        .into_iter()
+        .map(|r| (r.method, r.path, r.access))
+        .collect()
+}
+
+/// Wraps one access family's routes in its body limit.
+fn limited(r: Router<SharedState>, limit: usize) -> Router<SharedState> {
+    r.layer(axum::extract::DefaultBodyLimit::max(limit))
+        .layer(middleware::from_fn(move |req, next| {
+            limit_body(limit, req, next)
+        }))
+}
 
 pub fn router(state: SharedState) -> Router {
     let cfg = state.config.clone();
-    let user = Router::new()
-        .route("/v1/datasets", get(datasets))
-        .route("/v1/jobs", post(create_job).get(list_jobs))
-        .route("/v1/jobs/{id}", get(get_job).delete(delete_job))
-        .route("/v1/jobs/{id}/cancel", post(cancel_job))
-        .route("/v1/jobs/{id}/cases", get(job_cases))
-        .route("/v1/jobs/{id}/ranking", get(ranking))
-        .route(
-            "/v1/jobs/{id}/diagnosis",
-            post(start_diagnosis).get(get_diagnosis),
-        )
-        .route("/v1/cases/{id}", get(get_case))
-        .route("/v1/cases/{id}/profile", get(case_profile))
-        .route("/v1/jobs/{id}/figures/{figure}", get(job_figure))
-        .route("/v1/jobs/{id}/report", get(job_report))
-        .route("/v1/cases/{id}/figures/{figure}", get(case_figure))
-        .layer(axum::extract::DefaultBodyLimit::max(cfg.body_limit))
-        .layer(middleware::from_fn(move |req, next| {
-            limit_body(cfg.body_limit, req, next)
-        }))
+    let (mut open, mut user, mut result, mut small) =
+        (Router::new(), Router::new(), Router::new(), Router::new());
+    for r in table() {
+        let family = match r.access {
+            Access::Open => &mut open,
+            Access::User => &mut user,
+            Access::WorkerResult => &mut result,
+            Access::WorkerSmall => &mut small,
+        };
+        *family = std::mem::take(family).route(r.path, r.handler);
+    }
+    let user = limited(user, cfg.body_limit)
         .route_layer(middleware::from_fn_with_state(state.clone(), auth_user));
     // Leases, heartbeats and releases carry a name and a token: a small body limit, so only
     // the result route can make the server buffer a run's worth of data.
-    let small = crate::bounds::SMALL_BODY_LIMIT;
-    let worker_small = Router::new()
-        .route("/v1/worker/lease", post(lease))
-        .route("/v1/worker/cases/{id}/heartbeat", post(heartbeat))
-        .route("/v1/worker/cases/{id}/release", post(release))
-        .layer(axum::extract::DefaultBodyLimit::max(small))
-        .layer(middleware::from_fn(move |req, next| {
-            limit_body(small, req, next)
-        }))
+    let small = limited(small, crate::bounds::SMALL_BODY_LIMIT)
         .route_layer(middleware::from_fn_with_state(state.clone(), auth_worker));
-    let worker = Router::new()
-        .route("/v1/worker/cases/{id}/result", post(post_result))
-        .layer(axum::extract::DefaultBodyLimit::max(cfg.result_body_limit))
-        .layer(middleware::from_fn(move |req, next| {
-            limit_body(cfg.result_body_limit, req, next)
-        }))
-        .route_layer(middleware::from_fn_with_state(state.clone(), auth_worker))
-        .merge(worker_small);
-    Router::new()
-        .route("/healthz", get(healthz))
-        .route("/metrics", get(metrics))
-        .merge(crate::dashboard::pages())
-        .merge(user)
-        .merge(worker)
+    let result = limited(result, cfg.result_body_limit)
+        .route_layer(middleware::from_fn_with_state(state.clone(), auth_worker));
+    open.merge(user)
+        .merge(small)
+        .merge(result)
         .fallback(no_route)
         .method_not_allowed_fallback(no_method)
         .layer(middleware::from_fn_with_state(
