@@ -40,6 +40,7 @@ paths:
           content:
             application/json:
               schema: {$ref: "#/components/schemas/Error"}
+        "421": {$ref: "#/components/responses/Error"}
   /metrics:
     get:
       summary: Prometheus text metrics (cases per state, jobs, requests, leases, results)
@@ -50,6 +51,8 @@ paths:
           content:
             text/plain:
               schema: {type: string}
+        "421": {$ref: "#/components/responses/Error"}
+        "503": {$ref: "#/components/responses/Error"}
   /v1/datasets:
     get:
       summary: Bundled measured datasets, with their provenance
@@ -70,6 +73,10 @@ paths:
                         mass_flow_g_s: {type: number}
                         provenance: {type: string}
         "401": {$ref: "#/components/responses/Error"}
+        "400": {$ref: "#/components/responses/Error"}
+        "403": {$ref: "#/components/responses/Error"}
+        "421": {$ref: "#/components/responses/Error"}
+        "503": {$ref: "#/components/responses/Error"}
   /v1/jobs:
     post:
       summary: Create a job
@@ -101,11 +108,13 @@ paths:
         "422": {$ref: "#/components/responses/Error"}
         "415": {$ref: "#/components/responses/Error"}
         "429": {$ref: "#/components/responses/Error"}
+        "421": {$ref: "#/components/responses/Error"}
+        "503": {$ref: "#/components/responses/Error"}
     get:
       summary: List jobs, newest first, a page at a time (counts and progress aggregated in SQL)
       parameters:
         - {name: limit, in: query, schema: {type: integer, minimum: 1, maximum: 1000, default: 100}}
-        - {name: offset, in: query, schema: {type: integer, minimum: 0, default: 0}}
+        - {name: offset, in: query, schema: {type: integer, minimum: 0, maximum: 9007199254740991, default: 0}}
       responses:
         "200":
           description: Jobs
@@ -120,6 +129,11 @@ paths:
                   total: {type: integer, description: jobs in the store}
                   limit: {type: integer}
                   offset: {type: integer}
+        "400": {$ref: "#/components/responses/Error"}
+        "401": {$ref: "#/components/responses/Error"}
+        "403": {$ref: "#/components/responses/Error"}
+        "421": {$ref: "#/components/responses/Error"}
+        "503": {$ref: "#/components/responses/Error"}
   /v1/jobs/{id}:
     parameters:
       - {name: id, in: path, required: true, schema: {type: string}}
@@ -132,11 +146,22 @@ paths:
             application/json:
               schema: {$ref: "#/components/schemas/Job"}
         "404": {$ref: "#/components/responses/Error"}
+        "400": {$ref: "#/components/responses/Error"}
+        "401": {$ref: "#/components/responses/Error"}
+        "403": {$ref: "#/components/responses/Error"}
+        "421": {$ref: "#/components/responses/Error"}
+        "503": {$ref: "#/components/responses/Error"}
     delete:
       summary: Delete a job (its finished cases stay stored for reuse)
       responses:
         "204": {description: Deleted}
         "404": {$ref: "#/components/responses/Error"}
+        "400": {$ref: "#/components/responses/Error"}
+        "401": {$ref: "#/components/responses/Error"}
+        "403": {$ref: "#/components/responses/Error"}
+        "415": {$ref: "#/components/responses/Error"}
+        "421": {$ref: "#/components/responses/Error"}
+        "503": {$ref: "#/components/responses/Error"}
   /v1/jobs/{id}/cancel:
     parameters:
       - {name: id, in: path, required: true, schema: {type: string}}
@@ -149,6 +174,12 @@ paths:
             application/json:
               schema: {$ref: "#/components/schemas/Job"}
         "404": {$ref: "#/components/responses/Error"}
+        "400": {$ref: "#/components/responses/Error"}
+        "401": {$ref: "#/components/responses/Error"}
+        "403": {$ref: "#/components/responses/Error"}
+        "415": {$ref: "#/components/responses/Error"}
+        "421": {$ref: "#/components/responses/Error"}
+        "503": {$ref: "#/components/responses/Error"}
   /v1/jobs/{id}/cases:
     parameters:
       - {name: id, in: path, required: true, schema: {type: string}}
@@ -156,7 +187,7 @@ paths:
       summary: The job's cases with their results and objectives, a page at a time
       parameters:
         - {name: limit, in: query, schema: {type: integer, minimum: 1, maximum: 1000, default: 100}}
-        - {name: offset, in: query, schema: {type: integer, minimum: 0, default: 0}}
+        - {name: offset, in: query, schema: {type: integer, minimum: 0, maximum: 9007199254740991, default: 0}}
       responses:
         "200":
           description: Cases in grid order
@@ -173,13 +204,18 @@ paths:
                   limit: {type: integer}
                   offset: {type: integer}
         "404": {$ref: "#/components/responses/Error"}
+        "400": {$ref: "#/components/responses/Error"}
+        "401": {$ref: "#/components/responses/Error"}
+        "403": {$ref: "#/components/responses/Error"}
+        "421": {$ref: "#/components/responses/Error"}
+        "503": {$ref: "#/components/responses/Error"}
   /v1/jobs/{id}/ranking:
     parameters:
       - {name: id, in: path, required: true, schema: {type: string}}
     get:
       summary: The ranking, best first (stored when the job finishes, partial while it runs)
       parameters:
-        - {name: limit, in: query, description: only the first entries, schema: {type: integer, minimum: 0}}
+        - {name: limit, in: query, description: only the first entries, schema: {type: integer, minimum: 0, maximum: 1000000}}
       responses:
         "200":
           description: Ranking
@@ -187,6 +223,11 @@ paths:
             application/json:
               schema: {$ref: "#/components/schemas/Ranking"}
         "404": {$ref: "#/components/responses/Error"}
+        "400": {$ref: "#/components/responses/Error"}
+        "401": {$ref: "#/components/responses/Error"}
+        "403": {$ref: "#/components/responses/Error"}
+        "421": {$ref: "#/components/responses/Error"}
+        "503": {$ref: "#/components/responses/Error"}
   /v1/jobs/{id}/diagnosis:
     parameters:
       - {name: id, in: path, required: true, schema: {type: string}}
@@ -211,6 +252,13 @@ paths:
         "404": {$ref: "#/components/responses/Error"}
         "409": {$ref: "#/components/responses/Error"}
         "422": {$ref: "#/components/responses/Error"}
+        "400": {$ref: "#/components/responses/Error"}
+        "401": {$ref: "#/components/responses/Error"}
+        "403": {$ref: "#/components/responses/Error"}
+        "413": {$ref: "#/components/responses/Error"}
+        "415": {$ref: "#/components/responses/Error"}
+        "421": {$ref: "#/components/responses/Error"}
+        "503": {$ref: "#/components/responses/Error"}
     get:
       summary: The newest diagnosis of a job; the answer once state is done
       responses:
@@ -220,6 +268,11 @@ paths:
             application/json:
               schema: {$ref: "#/components/schemas/Diagnosis"}
         "404": {$ref: "#/components/responses/Error"}
+        "400": {$ref: "#/components/responses/Error"}
+        "401": {$ref: "#/components/responses/Error"}
+        "403": {$ref: "#/components/responses/Error"}
+        "421": {$ref: "#/components/responses/Error"}
+        "503": {$ref: "#/components/responses/Error"}
   /v1/cases/{id}:
     parameters:
       - {name: id, in: path, required: true, schema: {type: string, description: SHA-256 of the simulator version and the spec}}
@@ -257,6 +310,11 @@ paths:
                     type: array
                     items: {$ref: "#/components/schemas/Run"}
         "404": {$ref: "#/components/responses/Error"}
+        "400": {$ref: "#/components/responses/Error"}
+        "401": {$ref: "#/components/responses/Error"}
+        "403": {$ref: "#/components/responses/Error"}
+        "421": {$ref: "#/components/responses/Error"}
+        "503": {$ref: "#/components/responses/Error"}
   /v1/cases/{id}/profile:
     parameters:
       - {name: id, in: path, required: true, schema: {type: string}}
@@ -269,6 +327,11 @@ paths:
             text/csv:
               schema: {type: string}
         "404": {$ref: "#/components/responses/Error"}
+        "400": {$ref: "#/components/responses/Error"}
+        "401": {$ref: "#/components/responses/Error"}
+        "403": {$ref: "#/components/responses/Error"}
+        "421": {$ref: "#/components/responses/Error"}
+        "503": {$ref: "#/components/responses/Error"}
   /v1/jobs/{id}/figures/{figure}:
     parameters:
       - {name: id, in: path, required: true, schema: {type: string}}
@@ -295,6 +358,11 @@ paths:
             image/svg+xml:
               schema: {type: string}
         "404": {$ref: "#/components/responses/Error"}
+        "400": {$ref: "#/components/responses/Error"}
+        "401": {$ref: "#/components/responses/Error"}
+        "403": {$ref: "#/components/responses/Error"}
+        "421": {$ref: "#/components/responses/Error"}
+        "503": {$ref: "#/components/responses/Error"}
   /v1/jobs/{id}/report:
     parameters:
       - {name: id, in: path, required: true, schema: {type: string}}
@@ -307,6 +375,11 @@ paths:
             text/html:
               schema: {type: string}
         "404": {$ref: "#/components/responses/Error"}
+        "400": {$ref: "#/components/responses/Error"}
+        "401": {$ref: "#/components/responses/Error"}
+        "403": {$ref: "#/components/responses/Error"}
+        "421": {$ref: "#/components/responses/Error"}
+        "503": {$ref: "#/components/responses/Error"}
   /v1/cases/{id}/figures/{figure}:
     parameters:
       - {name: id, in: path, required: true, schema: {type: string}}
@@ -325,6 +398,11 @@ paths:
             image/svg+xml:
               schema: {type: string}
         "404": {$ref: "#/components/responses/Error"}
+        "400": {$ref: "#/components/responses/Error"}
+        "401": {$ref: "#/components/responses/Error"}
+        "403": {$ref: "#/components/responses/Error"}
+        "421": {$ref: "#/components/responses/Error"}
+        "503": {$ref: "#/components/responses/Error"}
   /:
     get:
       summary: The dashboard (job list); the page reads the API with the user's token
@@ -335,6 +413,7 @@ paths:
           content:
             text/html:
               schema: {type: string}
+        "421": {$ref: "#/components/responses/Error"}
   /jobs/{id}:
     parameters:
       - {name: id, in: path, required: true, schema: {type: string}}
@@ -347,6 +426,7 @@ paths:
           content:
             text/html:
               schema: {type: string}
+        "421": {$ref: "#/components/responses/Error"}
   /cases/{id}:
     parameters:
       - {name: id, in: path, required: true, schema: {type: string}}
@@ -359,6 +439,7 @@ paths:
           content:
             text/html:
               schema: {type: string}
+        "421": {$ref: "#/components/responses/Error"}
   /assets/dashboard.js:
     get:
       summary: The dashboard's script
@@ -369,6 +450,7 @@ paths:
           content:
             text/javascript:
               schema: {type: string}
+        "421": {$ref: "#/components/responses/Error"}
   /assets/dashboard.css:
     get:
       summary: The dashboard's stylesheet
@@ -379,6 +461,7 @@ paths:
           content:
             text/css:
               schema: {type: string}
+        "421": {$ref: "#/components/responses/Error"}
   /v1/worker/lease:
     post:
       summary: Lease the next queued case
@@ -394,16 +477,16 @@ paths:
               additionalProperties: false
               required: [worker]
               properties:
-                worker: {type: string, minLength: 1, maxLength: 128}
-                job_id: {type: string, maxLength: 128, description: lease only this job's cases (the Slurm launcher's workers serve one job each)}
+                worker: {type: string, minLength: 1, maxLength: 128, pattern: '^[^\x00-\x1f\x7f-\x9f]*$', description: no control characters}
+                job_id: {type: [string, "null"], maxLength: 128, pattern: '^[^\x00-\x1f\x7f-\x9f]*$', description: lease only this job's cases (the Slurm launcher's workers serve one job each)}
                 time_left_s:
-                  type: number
+                  type: [number, "null"]
                   description: >-
                     seconds of walltime the worker has left; cases of a job whose longest
                     finished case took longer are not leased
-                placement: {$ref: "#/components/schemas/Placement"}
+                placement: {$ref: "#/components/schemas/OptionalPlacement"}
                 simulator_version:
-                  type: string
+                  type: [string, "null"]
                   description: >-
                     the worker's simulator version; an API of another version answers 409
                     simulator_mismatch (a case id names its simulator version)
@@ -437,6 +520,10 @@ paths:
         "413": {$ref: "#/components/responses/Error"}
         "415": {$ref: "#/components/responses/Error"}
         "422": {$ref: "#/components/responses/Error"}
+        "400": {$ref: "#/components/responses/Error"}
+        "403": {$ref: "#/components/responses/Error"}
+        "421": {$ref: "#/components/responses/Error"}
+        "503": {$ref: "#/components/responses/Error"}
   /v1/worker/cases/{id}/heartbeat:
     parameters:
       - {name: id, in: path, required: true, schema: {type: string}}
@@ -454,10 +541,10 @@ paths:
               additionalProperties: false
               required: [lease_token]
               properties:
-                lease_token: {type: string, minLength: 1, maxLength: 128}
-                progress: {type: number, minimum: 0, maximum: 1}
-                phase: {type: string, enum: [filling, warmup, measuring]}
-                placement: {$ref: "#/components/schemas/Placement"}
+                lease_token: {type: string, minLength: 1, maxLength: 128, pattern: '^[^\x00-\x1f\x7f-\x9f]*$'}
+                progress: {type: [number, "null"], minimum: 0, maximum: 1}
+                phase: {type: [string, "null"], enum: [filling, warmup, measuring, null]}
+                placement: {$ref: "#/components/schemas/OptionalPlacement"}
       responses:
         "200":
           description: Outcome
@@ -471,6 +558,11 @@ paths:
         "413": {$ref: "#/components/responses/Error"}
         "415": {$ref: "#/components/responses/Error"}
         "422": {$ref: "#/components/responses/Error"}
+        "400": {$ref: "#/components/responses/Error"}
+        "403": {$ref: "#/components/responses/Error"}
+        "404": {$ref: "#/components/responses/Error"}
+        "421": {$ref: "#/components/responses/Error"}
+        "503": {$ref: "#/components/responses/Error"}
   /v1/worker/cases/{id}/release:
     parameters:
       - {name: id, in: path, required: true, schema: {type: string}}
@@ -492,7 +584,7 @@ paths:
               additionalProperties: false
               required: [lease_token]
               properties:
-                lease_token: {type: string, minLength: 1, maxLength: 128}
+                lease_token: {type: string, minLength: 1, maxLength: 128, pattern: '^[^\x00-\x1f\x7f-\x9f]*$'}
       responses:
         "200":
           description: Outcome
@@ -507,6 +599,10 @@ paths:
         "413": {$ref: "#/components/responses/Error"}
         "415": {$ref: "#/components/responses/Error"}
         "422": {$ref: "#/components/responses/Error"}
+        "400": {$ref: "#/components/responses/Error"}
+        "403": {$ref: "#/components/responses/Error"}
+        "421": {$ref: "#/components/responses/Error"}
+        "503": {$ref: "#/components/responses/Error"}
   /v1/worker/cases/{id}/result:
     parameters:
       - {name: id, in: path, required: true, schema: {type: string}}
@@ -525,30 +621,9 @@ paths:
         content:
           application/json:
             schema:
-              type: object
-              additionalProperties: false
-              required: [lease_token, outcome]
-              properties:
-                lease_token: {type: string, minLength: 1, maxLength: 128}
-                outcome: {type: string, enum: [done, failed]}
-                result:
-                  type: object
-                  description: >-
-                    hopper RunResult (done); its simulator_version must be the API's (else
-                    409 simulator_mismatch)
-                profile_csv: {type: string}
-                fit:
-                  type: object
-                  properties:
-                    a0: {type: number}
-                    a1: {type: number}
-                    b0: {type: number}
-                    b1: {type: number}
-                fit_error: {type: string}
-                error_kind: {type: string, pattern: "^[a-z0-9_]{1,64}$", description: "non_finite, blown_up_overlap, not_settled, no_flow, invalid_spec, io, …"}
-                error: {type: string, description: kept up to 4096 bytes (longer ones are cut and marked)}
-                permanent: {type: boolean, description: retrying would fail the same way}
-                placement: {$ref: "#/components/schemas/Placement"}
+              oneOf:
+                - $ref: "#/components/schemas/DoneResult"
+                - $ref: "#/components/schemas/FailedResult"
       responses:
         "200":
           description: Outcome
@@ -563,6 +638,11 @@ paths:
         "413": {$ref: "#/components/responses/Error"}
         "415": {$ref: "#/components/responses/Error"}
         "422": {$ref: "#/components/responses/Error"}
+        "400": {$ref: "#/components/responses/Error"}
+        "401": {$ref: "#/components/responses/Error"}
+        "403": {$ref: "#/components/responses/Error"}
+        "421": {$ref: "#/components/responses/Error"}
+        "503": {$ref: "#/components/responses/Error"}
 components:
   securitySchemes:
     user:
@@ -592,27 +672,27 @@ components:
       additionalProperties: false
       description: Every field is optional; the empty job is the paper's 27 cases at the quick preset on the bundled data.
       properties:
-        name: {type: string}
-        preset: {type: string, enum: [smoke, quick, standard, paper], default: quick}
+        name: {type: [string, "null"]}
+        preset: {type: [string, "null"], enum: [smoke, quick, standard, paper, null], default: quick}
         system:
           type: object
           additionalProperties: false
           properties:
-            d_mean_mm: {type: number}
-            d_sd_mm: {type: number}
-            rho_kg_m3: {type: number}
-            theta_w_deg: {type: number}
-            b_cm: {type: number}
-            d0_cm: {type: number}
-            height_cm: {type: number}
-            front_back_walls: {type: boolean}
-            grit: {type: integer}
+            d_mean_mm: {type: [number, "null"]}
+            d_sd_mm: {type: [number, "null"]}
+            rho_kg_m3: {type: [number, "null"]}
+            theta_w_deg: {type: [number, "null"]}
+            b_cm: {type: [number, "null"]}
+            d0_cm: {type: [number, "null"]}
+            height_cm: {type: [number, "null"]}
+            front_back_walls: {type: [boolean, "null"]}
+            grit: {type: [integer, "null"], minimum: 0, maximum: 4294967295}
         overrides:
           type: object
           description: Any case-spec parameter by its paper name (mu_r, e, warmup_s, measure_s, …).
           additionalProperties: true
         grid:
-          type: object
+          type: [object, "null"]
           description: Values per parameter; the cases are the Cartesian product (default mu_g × mu_p × mu_w of the paper).
           additionalProperties:
             type: array
@@ -621,20 +701,20 @@ components:
           type: object
           additionalProperties: false
           properties:
-            dataset: {type: string, enum: [gs15-d25-smooth]}
-            profile_csv: {type: string, description: "polar r_cm,theta_deg,vr_cm_s[,vr_se_cm_s,vtheta_cm_s,vtheta_se_cm_s,dr_cm,dtheta_deg] on any grid, or Cartesian x_cm,y_cm,vx_cm_s,vy_cm_s[,vx_se_cm_s,vy_se_cm_s] (origin at the orifice centre, y up)"}
-            mass_flow_g_s: {type: number, exclusiveMinimum: 0}
-        seed: {type: integer, minimum: 0}
+            dataset: {type: [string, "null"], enum: [gs15-d25-smooth, null]}
+            profile_csv: {type: [string, "null"], description: "polar r_cm,theta_deg,vr_cm_s[,vr_se_cm_s,vtheta_cm_s,vtheta_se_cm_s,dr_cm,dtheta_deg] on any grid, or Cartesian x_cm,y_cm,vx_cm_s,vy_cm_s[,vx_se_cm_s,vy_se_cm_s] (origin at the orifice centre, y up)"}
+            mass_flow_g_s: {type: [number, "null"], exclusiveMinimum: 0}
+        seed: {type: [integer, "null"], minimum: 0, maximum: 18446744073709551615}
         ranking:
           type: object
           additionalProperties: false
           properties:
-            mass_flow_tolerance: {type: number, default: 0.05}
+            mass_flow_tolerance: {type: number, exclusiveMinimum: 0, exclusiveMaximum: 1, default: 0.05}
             metric: {type: string, enum: [rmse, chi2, score], default: rmse}
-            r_min_cm: {type: [number, "null"]}
-            r_max_cm: {type: [number, "null"]}
-            field_tolerance: {type: number, default: 0.05}
-        max_attempts: {type: integer, minimum: 1, maximum: 20, default: 3}
+            r_min_cm: {type: [number, "null"], exclusiveMinimum: 0}
+            r_max_cm: {type: [number, "null"], exclusiveMinimum: 0, description: must exceed r_min_cm}
+            field_tolerance: {type: number, exclusiveMinimum: 0, default: 0.05}
+        max_attempts: {type: [integer, "null"], minimum: 1, maximum: 20, default: 3}
     CaseState:
       type: string
       enum: [queued, running, done, failed, cancelled]
@@ -687,9 +767,9 @@ components:
       additionalProperties: false
       description: where a worker runs
       properties:
-        host: {type: [string, "null"], maxLength: 128}
-        slurm_job_id: {type: [string, "null"], maxLength: 128, description: "SLURM_ARRAY_JOB_ID for an array task, else SLURM_JOB_ID"}
-        slurm_array_task_id: {type: [integer, "null"], minimum: 0}
+        host: {type: [string, "null"], maxLength: 128, pattern: '^[^\x00-\x1f\x7f-\x9f]*$'}
+        slurm_job_id: {type: [string, "null"], maxLength: 128, pattern: '^[^\x00-\x1f\x7f-\x9f]*$', description: "SLURM_ARRAY_JOB_ID for an array task, else SLURM_JOB_ID"}
+        slurm_array_task_id: {type: [integer, "null"], minimum: 0, maximum: 9223372036854775807}
     Run:
       type: object
       description: one attempt at a case (one lease)
@@ -792,16 +872,85 @@ components:
         field_error: {type: string}
         error_kind: {type: string}
         error: {type: string}
+    DoneResult:
+      type: object
+      additionalProperties: false
+      description: a finished run
+      required: [lease_token, outcome, result, profile_csv]
+      properties:
+        lease_token: {type: string, minLength: 1, maxLength: 128, pattern: '^[^\x00-\x1f\x7f-\x9f]*$'}
+        outcome: {const: done}
+        result:
+          type: object
+          description: >-
+            hopper RunResult; its simulator_version must be the API's (else 409
+            simulator_mismatch)
+          required: [simulator_version, mass_flow_g_s]
+          properties:
+            simulator_version: {type: string}
+            mass_flow_g_s: {type: number}
+            mass_flow_se_g_s: {type: number}
+            wall_time_s: {type: number}
+        profile_csv: {type: string}
+        error_kind: {type: [string, "null"]}
+        fit:
+          oneOf:
+            - type: object
+              additionalProperties: false
+              required: [a0, a1, b0, b1]
+              description: eq. (1) fitted to the run's profile (absent when the fit failed, see fit_error)
+              properties:
+                a0: {type: number}
+                a1: {type: number}
+                b0: {type: number}
+                b1: {type: number}
+            - type: "null"
+        fit_error: {type: [string, "null"]}
+        error: {type: [string, "null"], description: kept up to 4096 bytes (longer ones are cut and marked)}
+        permanent: {type: boolean, description: retrying would fail the same way}
+        placement: {$ref: "#/components/schemas/OptionalPlacement"}
+    FailedResult:
+      type: object
+      additionalProperties: false
+      description: a run that failed
+      required: [lease_token, outcome]
+      properties:
+        lease_token: {type: string, minLength: 1, maxLength: 128, pattern: '^[^\x00-\x1f\x7f-\x9f]*$'}
+        outcome: {const: failed}
+        result: {type: [object, "null"], description: ignored}
+        profile_csv: {type: [string, "null"], description: ignored}
+        error_kind: {type: [string, "null"], pattern: "^[a-z0-9_]{1,64}$", description: "non_finite, blown_up_overlap, not_settled, no_flow, invalid_spec, io, …"}
+        fit:
+          oneOf:
+            - type: object
+              additionalProperties: false
+              required: [a0, a1, b0, b1]
+              description: eq. (1) fitted to the run's profile (absent when the fit failed, see fit_error)
+              properties:
+                a0: {type: number}
+                a1: {type: number}
+                b0: {type: number}
+                b1: {type: number}
+            - type: "null"
+        fit_error: {type: [string, "null"]}
+        error: {type: [string, "null"], description: kept up to 4096 bytes (longer ones are cut and marked)}
+        permanent: {type: boolean, description: retrying would fail the same way}
+        placement: {$ref: "#/components/schemas/OptionalPlacement"}
+    OptionalPlacement:
+      oneOf:
+        - $ref: "#/components/schemas/Placement"
+        - type: "null"
     DiagnosisOptions:
       type: object
       additionalProperties: false
       properties:
-        alpha: {type: number, default: 0.01, description: significance level (within-noise test; each candidate after Bonferroni)}
-        mass_flow_se_g_s: {type: [number, "null"], description: standard error of the measured ṁ (default 1 % of it)}
+        alpha: {type: number, exclusiveMinimum: 0, exclusiveMaximum: 0.5, default: 0.01, description: significance level (within-noise test; each candidate after Bonferroni)}
+        mass_flow_se_g_s: {type: [number, "null"], exclusiveMinimum: 0, description: standard error of the measured ṁ (default 1 % of it)}
         effects:
           type: [array, "null"]
-          items: {$ref: "#/components/schemas/Effect"}
-          description: only these candidates (default every one the model lacks)
+          minItems: 1
+          items: {type: string, enum: [rolling_resistance, cohesion, glass_friction, rough_sidewalls, polydispersity]}
+          description: only these candidates (default every one the model lacks; `none` is an answer, not a candidate)
         recalibrate_friction: {type: boolean, default: true}
     Effect:
       type: string
@@ -818,7 +967,8 @@ components:
         options: {$ref: "#/components/schemas/DiagnosisOptions"}
         best_case_id: {type: string}
         probe_jobs: {type: object, additionalProperties: {type: string}, description: effect → probe job id}
-        recalibration_job_id: {type: [string, "null"]}
+        recalibration_jobs: {type: object, additionalProperties: {type: string}, description: contender effect → its recalibration job id}
+        recalibration_job_id: {type: [string, "null"], description: the recalibration job of the effect found}
         cases_finished: {type: integer}
         cases_total: {type: integer}
         error: {type: [string, "null"]}

@@ -276,7 +276,8 @@ async fn diagnosis_names_the_hidden_effect_and_nothing_for_a_control() {
             .json(&json!({})),
     )
     .await;
-    assert_eq!(status, 422, "{e}");
+    assert_eq!(status, 409, "{e}");
+    assert_eq!(e["error"], "not_diagnosable", "{e}");
     assert_eq!(e["field"], "measured.profile_csv", "{e}");
     assert!(
         e["reason"]

@@ -57,6 +57,144 @@ pub fn datasets() -> Vec<Dataset> {
     }]
 }
 
+/// Integer fields of a request as JSON Schema reads them: `11.0` is the integer 11 (a
+/// client that holds every number as a double, JavaScript's, sends it so, and
+/// `openapi.yaml`'s `type: integer` admits it), `11.5` is not.
+pub mod integer {
+    use serde::{Deserialize, Deserializer};
+
+    pub fn option<'de, D, T>(d: D) -> Result<Option<T>, D::Error>
+    where
+        D: Deserializer<'de>,
+        T: TryFrom<u64>,
+    {
+        use serde::de::Error;
+        let Some(n) = Option::<serde_json::Number>::deserialize(d)? else {
+            return Ok(None);
+        };
+        let whole = n.as_u64().or_else(|| {
+            n.as_f64()
+                .filter(|x| x.fract() == 0.0 && *x >= 0.0 && *x < 18_446_744_073_709_551_616.0)
+                .map(|x| x as u64)
+        });
+        let v = whole
+            .ok_or_else(|| D::Error::custom(format!("expected a whole number ≥ 0, got {n}")))?;
+        T::try_from(v)
+            .map(Some)
+            .map_err(|_| D::Error::custom(format!("{n} is too large")))
+    }
+
+    #[cfg(test)]
+    mod tests {
+        #[derive(serde::Deserialize)]
+        struct T {
+            #[serde(default, deserialize_with = "super::option")]
+            n: Option<u32>,
+        }
+        fn n(json: &str) -> Result<Option<u32>, String> {
+            serde_json::from_str::<T>(json)
+                .map(|t| t.n)
+                .map_err(|e| e.to_string())
+        }
+
+        #[test]
+        fn whole_doubles_are_integers_and_fractions_are_not() {
+            assert_eq!(n(r#"{"n": 11}"#), Ok(Some(11)));
+            assert_eq!(n(r#"{"n": 11.0}"#), Ok(Some(11)));
+            assert_eq!(n(r#"{}"#), Ok(None));
+            assert_eq!(n(r#"{"n": null}"#), Ok(None));
+            assert!(n(r#"{"n": 11.5}"#)
+                .expect_err("11.5")
+                .contains("whole number"));
+            assert!(n(r#"{"n": -1}"#).expect_err("-1").contains("whole number"));
+            assert!(n(r#"{"n": 4294967296}"#)
+                .expect_err("2^32")
+                .contains("too large"));
+            assert!(n(r#"{"n": "3"}"#).is_err());
+        }
+    }
+}
+
+/// Nested objects of a request as JSON Schema reads them: an object and nothing else. serde's
+/// derived structs also take an array of their fields in order (`"placement": [null, null]`),
+/// which `openapi.yaml` does not admit and no client means.
+pub mod object {
+    use std::marker::PhantomData;
+
+    use serde::de::value::MapAccessDeserializer;
+    use serde::de::{MapAccess, Visitor};
+    use serde::{Deserialize, Deserializer};
+
+    struct Map<T>(PhantomData<T>);
+
+    impl<'de, T: Deserialize<'de>> Visitor<'de> for Map<T> {
+        type Value = T;
+        fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+            f.write_str("a JSON object")
+        }
+        fn visit_map<A: MapAccess<'de>>(self, map: A) -> Result<T, A::Error> {
+            T::deserialize(MapAccessDeserializer::new(map))
+        }
+    }
+
+    struct OptionMap<T>(PhantomData<T>);
+
+    impl<'de, T: Deserialize<'de>> Visitor<'de> for OptionMap<T> {
+        type Value = Option<T>;
+        fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+            f.write_str("a JSON object or null")
+        }
+        fn visit_none<E>(self) -> Result<Option<T>, E> {
+            Ok(None)
+        }
+        fn visit_unit<E>(self) -> Result<Option<T>, E> {
+            Ok(None)
+        }
+        fn visit_some<D: Deserializer<'de>>(self, d: D) -> Result<Option<T>, D::Error> {
+            required(d).map(Some)
+        }
+    }
+
+    pub fn required<'de, D: Deserializer<'de>, T: Deserialize<'de>>(d: D) -> Result<T, D::Error> {
+        d.deserialize_map(Map(PhantomData))
+    }
+
+    pub fn option<'de, D: Deserializer<'de>, T: Deserialize<'de>>(
+        d: D,
+    ) -> Result<Option<T>, D::Error> {
+        d.deserialize_option(OptionMap(PhantomData))
+    }
+
+    #[cfg(test)]
+    mod tests {
+        #[derive(Debug, Default, serde::Deserialize, PartialEq)]
+        struct Inner {
+            #[serde(default)]
+            a: Option<u32>,
+        }
+        #[derive(Debug, serde::Deserialize)]
+        struct T {
+            #[serde(default, deserialize_with = "super::option")]
+            o: Option<Inner>,
+            #[serde(default, deserialize_with = "super::required")]
+            r: Inner,
+        }
+
+        #[test]
+        fn objects_pass_and_arrays_do_not() {
+            let t: T = serde_json::from_str(r#"{"o": {"a": 1}, "r": {}}"#).expect("objects");
+            assert_eq!(t.o, Some(Inner { a: Some(1) }));
+            let t: T = serde_json::from_str(r#"{"o": null}"#).expect("null");
+            assert_eq!((t.o, t.r), (None, Inner::default()));
+            // Derived, these would be read as {a: null}.
+            let e = serde_json::from_str::<T>(r#"{"o": [null]}"#).expect_err("array o");
+            assert!(e.to_string().contains("a JSON object"), "{e}");
+            let e = serde_json::from_str::<T>(r#"{"r": [null]}"#).expect_err("array r");
+            assert!(e.to_string().contains("a JSON object"), "{e}");
+        }
+    }
+}
+
 /// The system of a job: particles, hopper, walls. Every field is optional and overrides the
 /// preset's value.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
@@ -78,7 +216,11 @@ pub struct System {
     pub height_cm: Option<f64>,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub front_back_walls: Option<bool>,
-    #[serde(skip_serializing_if = "Option::is_none")]
+    #[serde(
+        default,
+        skip_serializing_if = "Option::is_none",
+        deserialize_with = "integer::option"
+    )]
     pub grit: Option<u32>,
 }
 
@@ -141,7 +283,7 @@ pub struct JobRequest {
     pub name: Option<String>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub preset: Option<String>,
-    #[serde(default)]
+    #[serde(default, deserialize_with = "object::required")]
     pub system: System,
     /// Any case-spec parameter by its paper name (see `hopper simulate --set`).
     #[serde(default)]
@@ -150,13 +292,21 @@ pub struct JobRequest {
     /// axis. Default: μg ∈ {0.10, 0.15, 0.20} × μp ∈ {0.4, 0.5, 0.6} × μw ∈ {0.4, 0.5, 0.6}.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub grid: Option<BTreeMap<String, Vec<Value>>>,
-    #[serde(default)]
+    #[serde(default, deserialize_with = "object::required")]
     pub measured: Measured,
-    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[serde(
+        default,
+        skip_serializing_if = "Option::is_none",
+        deserialize_with = "integer::option"
+    )]
     pub seed: Option<u64>,
-    #[serde(default)]
+    #[serde(default, deserialize_with = "object::required")]
     pub ranking: RankingOptions,
-    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[serde(
+        default,
+        skip_serializing_if = "Option::is_none",
+        deserialize_with = "integer::option"
+    )]
     pub max_attempts: Option<u32>,
 }
 
@@ -945,7 +1095,7 @@ pub mod wire {
         #[serde(default)]
         pub slurm_job_id: Option<String>,
         /// `SLURM_ARRAY_TASK_ID`.
-        #[serde(default)]
+        #[serde(default, deserialize_with = "crate::integer::option")]
         pub slurm_array_task_id: Option<i64>,
     }
 
@@ -961,7 +1111,7 @@ pub mod wire {
         /// cases took longer is not leased (it would be killed mid-run and burn an attempt).
         #[serde(default)]
         pub time_left_s: Option<f64>,
-        #[serde(default)]
+        #[serde(default, deserialize_with = "crate::object::option")]
         pub placement: Option<Placement>,
         /// The worker's `hopper::SIMULATOR_VERSION`: an API of another version refuses it.
         #[serde(default)]
@@ -1031,7 +1181,7 @@ pub mod wire {
         pub progress: Option<f64>,
         #[serde(default)]
         pub phase: Option<String>,
-        #[serde(default)]
+        #[serde(default, deserialize_with = "crate::object::option")]
         pub placement: Option<Placement>,
     }
 
@@ -1060,7 +1210,7 @@ pub mod wire {
         pub result: Option<Value>,
         #[serde(default)]
         pub profile_csv: Option<String>,
-        #[serde(default)]
+        #[serde(default, deserialize_with = "crate::object::option")]
         pub fit: Option<Fit>,
         #[serde(default)]
         pub fit_error: Option<String>,
@@ -1072,7 +1222,7 @@ pub mod wire {
         /// Failed: retrying would fail the same way.
         #[serde(default)]
         pub permanent: bool,
-        #[serde(default)]
+        #[serde(default, deserialize_with = "crate::object::option")]
         pub placement: Option<Placement>,
     }
 

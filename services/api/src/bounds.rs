@@ -20,10 +20,13 @@ pub const MAX_ERROR: usize = 4096;
 pub const PHASES: &[&str] = &["filling", "warmup", "measuring"];
 
 fn string(field: &str, v: &str, max: usize) -> Result<(), ApiError> {
-    if v.len() > max {
+    // Characters, as JSON Schema's maxLength counts them (`openapi.yaml` gives the same
+    // number): at most 4 bytes each, so the stored size stays bounded.
+    let n = v.chars().count();
+    if n > max {
         return Err(ApiError::invalid(
             field,
-            format!("must be at most {max} bytes, got {}", v.len()),
+            format!("must be at most {max} characters, got {n}"),
         ));
     }
     if v.chars().any(char::is_control) {

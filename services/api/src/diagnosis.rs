@@ -152,6 +152,17 @@ fn conflict(reason: impl Into<String>) -> ApiError {
     )
 }
 
+/// The job's own stored data cannot be diagnosed: a 409 (the request was valid; the job is
+/// what stands in the way), naming the job's field.
+fn undiagnosable(field: &str, reason: impl Into<String>) -> ApiError {
+    ApiError::new(
+        axum::http::StatusCode::CONFLICT,
+        "not_diagnosable",
+        Some(field.into()),
+        reason,
+    )
+}
+
 /// Starts a diagnosis of a finished job.
 pub async fn start(
     state: &SharedState,
@@ -206,10 +217,10 @@ pub async fn start(
         .as_deref()
         .ok_or_else(|| conflict("the best case has no stored profile"))?;
     let best_on = calib::model_profile_on(best_csv, &measured)
-        .map_err(|e| bad("measured.profile_csv", format!("no field residual: {e}")))?;
+        .map_err(|e| undiagnosable("measured.profile_csv", format!("no field residual: {e}")))?;
     let range = calib::r_range(preset_of(&req), &req.ranking);
     Layout::common(&measured, &[&best_on], range).map_err(|e| {
-        bad(
+        undiagnosable(
             "measured.profile_csv",
             format!("no field residual to diagnose: {e}"),
         )
@@ -312,7 +323,7 @@ async fn view(state: &SharedState, row: &DiagnosisRow) -> Result<DiagnosisView, 
 fn measured_profile(job: &store::JobRow, req: &calib::JobRequest) -> Result<Profile, ApiError> {
     let p = crate::scheduler::measured_of(job, req)?;
     if !p.has_vr_se() {
-        return Err(bad(
+        return Err(undiagnosable(
             "measured.profile_csv",
             "has no vr_se_cm_s column: a diagnosis judges the residual against the measurement error",
         ));

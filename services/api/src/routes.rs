@@ -360,12 +360,41 @@ struct ListQuery {
     offset: Option<i64>,
 }
 
+/// Largest page of a paged list.
+const MAX_PAGE: i64 = 1000;
+/// Largest `offset` (2^53 − 1: any integer a JSON client can hold exactly).
+const MAX_OFFSET: i64 = (1 << 53) - 1;
+/// Largest `?limit=` of a ranking (more than any job can have cases).
+const MAX_RANKING_LIMIT: usize = 1_000_000;
+
+fn bad_query(field: &str, reason: String) -> ApiError {
+    ApiError::new(
+        StatusCode::BAD_REQUEST,
+        "invalid_query",
+        Some(field.into()),
+        reason,
+    )
+}
+
 impl ListQuery {
-    fn page(&self) -> (i64, i64) {
-        (
-            self.limit.unwrap_or(100).clamp(1, 1000),
-            self.offset.unwrap_or(0).max(0),
-        )
+    /// The page asked for; out of range is a 400 naming the parameter, as `openapi.yaml`
+    /// bounds it, rather than a silent clamp that answers another question.
+    fn page(&self) -> Result<(i64, i64), ApiError> {
+        let limit = self.limit.unwrap_or(100);
+        if !(1..=MAX_PAGE).contains(&limit) {
+            return Err(bad_query(
+                "limit",
+                format!("must be in 1..={MAX_PAGE}, got {limit}"),
+            ));
+        }
+        let offset = self.offset.unwrap_or(0);
+        if !(0..=MAX_OFFSET).contains(&offset) {
+            return Err(bad_query(
+                "offset",
+                format!("must be in 0..={MAX_OFFSET}, got {offset}"),
+            ));
+        }
+        Ok((limit, offset))
     }
 }
 
@@ -373,7 +402,7 @@ async fn list_jobs(
     State(s): State<SharedState>,
     Query(q): Query<ListQuery>,
 ) -> Result<Json<Value>, ApiError> {
-    let (limit, offset) = q.page();
+    let (limit, offset) = q.page()?;
     let rows = s.store.list_jobs_page(limit, offset).await?;
     let ids: Vec<String> = rows.iter().map(|j| j.id.clone()).collect();
     let aggs = s.store.job_aggregates(&ids).await?;
@@ -433,7 +462,7 @@ async fn job_cases(
     Query(q): Query<ListQuery>,
 ) -> Result<Json<Value>, ApiError> {
     s.store.get_job(&id).await?;
-    let (limit, offset) = q.page();
+    let (limit, offset) = q.page()?;
     let rows = s.store.job_cases_page(&id, limit, offset).await?;
     let total = s.store.job_counts(&id).await?.total();
     let attempts = s.store.job_attempts(&id).await?;
@@ -463,6 +492,12 @@ async fn ranking(
     Path(id): Path<String>,
     Query(q): Query<RankingQuery>,
 ) -> Result<Json<calib::Ranking>, ApiError> {
+    if let Some(n) = q.limit.filter(|&n| n > MAX_RANKING_LIMIT) {
+        return Err(bad_query(
+            "limit",
+            format!("must be at most {MAX_RANKING_LIMIT}, got {n}"),
+        ));
+    }
     let mut r = scheduler::ranking_of(&s, &id).await?;
     if let Some(n) = q.limit {
         r.entries.truncate(n);
