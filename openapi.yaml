@@ -101,6 +101,33 @@ paths:
                     properties:
                       cases: {type: integer, description: cases in the grid}
                       reused: {type: integer, description: cases already stored (never run twice)}
+          links:
+            # What a new job's id opens. Not GET …/diagnosis: a job has none until one is
+            # started (404 until then), so it is reached through StartDiagnosis.
+            GetJob:
+              operationRef: "#/paths/~1v1~1jobs~1{id}/get"
+              parameters: {id: "$response.body#/id"}
+            ListCases:
+              operationRef: "#/paths/~1v1~1jobs~1{id}~1cases/get"
+              parameters: {id: "$response.body#/id"}
+            GetRanking:
+              operationRef: "#/paths/~1v1~1jobs~1{id}~1ranking/get"
+              parameters: {id: "$response.body#/id"}
+            GetReport:
+              operationRef: "#/paths/~1v1~1jobs~1{id}~1report/get"
+              parameters: {id: "$response.body#/id"}
+            GetFigure:
+              operationRef: "#/paths/~1v1~1jobs~1{id}~1figures~1{figure}/get"
+              parameters: {id: "$response.body#/id"}
+            StartDiagnosis:
+              operationRef: "#/paths/~1v1~1jobs~1{id}~1diagnosis/post"
+              parameters: {id: "$response.body#/id"}
+            CancelJob:
+              operationRef: "#/paths/~1v1~1jobs~1{id}~1cancel/post"
+              parameters: {id: "$response.body#/id"}
+            DeleteJob:
+              operationRef: "#/paths/~1v1~1jobs~1{id}/delete"
+              parameters: {id: "$response.body#/id"}
         "400": {$ref: "#/components/responses/Error"}
         "401": {$ref: "#/components/responses/Error"}
         "403": {$ref: "#/components/responses/Error"}

@@ -120,7 +120,12 @@ async fn calibrate_and_diagnose(
 /// `rolling_resistance` (Δχ² 507, μr ≈ 0.088 against LAMMPS's 0.1) and the recalibrated case
 /// has χ²/dof 0.37; the control's best case is the true μp = 0.4 (χ²/dof 0.80) and the
 /// answer is `none`.
+///
+/// Outside the default test run (issue 17, item 7: CI a developer can afford; CI still runs a
+/// real diagnosis in `diagnose.rs`): `cargo test --release -p e2e --test foreign -- --ignored`,
+/// or `HOPPER_CI_FULL=1 bash .ci/run`.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+#[ignore = "about 40 min on two cores; run with --ignored (or HOPPER_CI_FULL=1 .ci/run)"]
 async fn the_diagnosis_names_rolling_resistance_in_a_lammps_field_and_nothing_in_its_control() {
     let dir = tempfile::tempdir().unwrap();
     let server = api::start(

@@ -1,0 +1,143 @@
+//! The plan, objectives and ranking together.
+
+use hopper::Preset;
+use serde_json::Value;
+
+use super::*;
+
+fn req(v: Value) -> JobRequest {
+    serde_json::from_value(v).expect("request")
+}
+
+#[test]
+fn default_job_is_the_papers_27_cases() {
+    let p = plan(&JobRequest::default(), 1000).expect("plan");
+    assert_eq!(p.cases.len(), 27);
+    assert_eq!(p.measured_mass_flow_g_s, 229.0);
+    assert_eq!(p.preset, Preset::Quick);
+    assert_eq!(p.cases[0].params["mu_g"], 0.10);
+    assert_eq!(p.cases[26].params["mu_w"], 0.6);
+    let ids: std::collections::HashSet<_> = p.cases.iter().map(|c| c.id.clone()).collect();
+    assert_eq!(ids.len(), 27);
+}
+
+#[test]
+fn smallest_job_and_ids_are_deterministic() {
+    let r = req(serde_json::json!({"preset": "smoke",
+        "grid": {"mu_g": [0.10, 0.20], "mu_p": [0.4], "mu_w": [0.4]},
+        "measured": {"dataset": "gs15-d25-smooth", "mass_flow_g_s": 229}}));
+    let a = plan(&r, 1000).expect("plan");
+    let b = plan(&r, 1000).expect("plan");
+    assert_eq!(a.cases.len(), 2);
+    assert_eq!(a.cases[0].id, b.cases[0].id);
+    assert_ne!(a.cases[0].id, a.cases[1].id);
+    assert_eq!(a.cases[1].spec.mu_g, 0.20);
+}
+
+#[test]
+fn bad_inputs_name_the_field() {
+    let cases = [
+        (serde_json::json!({"grid": {"mu_g": [-1.0]}}), "grid.mu_g"),
+        (serde_json::json!({"grid": {"nope": [1]}}), "grid.nope"),
+        (serde_json::json!({"grid": {"mu_g": []}}), "grid.mu_g"),
+        (serde_json::json!({"preset": "huge"}), "preset"),
+        (serde_json::json!({"overrides": {"e": 2.0}}), "overrides.e"),
+        (
+            serde_json::json!({"system": {"d0_cm": -1.0}}),
+            "system.d0_cm",
+        ),
+        (
+            serde_json::json!({"measured": {"profile_csv": "a,b\n1,2\n", "mass_flow_g_s": 1}}),
+            "measured.profile_csv",
+        ),
+        (
+            serde_json::json!({"measured": {"profile_csv": "r_cm,theta_deg,vr_cm_s\n"}}),
+            "measured.mass_flow_g_s",
+        ),
+        (
+            serde_json::json!({"measured": {"dataset": "x"}}),
+            "measured.dataset",
+        ),
+        (
+            serde_json::json!({"measured": {"mass_flow_g_s": -3}}),
+            "measured.mass_flow_g_s",
+        ),
+        (
+            serde_json::json!({"ranking": {"mass_flow_tolerance": 2}}),
+            "ranking.mass_flow_tolerance",
+        ),
+        (
+            serde_json::json!({"grid": {"mu_g": [0.1, 0.2, 0.3], "mu_p": [0.1, 0.2, 0.3], "mu_w": [0.1, 0.2, 0.3, 0.4]}}),
+            "grid",
+        ),
+    ];
+    for (v, field) in cases {
+        let e = plan(&req(v.clone()), 30).expect_err(&v.to_string());
+        assert_eq!(e.field, field, "{v}: {e}");
+    }
+}
+
+#[test]
+fn ranking_puts_mass_flow_matches_first() {
+    let mk = |id: &str, mdot: f64, rmse: f64| RankInput {
+        case_id: id.into(),
+        state: "done".into(),
+        mass_flow_g_s: Some(mdot),
+        objectives: Some(Objectives {
+            mass_flow_rel_err: (mdot - 229.0) / 229.0,
+            within_tolerance: ((mdot - 229.0) / 229.0).abs() <= 0.05,
+            vr_rmse_cm_s: Some(rmse),
+            score: Some(rmse),
+            ..Default::default()
+        }),
+        ..Default::default()
+    };
+    let failed = RankInput {
+        case_id: "f".into(),
+        state: "failed".into(),
+        ..Default::default()
+    };
+    let r = rank(
+        vec![
+            mk("far", 300.0, 0.1),
+            failed,
+            mk("near-bad", 230.0, 3.0),
+            mk("near-good", 225.0, 1.0),
+        ],
+        Preset::Smoke,
+        229.0,
+        &RankingOptions::default(),
+        true,
+    );
+    let order: Vec<_> = r
+        .entries
+        .iter()
+        .map(|e| (e.case_id.as_str(), e.rank))
+        .collect();
+    assert_eq!(
+        order,
+        vec![
+            ("near-good", Some(1)),
+            ("near-bad", Some(2)),
+            ("far", Some(3)),
+            ("f", None)
+        ]
+    );
+    assert_eq!(r.r_range_cm, Preset::Smoke.resolved_r_cm());
+}
+
+#[test]
+fn evaluate_measured_against_itself() {
+    let m = profile::datasets::gs15_d25_smooth().expect("dataset");
+    let o = evaluate(
+        &m,
+        229.0,
+        profile::datasets::GS15_D25_SMOOTH,
+        229.0,
+        Preset::Quick,
+        &RankingOptions::default(),
+    );
+    assert!(o.within_tolerance);
+    assert!(o.vr_rmse_cm_s.expect("rmse") < 1e-9, "{o:?}");
+    assert!(o.n_bins.expect("bins") > 0);
+}
