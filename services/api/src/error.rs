@@ -57,6 +57,15 @@ impl ApiError {
             reason,
         )
     }
+    /// A query parameter that cannot be read or is out of range: 400 `invalid_query`.
+    pub fn bad_query(field: impl Into<String>, reason: impl Into<String>) -> Self {
+        Self::new(
+            StatusCode::BAD_REQUEST,
+            "invalid_query",
+            Some(field.into()),
+            reason,
+        )
+    }
     pub fn not_found(what: impl Into<String>) -> Self {
         Self::new(StatusCode::NOT_FOUND, "not_found", None, what)
     }
@@ -169,12 +178,7 @@ where
     ) -> Result<Self, Self::Rejection> {
         match axum::extract::Query::<T>::from_request_parts(parts, state).await {
             Ok(axum::extract::Query(v)) => Ok(Query(v)),
-            Err(e) => Err(ApiError::new(
-                StatusCode::BAD_REQUEST,
-                "invalid_query",
-                Some("query".into()),
-                e.body_text(),
-            )),
+            Err(e) => Err(ApiError::bad_query("query", e.body_text())),
         }
     }
 }

@@ -367,29 +367,20 @@ const MAX_OFFSET: i64 = (1 << 53) - 1;
 /// Largest `?limit=` of a ranking (more than any job can have cases).
 const MAX_RANKING_LIMIT: usize = 1_000_000;
 
-fn bad_query(field: &str, reason: String) -> ApiError {
-    ApiError::new(
-        StatusCode::BAD_REQUEST,
-        "invalid_query",
-        Some(field.into()),
-        reason,
-    )
-}
-
 impl ListQuery {
     /// The page asked for; out of range is a 400 naming the parameter, as `openapi.yaml`
     /// bounds it, rather than a silent clamp that answers another question.
     fn page(&self) -> Result<(i64, i64), ApiError> {
         let limit = self.limit.unwrap_or(100);
         if !(1..=MAX_PAGE).contains(&limit) {
-            return Err(bad_query(
+            return Err(ApiError::bad_query(
                 "limit",
                 format!("must be in 1..={MAX_PAGE}, got {limit}"),
             ));
         }
         let offset = self.offset.unwrap_or(0);
         if !(0..=MAX_OFFSET).contains(&offset) {
-            return Err(bad_query(
+            return Err(ApiError::bad_query(
                 "offset",
                 format!("must be in 0..={MAX_OFFSET}, got {offset}"),
             ));
@@ -493,7 +484,7 @@ async fn ranking(
     Query(q): Query<RankingQuery>,
 ) -> Result<Json<calib::Ranking>, ApiError> {
     if let Some(n) = q.limit.filter(|&n| n > MAX_RANKING_LIMIT) {
-        return Err(bad_query(
+        return Err(ApiError::bad_query(
             "limit",
             format!("must be at most {MAX_RANKING_LIMIT}, got {n}"),
         ));
