@@ -1,51 +1,128 @@
-//! The contact kernel shared by particle pairs and particle–wall contacts (eq 3.1), and the
-//! closed-form relations between stiffness, damping, restitution and collision time.
+//! Eq 3.1, written once: [`eq31`] is the normal and tangential law of every contact — the
+//! batched plain pairs of `forces` call it lane by lane, and [`hooke_history`] (every wall
+//! contact, and pairs when rolling resistance or adhesion is on) calls it before adding the
+//! extensions. A change to the law made here reaches every contact; the test
+//! `plain_and_extension_paths_agree_bitwise` (tests/physics.rs) holds the two paths together.
 
 use crate::params::{Adhesion, ContactLaw, RollingModel};
 use crate::Vec3;
 
-/// Binary collision time of a damped Hookean contact: tc = π / √(kn/m_eff − γn²/4).
-/// Returns infinity for an overdamped contact.
-pub fn collision_time(kn: f64, gamma_n: f64, m_eff: f64) -> f64 {
-    let w2 = kn / m_eff - 0.25 * gamma_n * gamma_n;
-    if w2 > 0.0 {
-        std::f64::consts::PI / w2.sqrt()
-    } else {
-        f64::INFINITY
+/// The constants of eq 3.1 as every contact of a pass reads them.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct Law {
+    pub kn: f64,
+    pub kt: f64,
+    /// 1 / kt (0 for kt = 0). The Coulomb cap sets the spring from the capped force; a
+    /// multiplication keeps that select cheap in vector lanes, where a division is not.
+    pub inv_kt: f64,
+    pub gamma_n: f64,
+    pub gamma_t: f64,
+    pub dt: f64,
+}
+
+impl Law {
+    pub fn new(law: &ContactLaw, dt: f64) -> Self {
+        Self {
+            kn: law.kn,
+            kt: law.kt,
+            inv_kt: if law.kt > 0.0 { 1.0 / law.kt } else { 0.0 },
+            gamma_n: law.gamma_n,
+            gamma_t: law.gamma_t,
+            dt,
+        }
     }
 }
 
-/// γn that gives restitution `e` for collision time `tc`: e = exp(−γn tc / 2).
-pub fn damping_for_restitution(tc: f64, e: f64) -> f64 {
-    -2.0 * e.ln() / tc
-}
-
-/// kn that gives collision time `tc` with restitution `e` for effective mass `m_eff`:
-/// kn = m_eff (π² + ln² e) / tc².
-pub fn kn_for_collision_time(tc: f64, e: f64, m_eff: f64) -> f64 {
-    let l = e.ln();
-    m_eff * (std::f64::consts::PI * std::f64::consts::PI + l * l) / (tc * tc)
-}
-
-/// What one contact needs besides the law: geometry and kinematics at the current step.
-pub(crate) struct ContactInput {
+/// One contact in overlap as eq 3.1 reads it, in components so that a batch of contacts can
+/// run in vector lanes.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct Touch {
     /// Unit normal, pointing from j (or the wall) towards i.
-    pub n: Vec3,
+    pub n: [f64; 3],
     /// Overlap δ > 0.
     pub delta: f64,
     /// v_i − v_j at the centres.
-    pub v_rel: Vec3,
-    /// r_i ω_i + r_j ω_j (for a wall r_i ω_i): gives the surface velocity at the contact.
-    pub w_arm: Vec3,
+    pub v: [f64; 3],
+    /// r_i ω_i + r_j ω_j (for a wall r_i ω_i): the rotation's share of the surface velocity.
+    pub arm: [f64; 3],
+    pub m_eff: f64,
+    /// The Coulomb coefficient of this contact ([`crate::Friction::for_pair`], or the wall's).
+    pub mu: f64,
+}
+
+/// What eq 3.1 gives for one contact.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct Eq31 {
+    /// Signed normal force along n: kn δ − m_eff γn v_n.
+    pub fn_s: f64,
+    /// Tangential force on i, |Ft| ≤ μ |Fn|.
+    pub ft: [f64; 3],
+    /// The tangential history after this step.
+    pub shear: [f64; 3],
+}
+
+/// Eq 3.1 for one contact in overlap: the normal spring–dashpot, the tangential spring with
+/// history (rotated into the current tangent plane without rescaling, as LAMMPS
+/// `gran/hooke/history`) plus its dashpot, capped at μ|Fn| with the spring set to match.
+///
+/// Written without a branch (the cap is a select) so that the batched pair pass runs it in
+/// vector registers; each result depends on this contact's inputs only, so a contact gives
+/// the same numbers in any batch and through either path.
+#[inline(always)]
+pub(crate) fn eq31(law: &Law, c: &Touch, shear: [f64; 3]) -> Eq31 {
+    let [nx, ny, nz] = c.n;
+    let [vx, vy, vz] = c.v;
+    let [ax, ay, az] = c.arm;
+    let vn = vx * nx + vy * ny + vz * nz;
+    let fn_s = law.kn * c.delta - c.m_eff * law.gamma_n * vn;
+    // Surface velocity at the contact: v − vn n − (arm × n).
+    let vtx = vx - vn * nx - (ay * nz - az * ny);
+    let vty = vy - vn * ny - (az * nx - ax * nz);
+    let vtz = vz - vn * nz - (ax * ny - ay * nx);
+    // History rotated into the tangent plane, then advanced.
+    let [sx, sy, sz] = shear;
+    let sn = sx * nx + sy * ny + sz * nz;
+    let sx = sx - sn * nx + vtx * law.dt;
+    let sy = sy - sn * ny + vty * law.dt;
+    let sz = sz - sn * nz + vtz * law.dt;
+    let damp = c.m_eff * law.gamma_t;
+    let ftx = -law.kt * sx - damp * vtx;
+    let fty = -law.kt * sy - damp * vty;
+    let ftz = -law.kt * sz - damp * vtz;
+    let ft2 = ftx * ftx + fty * fty + ftz * ftz;
+    let ft_max = c.mu * fn_s.abs();
+    let slip = ft2 > ft_max * ft_max;
+    // Coulomb cap: the force scaled to μ|Fn|, the spring set to match (ft2 > 0 here).
+    let scale = if slip { ft_max / ft2.sqrt() } else { 1.0 };
+    let (ftx, fty, ftz) = (ftx * scale, fty * scale, ftz * scale);
+    let spring = |ft: f64, vt: f64, s: f64| {
+        if slip {
+            -(ft + damp * vt) * law.inv_kt
+        } else {
+            s
+        }
+    };
+    Eq31 {
+        fn_s,
+        ft: [ftx, fty, ftz],
+        shear: [
+            spring(ftx, vtx, sx),
+            spring(fty, vty, sy),
+            spring(ftz, vtz, sz),
+        ],
+    }
+}
+
+/// What one contact needs for eq 3.1 with its extensions.
+pub(crate) struct ContactInput {
+    pub touch: Touch,
     /// ω_i − ω_j, for rolling resistance.
     pub w_rel: Vec3,
-    pub m_eff: f64,
     pub r_eff: f64,
     /// Reduced moment of inertia for rolling, 1 / (1/I_i' + 1/I_j') with I' = I + m r².
     pub i_roll: f64,
     /// 1/I_i + 1/I_j, used to keep the constant-torque model from reversing the rolling.
     pub inv_i_sum: f64,
-    pub mu: f64,
 }
 
 /// Force on i and the torques on i and j (the torque on j of a wall contact is dropped).
@@ -66,48 +143,27 @@ fn rotate_into_plane(h: &mut Vec3, n: &Vec3) {
     *h -= hn * n;
 }
 
-/// Eq 3.1 for one contact in overlap, updating its tangential (and rolling) history.
+/// Eq 3.1 ([`eq31`]) for one contact in overlap plus the extensions (adhesion, rolling
+/// resistance), updating its tangential (and rolling) history.
 #[inline(always)]
 pub(crate) fn hooke_history(
     c: &ContactInput,
-    law: &ContactLaw,
+    law: &Law,
     rolling: &RollingModel,
     adhesion: &Adhesion,
-    dt: f64,
     shear: &mut Vec3,
     roll: Option<&mut Vec3>,
 ) -> ContactOutput {
-    let n = c.n;
-    let vn = c.v_rel.dot(&n);
-    // Normal: elastic spring and dashpot, eq 3.1.
-    let fn_scalar = law.kn * c.delta - c.m_eff * law.gamma_n * vn;
-    let fn_mag = fn_scalar.abs();
-    let mut force = fn_scalar * n;
+    let dt = law.dt;
+    let n = Vec3::from(c.touch.n);
+    let e = eq31(law, &c.touch, (*shear).into());
+    *shear = Vec3::from(e.shear);
+    let ft = Vec3::from(e.ft);
+    let fn_mag = e.fn_s.abs();
+    let mut force = e.fn_s * n + ft;
     if adhesion.surface_energy_j_m2 > 0.0 {
         force -= adhesion.pull_off_force(c.r_eff) * n;
     }
-
-    // Tangential: relative surface velocity at the contact point.
-    let vt = c.v_rel - vn * n - c.w_arm.cross(&n);
-    rotate_into_plane(shear, &n);
-    *shear += vt * dt;
-    let damp_t = c.m_eff * law.gamma_t;
-    let mut ft = -law.kt * *shear - damp_t * vt;
-    let ft2 = ft.norm_squared();
-    let ft_max = c.mu * fn_mag;
-    if ft2 > ft_max * ft_max {
-        // Coulomb cap: scale the force to μ|Fn| and the spring to match, as LAMMPS does.
-        let ft_mag = ft2.sqrt();
-        if ft_mag > 0.0 {
-            ft *= ft_max / ft_mag;
-        }
-        if law.kt > 0.0 {
-            *shear = -(ft + damp_t * vt) / law.kt;
-        } else {
-            *shear = Vec3::zeros();
-        }
-    }
-    force += ft;
 
     let mut m_roll = Vec3::zeros();
     match *rolling {
@@ -159,16 +215,18 @@ mod tests {
 
     fn input(w_rel: Vec3) -> ContactInput {
         ContactInput {
-            n: Vec3::y(),
-            delta: 1e-6,
-            v_rel: Vec3::zeros(),
-            w_arm: Vec3::zeros(),
+            touch: Touch {
+                n: [0.0, 1.0, 0.0],
+                delta: 1e-6,
+                v: [0.0; 3],
+                arm: [0.0; 3],
+                m_eff: 1e-4,
+                mu: 0.5,
+            },
             w_rel,
-            m_eff: 1e-4,
             r_eff: 1e-3,
             i_roll: 1.4e-4 * 1e-6,
             inv_i_sum: 1.0,
-            mu: 0.5,
         }
     }
 
@@ -189,7 +247,8 @@ mod tests {
     fn roll_step(c: &ContactInput, mk: &mut Vec3) -> Vec3 {
         let mut shear = Vec3::zeros();
         let a = Adhesion::default();
-        hooke_history(c, &law(), &EPSD, &a, 1e-6, &mut shear, Some(mk)).m_roll
+        let l = Law::new(&law(), 1e-6);
+        hooke_history(c, &l, &EPSD, &a, &mut shear, Some(mk)).m_roll
     }
 
     /// The rolling torque never exceeds μr R_eff |Fn|, not even in a fresh contact whose
@@ -197,7 +256,7 @@ mod tests {
     #[test]
     fn epsd_torque_is_capped_with_its_dashpot() {
         let c = input(Vec3::new(0.0, 0.0, 50.0));
-        let limit = 0.1 * c.r_eff * law().kn * c.delta;
+        let limit = 0.1 * c.r_eff * law().kn * c.touch.delta;
         let mut mk = Vec3::zeros();
         for step in 0..200 {
             let m = roll_step(&c, &mut mk);

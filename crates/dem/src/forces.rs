@@ -12,8 +12,9 @@
 //! runs a block — so every sum is taken in one fixed order and trajectories are bit-identical
 //! on 1 and on N threads.
 
-use crate::contact::{hooke_history, ContactInput};
+use crate::contact::{eq31, hooke_history, ContactInput, Eq31, Law, Touch};
 use crate::neighbor::{MinImage, NeighborList, Periods};
+use crate::params::Friction;
 use crate::system::SystemConfig;
 use crate::Vec3;
 use rayon::prelude::*;
@@ -98,6 +99,7 @@ pub(crate) fn pair_pass(
     cfg: &SystemConfig,
     periods: Periods,
 ) -> PassStats {
+    // Extensions go through the scalar path; eq 3.1 alone through the batched one.
     let ext = cfg.rolling.is_on() || cfg.adhesion.surface_energy_j_m2 > 0.0;
     let NeighborList {
         offsets,
@@ -339,67 +341,33 @@ struct LanesOut {
     overlap: [f64; LANES],
 }
 
-/// Eq 3.1 without the extensions, for a batch of contacts in overlap, written lane by lane
-/// with no branch so that the compiler evaluates the lanes in vector registers. The same
-/// arithmetic as [`hooke_history`] (the Coulomb cap becomes a select): each lane's result
-/// depends on its own inputs only, so a contact gives the same numbers in any batch.
+/// Eq 3.1 without the extensions ([`eq31`]) for a batch of contacts in overlap, lane by
+/// lane: the kernel has no branch, so the compiler evaluates the lanes in vector registers.
 #[inline(always)]
 fn contact_lanes(c: &Consts, a: &Lanes, o: &mut LanesOut) {
     for l in 0..LANES {
         let (dx, dy, dz) = (a.d[0][l], a.d[1][l], a.d[2][l]);
         let dist = (dx * dx + dy * dy + dz * dz).sqrt();
         let inv = 1.0 / dist;
-        let (nx, ny, nz) = (dx * inv, dy * inv, dz * inv);
+        let n = [dx * inv, dy * inv, dz * inv];
         let delta = a.rsum[l] - dist;
-        let (vx, vy, vz) = (a.v[0][l], a.v[1][l], a.v[2][l]);
-        let (ax, ay, az) = (a.arm[0][l], a.arm[1][l], a.arm[2][l]);
         let (imi, imj) = (a.im[0][l], a.im[1][l]);
-        let m = 1.0 / (imi + imj);
-        let mu = if imi == 0.0 || imj == 0.0 {
-            c.mu_fixed
-        } else {
-            c.mu_particle
+        let touch = Touch {
+            n,
+            delta,
+            v: [a.v[0][l], a.v[1][l], a.v[2][l]],
+            arm: [a.arm[0][l], a.arm[1][l], a.arm[2][l]],
+            m_eff: 1.0 / (imi + imj),
+            mu: c.friction.for_pair(imi, imj),
         };
-        let vn = vx * nx + vy * ny + vz * nz;
-        let fn_s = c.kn * delta - m * c.gamma_n * vn;
-        // Surface velocity: v − vn n − (arm × n).
-        let vtx = vx - vn * nx - (ay * nz - az * ny);
-        let vty = vy - vn * ny - (az * nx - ax * nz);
-        let vtz = vz - vn * nz - (ax * ny - ay * nx);
-        // History rotated into the tangent plane, then advanced.
-        let (sx, sy, sz) = (a.shear[0][l], a.shear[1][l], a.shear[2][l]);
-        let sn = sx * nx + sy * ny + sz * nz;
-        let sx = sx - sn * nx + vtx * c.dt;
-        let sy = sy - sn * ny + vty * c.dt;
-        let sz = sz - sn * nz + vtz * c.dt;
-        let damp = m * c.gamma_t;
-        let ftx = -c.kt * sx - damp * vtx;
-        let fty = -c.kt * sy - damp * vty;
-        let ftz = -c.kt * sz - damp * vtz;
-        let ft2 = ftx * ftx + fty * fty + ftz * ftz;
-        let ft_max = mu * fn_s.abs();
-        let slip = ft2 > ft_max * ft_max;
-        // Coulomb cap: the force scaled to μ|Fn|, the spring set to match (ft2 > 0 here).
-        let scale = if slip { ft_max / ft2.sqrt() } else { 1.0 };
-        let (ftx, fty, ftz) = (ftx * scale, fty * scale, ftz * scale);
-        o.shear[0][l] = if slip {
-            -(ftx + damp * vtx) * c.inv_kt
-        } else {
-            sx
-        };
-        o.shear[1][l] = if slip {
-            -(fty + damp * vty) * c.inv_kt
-        } else {
-            sy
-        };
-        o.shear[2][l] = if slip {
-            -(ftz + damp * vtz) * c.inv_kt
-        } else {
-            sz
-        };
-        o.f[0][l] = fn_s * nx + ftx;
-        o.f[1][l] = fn_s * ny + fty;
-        o.f[2][l] = fn_s * nz + ftz;
+        let shear = [a.shear[0][l], a.shear[1][l], a.shear[2][l]];
+        let Eq31 { fn_s, ft, shear } = eq31(&c.law, &touch, shear);
+        let [nx, ny, nz] = n;
+        let [ftx, fty, ftz] = ft;
+        for k in 0..3 {
+            o.shear[k][l] = shear[k];
+            o.f[k][l] = fn_s * n[k] + ft[k];
+        }
         o.c[0][l] = ny * ftz - nz * fty;
         o.c[1][l] = nz * ftx - nx * ftz;
         o.c[2][l] = nx * fty - ny * ftx;
@@ -409,14 +377,8 @@ fn contact_lanes(c: &Consts, a: &Lanes, o: &mut LanesOut) {
 
 /// The law's constants as the batched kernel reads them.
 struct Consts {
-    kn: f64,
-    kt: f64,
-    inv_kt: f64,
-    gamma_n: f64,
-    gamma_t: f64,
-    dt: f64,
-    mu_particle: f64,
-    mu_fixed: f64,
+    law: Law,
+    friction: Friction,
 }
 
 /// Which entries of which rows a call of [`rows_batched`] evaluates.
@@ -462,16 +424,9 @@ fn rows_batched_in(
     out: &mut Out<'_>,
     s: &mut PassStats,
 ) {
-    let law = &k.cfg.law;
     let c = Consts {
-        kn: law.kn,
-        kt: law.kt,
-        inv_kt: if law.kt > 0.0 { 1.0 / law.kt } else { 0.0 },
-        gamma_n: law.gamma_n,
-        gamma_t: law.gamma_t,
-        dt: k.cfg.dt,
-        mu_particle: k.cfg.friction.particle,
-        mu_fixed: k.cfg.friction.fixed,
+        law: Law::new(&k.cfg.law, k.cfg.dt),
+        friction: k.cfg.friction,
     };
     let mut lanes = Lanes::default();
     let mut res = LanesOut::default();
@@ -581,9 +536,11 @@ fn scatter(k: &Kernel<'_>, queued: &[u64], res: &LanesOut, out: &mut Out<'_>, s:
     s.contacts += queued.len();
 }
 
-/// The entries `range` of row `i` with the extensions on: eq 3.1 (with rolling resistance and
-/// adhesion) for each pair in overlap, the force added to both
-/// bodies (to `j` only if it is mobile), the history of pairs apart reset.
+/// The entries `range` of row `i` with the extensions on: eq 3.1 with rolling resistance and
+/// adhesion ([`hooke_history`]) for each pair in overlap, the history of pairs apart reset.
+/// The force is added to both bodies (to `j` only if it is mobile) contact by contact, in the
+/// order [`scatter`] adds the batched ones, so that with the extensions on but of no effect
+/// this path gives the plain path's numbers exactly.
 #[inline(always)]
 fn row(
     k: &Kernel<'_>,
@@ -595,9 +552,7 @@ fn row(
     let bi = k.bodies[i];
     let si = k.spheres[i];
     let cfg = k.cfg;
-    let mut fi = Vec3::zeros();
-    let mut ti = Vec3::zeros();
-    let (law, dt) = (&cfg.law, cfg.dt);
+    let law = Law::new(&cfg.law, cfg.dt);
     let (rolling, adhesion) = (cfg.rolling, cfg.adhesion);
     for e in range {
         let j = k.js[e] as usize;
@@ -629,32 +584,31 @@ fn row(
             (0.0, 0.0)
         };
         let input = ContactInput {
-            n: d * inv_dist,
-            delta,
-            v_rel: bi.v - bj.v,
-            w_arm: si.r * bi.w + sj.r * bj.w,
+            touch: Touch {
+                n: (d * inv_dist).into(),
+                delta,
+                v: (bi.v - bj.v).into(),
+                arm: (si.r * bi.w + sj.r * bj.w).into(),
+                m_eff: 1.0 / (bi.im + bj.im),
+                mu: cfg.friction.for_pair(bi.im, bj.im),
+            },
             w_rel: bi.w - bj.w,
-            m_eff: 1.0 / (bi.im + bj.im),
             r_eff: si.r * sj.r / rsum,
             i_roll,
             inv_i_sum,
-            mu: if bi.im == 0.0 || bj.im == 0.0 {
-                cfg.friction.fixed
-            } else {
-                cfg.friction.particle
-            },
         };
         let roll = if k.has_roll_hist {
             Some(&mut out.roll[local])
         } else {
             None
         };
-        let c = hooke_history(&input, law, &rolling, &adhesion, dt, shear, roll);
+        let c = hooke_history(&input, &law, &rolling, &adhesion, shear, roll);
         s.contacts += 1;
         s.max_overlap_over_d = s.max_overlap_over_d.max(delta / rsum);
-        fi += c.force;
-        ti -= si.r * c.n_cross_ft;
-        ti += c.m_roll;
+        let a = &mut out.acc[i - out.acc_base];
+        a.f += c.force;
+        a.t -= si.r * c.n_cross_ft;
+        a.t += c.m_roll;
         if bj.im != 0.0 {
             let a = &mut out.acc[j - out.acc_base];
             a.f -= c.force;
@@ -662,9 +616,6 @@ fn row(
             a.t -= c.m_roll;
         }
     }
-    let a = &mut out.acc[i - out.acc_base];
-    a.f += fi;
-    a.t += ti;
 }
 
 /// Reduced rolling inertia 1/(1/I'_i + 1/I'_j) with I' = I + m r² (a fixed body counts as

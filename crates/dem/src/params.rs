@@ -1,8 +1,32 @@
-//! Contact-law parameters, validated once when a system is built.
+//! Contact-law parameters, validated once when a system is built, and the closed-form
+//! relations between stiffness, damping, restitution and collision time.
 
 use serde::{Deserialize, Serialize};
 
 use crate::error::{invalid, Result};
+
+/// Binary collision time of a damped Hookean contact: tc = π / √(kn/m_eff − γn²/4).
+/// Returns infinity for an overdamped contact.
+pub fn collision_time(kn: f64, gamma_n: f64, m_eff: f64) -> f64 {
+    let w2 = kn / m_eff - 0.25 * gamma_n * gamma_n;
+    if w2 > 0.0 {
+        std::f64::consts::PI / w2.sqrt()
+    } else {
+        f64::INFINITY
+    }
+}
+
+/// γn that gives restitution `e` for collision time `tc`: e = exp(−γn tc / 2).
+pub fn damping_for_restitution(tc: f64, e: f64) -> f64 {
+    -2.0 * e.ln() / tc
+}
+
+/// kn that gives collision time `tc` with restitution `e` for effective mass `m_eff`:
+/// kn = m_eff (π² + ln² e) / tc².
+pub fn kn_for_collision_time(tc: f64, e: f64, m_eff: f64) -> f64 {
+    let l = e.ln();
+    m_eff * (std::f64::consts::PI * std::f64::consts::PI + l * l) / (tc * tc)
+}
 
 /// Hookean spring–dashpot law of eq 3.1, in the LAMMPS `gran/hooke/history` convention:
 /// the damping coefficients are per unit effective mass, so the normal force is
@@ -35,8 +59,8 @@ impl ContactLaw {
                 format!("must be positive, got {tc}"),
             ));
         }
-        let kn = crate::contact::kn_for_collision_time(tc, e, m_eff);
-        let gamma_n = crate::contact::damping_for_restitution(tc, e);
+        let kn = kn_for_collision_time(tc, e, m_eff);
+        let gamma_n = damping_for_restitution(tc, e);
         Ok(Self {
             kn,
             kt: 2.0 / 7.0 * kn,
@@ -84,6 +108,18 @@ pub struct Friction {
 }
 
 impl Friction {
+    /// The Coulomb coefficient of a pair of bodies with inverse masses `im_i`, `im_j`: μw
+    /// where one of them is fixed (grit glued on a sidewall is the sidewall's material), μp
+    /// between two mobile particles. The one place that rule is written, for both pair paths.
+    #[inline(always)]
+    pub(crate) fn for_pair(&self, im_i: f64, im_j: f64) -> f64 {
+        if im_i == 0.0 || im_j == 0.0 {
+            self.fixed
+        } else {
+            self.particle
+        }
+    }
+
     pub(crate) fn validate(&self) -> Result<()> {
         for (field, v) in [("mu_p", self.particle), ("mu_w", self.fixed)] {
             if !(v >= 0.0 && v.is_finite()) {
@@ -123,6 +159,12 @@ impl RollingModel {
 
     pub fn is_on(&self) -> bool {
         !matches!(self, RollingModel::None)
+    }
+
+    /// Whether the model keeps a rolling history per contact (the spring of EPSD), so that
+    /// pair and wall contacts need a rolling-history slot beside the tangential one.
+    pub fn keeps_history(&self) -> bool {
+        matches!(self, RollingModel::Epsd { .. })
     }
 
     pub(crate) fn validate(&self) -> Result<()> {

@@ -6,7 +6,7 @@ use std::time::Instant;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use crate::contact::{hooke_history, ContactInput};
+use crate::contact::{hooke_history, ContactInput, Law, Touch};
 use crate::error::{invalid, Result};
 use crate::forces::{self, Acc, Body, Sphere};
 use crate::neighbor::{self, min_image, BuildParams, CellGrid, NeighborList, Periods, CHUNK};
@@ -241,7 +241,7 @@ impl System {
             .map_err(|e| invalid("threads", e.to_string()))?;
         let nw = walls.len();
         let n = p.len();
-        let has_epsd = matches!(cfg.rolling, RollingModel::Epsd { .. });
+        let has_epsd = cfg.rolling.keeps_history();
         let mut sys = System {
             p,
             walls,
@@ -556,7 +556,7 @@ impl System {
             inv_mass: &self.p.inv_mass,
             skin: self.cfg.skin,
             periods,
-            has_roll: matches!(self.cfg.rolling, RollingModel::Epsd { .. }),
+            has_roll: self.cfg.rolling.keeps_history(),
         };
         let old = std::mem::take(&mut self.nl);
         self.nl = neighbor::rebuild(&bp, &grid, old, inv_perm.as_deref(), &self.pool);
@@ -708,6 +708,7 @@ impl System {
         let nw = walls.len();
         let wall_mask = &self.wall_mask;
         let step = StepConsts::of(cfg);
+        let law = Law::new(&cfg.law, cfg.dt);
         let wall_roll_on = !self.wall_roll.is_empty();
         let nchunks = n.div_ceil(CHUNK);
         let pp = &mut self.p;
@@ -769,23 +770,24 @@ impl System {
                             max_ov = max_ov.max(0.5 * delta / ri);
                             let m = 1.0 / im;
                             let input = ContactInput {
-                                n: nrm,
-                                delta,
-                                v_rel: body.v,
-                                w_arm: ri * body.w,
+                                touch: Touch {
+                                    n: nrm.into(),
+                                    delta,
+                                    v: body.v.into(),
+                                    arm: (ri * body.w).into(),
+                                    m_eff: m,
+                                    mu: wall.mu,
+                                },
                                 w_rel: body.w,
-                                m_eff: m,
                                 r_eff: ri,
                                 i_roll: 1.0 / ii + m * ri * ri,
                                 inv_i_sum: ii,
-                                mu: wall.mu,
                             };
                             let out = hooke_history(
                                 &input,
-                                &cfg.law,
+                                &law,
                                 &cfg.rolling,
                                 &cfg.adhesion,
-                                step.dt,
                                 hs,
                                 if wall_roll_on {
                                     Some(&mut wroll[k * nw + w])

@@ -603,3 +603,94 @@ fn reinsertion_into_a_full_feed_box_raises_the_particle() {
         (b - a).norm() / R
     );
 }
+
+/// Eq 3.1 is one kernel on two paths: the batched plain pairs, and the scalar path that
+/// adds the extensions. With rolling resistance switched on at μr = 0 (the scalar path, with
+/// no effect) a falling pile follows the plain path's trajectory exactly — so a change to the
+/// law cannot reach one kind of pair contact and miss the other.
+#[test]
+fn plain_and_extension_paths_agree_bitwise() {
+    let plain = by_id(&falling_pile(2, RollingModel::None, 5));
+    for rolling in [
+        RollingModel::ConstantTorque { mu_r: 0.0 },
+        RollingModel::Epsd {
+            mu_r: 0.0,
+            eta_r: 0.3,
+        },
+    ] {
+        let ext = falling_pile(2, rolling, 5);
+        assert!(ext.stats.rebuilds > 10 && ext.p.len() > 500);
+        // `==` on f64: a torque of −0 on one path and +0 on the other is the same number.
+        assert_eq!(plain, by_id(&ext), "{rolling:?}");
+    }
+}
+
+/// An oblique pair–pair collision whose tangential speed friction can stop: the contact
+/// slides at first (the tangential force at the Coulomb bound μ|Fn|), then sticks (below it),
+/// and the tangential impulse stays within μ times the normal one, |Jt| ≤ μ Jn, as eq 3.1's
+/// cap demands of every step.
+#[test]
+fn oblique_pair_contact_slides_then_sticks_within_the_coulomb_bound() {
+    let (e, tc, mu) = (0.9, 5e-4, 0.4);
+    let l = law(e, tc);
+    // Fast enough that the tangential spring outgrows μ times the normal one (kt/kn vt/vn =
+    // 2/7 · 1.5 > μ): the contact slides until unloading lets the spring hold.
+    let (vn, vt) = (0.2, 0.3);
+    let mut p = Particles::default();
+    p.push_sphere(Vec3::new(-R - 1e-6, 0.0, 0.0), R, RHO);
+    p.push_sphere(Vec3::new(R + 1e-6, 0.0, 0.0), R, RHO);
+    p.vel[0] = Vec3::new(0.5 * vn, 0.5 * vt, 0.0);
+    p.vel[1] = Vec3::new(-0.5 * vn, -0.5 * vt, 0.0);
+    let dt = tc / 500.0;
+    let mut cfg = config(l, dt, mu, 0.0);
+    cfg.sort_every = 0;
+    let mut sys = System::new(p, vec![], cfg).unwrap();
+    let a = sys.p.id.iter().position(|&id| id == 0).unwrap();
+    let b = 1 - a;
+    let (mut jn, mut jt) = (0.0, Vec3::zeros());
+    let mut phases: Vec<bool> = Vec::new();
+    for _ in 0..10_000 {
+        sys.step();
+        let d = sys.p.pos[a] - sys.p.pos[b];
+        if d.norm() >= 2.0 * R {
+            if phases.is_empty() {
+                continue;
+            }
+            break;
+        }
+        let n = d.normalize();
+        let f = sys.p.force[a];
+        let f_n = f.dot(&n);
+        let f_t = f - f_n * n;
+        let bound = mu * f_n.abs();
+        assert!(
+            f_t.norm() <= bound * (1.0 + 1e-9),
+            "step {}: |Ft| {} > μ|Fn| {bound}",
+            phases.len(),
+            f_t.norm()
+        );
+        phases.push(f_t.norm() >= bound * (1.0 - 1e-9));
+        jn += f_n.abs() * dt;
+        jt += f_t * dt;
+    }
+    assert!(phases.len() > 100, "contact over {} steps", phases.len());
+    let first_stick = phases
+        .iter()
+        .position(|&slip| !slip)
+        .expect("the contact sticks");
+    assert!(
+        first_stick > 100 && phases[first_stick..].iter().all(|&slip| !slip),
+        "one sliding phase of {first_stick} steps, then sticking to the end of {}",
+        phases.len()
+    );
+    // Mostly sliding: the impulses are in the ratio μ, and never beyond it.
+    assert!(
+        jt.norm() <= mu * jn * (1.0 + 1e-12) && jt.norm() > 0.95 * mu * jn,
+        "|Jt| {} vs μ Jn {}",
+        jt.norm(),
+        mu * jn
+    );
+    // The pair leaves with less tangential speed than it came with (friction took it).
+    let v_t_after = (sys.p.vel[a] - sys.p.vel[b]).y;
+    assert!(v_t_after.abs() < vt, "tangential speed {v_t_after} vs {vt}");
+}

@@ -7,7 +7,7 @@ use serde_json::{Map, Value};
 use crate::error::{Error, Result};
 
 /// Version of the simulator, part of every case id: bump it when a change alters results.
-pub const SIMULATOR_VERSION: &str = concat!("hopper-dem-", env!("CARGO_PKG_VERSION"), "+5");
+pub const SIMULATOR_VERSION: &str = concat!("hopper-dem-", env!("CARGO_PKG_VERSION"), "+6");
 
 /// Preset names.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]

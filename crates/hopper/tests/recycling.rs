@@ -113,10 +113,13 @@ fn the_discharge_starts_with_the_floor_open() {
         })
         .collect();
     assert!(on_floor.len() > 3, "{} beads on the floor", on_floor.len());
-    // (A bead that touches nothing but the floor feels no force at all.)
+    // (A bead that touches nothing but the floor feels no force at all.) The floor's reaction
+    // would push up with about the column's weight; a neighbour's contact may leave a push up
+    // of a millionth of that, so the bound is a thousandth of the bead's own weight.
     for &i in &on_floor {
+        let weight = sys.p.mass(i) * 9.81;
         assert!(
-            sys.p.force[i].y <= 0.0,
+            sys.p.force[i].y <= 1e-3 * weight,
             "bead {i} at y = {:.2e} m: F_y = {:.3e} N",
             sys.p.pos[i].y,
             sys.p.force[i].y
