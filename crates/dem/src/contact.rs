@@ -2,7 +2,7 @@
 //! batched plain pairs of `forces` call it lane by lane, and [`hooke_history`] (every wall
 //! contact, and pairs when rolling resistance or adhesion is on) calls it before adding the
 //! extensions. A change to the law made here reaches every contact; the test
-//! `plain_and_extension_paths_agree_bitwise` (tests/physics.rs) holds the two paths together.
+//! `plain_and_extension_paths_agree_bitwise` (tests/it/physics.rs) holds the two paths together.
 
 use crate::params::{Adhesion, ContactLaw, RollingModel};
 use crate::Vec3;

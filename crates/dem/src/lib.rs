@@ -34,12 +34,15 @@
 //! of threads (see `forces`), so a system gives bit-identical trajectories on any number of
 //! threads.
 
+mod config;
 mod contact;
 mod error;
 mod forces;
 mod neighbor;
 mod params;
 mod particles;
+mod slices;
+mod stats;
 mod system;
 mod team;
 mod walls;

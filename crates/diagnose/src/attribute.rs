@@ -348,14 +348,22 @@ pub fn attribute(
     })
 }
 
-/// The values of the chosen parameter to recalibrate over: the estimate and a step either
-/// side (30 % of the estimate's distance from the base, at least 5 % of the candidate's
-/// range), clipped to the range, deduplicated; for an effect switched on, only values above
-/// the base.
+/// The values of the chosen parameter to recalibrate over: the estimate, a step towards the
+/// base and two away from it (a step is 30 % of the estimate's distance from the base, at
+/// least 5 % of the candidate's range), clipped to the range, deduplicated; for an effect
+/// switched on, only values above the base.
+///
+/// Why lopsided: the estimate is a regression of the residual on the probe's signature, and
+/// that signature carries the probe run's own sampling noise — an error in the regressor,
+/// which attenuates the slope towards zero, i.e. the estimate towards the base (hidden
+/// μr = 0.1 and Γ = 0.03 J/m² came out at 0.091 and 0.0215 at the smoke preset). A grid
+/// symmetric about the estimate then stops short of the truth, and another contender that
+/// mimics the effect at its own best value can leave less χ².
 pub fn recalibration_values(c: &Candidate, score: &CandidateScore) -> Vec<f64> {
     let est = score.estimate;
     let step = (0.3 * (est - score.base_value).abs()).max(0.05 * (c.max - c.min));
-    let mut v: Vec<f64> = [est - step, est, est + step]
+    let away = if est >= score.base_value { step } else { -step };
+    let mut v: Vec<f64> = [est - away, est, est + away, est + 2.0 * away]
         .into_iter()
         .map(|x| round_sig(c.clip(x)))
         .filter(|x| !c.one_sided || *x > score.base_value)
@@ -371,6 +379,45 @@ pub fn recalibration_values(c: &Candidate, score: &CandidateScore) -> Vec<f64> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    fn score(effect: Effect, base: f64, estimate: f64) -> CandidateScore {
+        CandidateScore {
+            effect,
+            param: String::new(),
+            unit: String::new(),
+            base_value: base,
+            probe_value: 0.0,
+            delta_chi2: 0.0,
+            explained_fraction: 0.0,
+            delta_bic: 0.0,
+            p_value: 1.0,
+            p_value_adjusted: 1.0,
+            estimate_raw: estimate,
+            estimate_se: 0.0,
+            estimate,
+            physical: true,
+            significant: true,
+            probe_response: 0.0,
+            why: String::new(),
+            chi2_dof_recalibrated: None,
+        }
+    }
+
+    /// The recalibration grid reaches further from the base than towards it, far enough to
+    /// take in a truth the attenuated estimate undershoots by a quarter: cohesion estimated
+    /// at 0.0215 J/m² for a hidden 0.03 (a symmetric grid stopped at 0.028).
+    #[test]
+    fn recalibration_reaches_past_an_attenuated_estimate() {
+        let c = crate::candidate(Effect::Cohesion).expect("cohesion is a candidate");
+        let v = recalibration_values(c, &score(Effect::Cohesion, 0.0, 0.0215));
+        assert_eq!(v.len(), 4, "{v:?}");
+        assert!(v.windows(2).all(|w| w[0] < w[1]), "{v:?}");
+        assert!(v.contains(&0.0215), "{v:?}");
+        assert!(v[0] < 0.0215 && v[2] < 0.03 && v[3] > 0.03, "{v:?}");
+        // Every value of an effect switched on lies above the base.
+        let low = recalibration_values(c, &score(Effect::Cohesion, 0.0, 0.001));
+        assert!(low.iter().all(|&x| x > 0.0), "{low:?}");
+    }
 
     /// A friction direction moves at most one grid step; the others take up what is left.
     #[test]

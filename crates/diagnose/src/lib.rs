@@ -11,8 +11,9 @@
 //! 3. [`attribute`]: probe runs give each candidate's signature; the residual is regressed on
 //!    it beside the friction directions, and the candidates are ranked by ΔBIC with a
 //!    significance test;
-//! 4. the caller recalibrates with the chosen parameter as a new axis and builds a
-//!    [`Report`] of the error before and after.
+//! 4. the caller recalibrates with each contender's parameter as a new axis; [`verdict`]
+//!    decides between the contenders, and the caller builds a [`Report`] of the error before
+//!    and after.
 //!
 //! Nothing here runs the DEM or touches a database: the service runs the probes and the
 //! recalibration as ordinary cases and hands the results in.
@@ -20,6 +21,7 @@
 pub mod attribute;
 pub mod candidates;
 pub mod residual;
+pub mod verdict;
 
 use serde::{Deserialize, Serialize};
 use serde_json::{Map, Value};
@@ -29,6 +31,7 @@ pub use attribute::{
 };
 pub use candidates::{applicable, candidate, Candidate, Effect, CANDIDATES};
 pub use residual::{Layout, Observation, Residual};
+pub use verdict::{verdict, Decided};
 
 /// Why a diagnosis cannot be computed.
 #[derive(Debug, thiserror::Error)]

@@ -313,13 +313,13 @@ pub fn make_bed(spec: &CaseSpec, threads: usize, progress: SettleProgress<'_>) -
     settle_spec.mu_r = 0.0;
     settle_spec.surface_energy_j_m2 = 0.0;
     let d = spec.derived()?;
-    let max_time = 5.0 + 2.0 * (2.0 * top / 9.81).sqrt();
-    let mut sys = crate::run::build_system(&settle_spec, p, threads, false)?;
+    let max_time = 5.0 + 2.0 * (2.0 * top / crate::system::G).sqrt();
+    let mut sys = crate::system::build_system(&settle_spec, p, threads, false)?;
     let (t1, steps1) = settle(&mut sys, spec, &d, max_time, 0.0, progress)?;
     // The cut: every mobile bead whose top is above the fill height goes.
     let fill = spec.fill_height_cm * 1e-2;
     let kept = cut_above(&sys.p, fill);
-    let mut sys = crate::run::build_system(&settle_spec, kept, threads, false)?;
+    let mut sys = crate::system::build_system(&settle_spec, kept, threads, false)?;
     let (t2, steps2) = settle(&mut sys, spec, &d, max_time, t1, progress)?;
     debug_assert!(sys.walls()[WALL_FLOOR].enabled);
     let n_mobile = (0..sys.p.len()).filter(|&i| !sys.p.is_fixed(i)).count();
@@ -398,7 +398,7 @@ fn settle(
 ) -> Result<(f64, u64)> {
     let n = (0..sys.p.len()).filter(|&i| !sys.p.is_fixed(i)).count() as f64;
     let dm = spec.d_mean_mm * 1e-3;
-    let threshold = 1e-6 * n * d.mean_mass * 9.81 * dm;
+    let threshold = 1e-6 * n * d.mean_mass * crate::system::G * dm;
     let check_every = ((0.01 / d.dt).round() as u64).max(1);
     loop {
         sys.run(check_every);

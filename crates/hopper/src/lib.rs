@@ -12,6 +12,7 @@ pub mod geometry;
 pub mod measure;
 pub mod run;
 pub mod spec;
+pub mod system;
 
 pub use error::{Error, FailureKind, Result};
 pub use run::{run_case, Phase, Progress, RunOptions, RunResult};

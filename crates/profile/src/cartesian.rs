@@ -22,9 +22,9 @@
 
 use std::collections::BTreeMap;
 
-use crate::csv::{check_duplicate_columns, number, required_number, split_fields, Wedge};
 use crate::error::ProfileError;
 use crate::field::{finite, standard_error};
+use crate::table::{check_duplicate_columns, number, required_number, split_fields, Wedge};
 use crate::{Bin, Profile};
 
 /// Column names of the Cartesian format.

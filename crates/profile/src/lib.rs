@@ -36,14 +36,17 @@ pub mod fit;
 mod linfit;
 pub mod massflow;
 pub mod regrid;
+mod table;
 
-pub use csv::Wedge;
 pub use error::ProfileError;
 pub use field::{Bin, Profile, RadiusBins};
 pub use fit::{FieldFit, FitConstants, FitOptions};
+pub use table::Wedge;
 
 /// The hopper's half-angle in the paper's experiments, degrees (θw = 20°).
 pub const DEFAULT_THETA_W_DEG: f64 = 20.0;
 
-/// Standard gravity in the paper's units, cm/s².
-pub const G_CM_S2: f64 = 980.665;
+/// Gravity in the paper's units, cm/s²: the g the DEM runs with (`hopper::run::G` is this in
+/// SI), so that ṁ from Beverloo (eq 4.5) and from the field (eq 4.6) use the same g as the
+/// runs they are compared with. (Standard gravity, 980.665, is 0.03 % less.)
+pub const G_CM_S2: f64 = 981.0;

@@ -21,7 +21,7 @@ use serde::{Deserialize, Serialize};
 use serde_json::{Map, Value};
 use store::{DiagnosisRow, DiagnosisUpdate};
 
-use crate::scheduler::{preset_of, ranking_of, request_of, submit};
+use crate::jobs::{preset_of, ranking_of, request_of, submit};
 use crate::{ApiError, SharedState};
 
 /// What `POST /v1/jobs/{id}/diagnosis` accepts (every field optional).
@@ -321,7 +321,7 @@ async fn view(state: &SharedState, row: &DiagnosisRow) -> Result<DiagnosisView, 
 }
 
 fn measured_profile(job: &store::JobRow, req: &calib::JobRequest) -> Result<Profile, ApiError> {
-    let p = crate::scheduler::measured_of(job, req)?;
+    let p = crate::jobs::measured_of(job, req)?;
     if !p.has_vr_se() {
         return Err(undiagnosable(
             "measured.profile_csv",
@@ -652,7 +652,7 @@ async fn advance(state: &SharedState, row: &DiagnosisRow) -> Result<(), ApiError
         .clone()
         .ok_or_else(|| fail("the probes left no attribution"))?;
     // Each contender's best recalibrated case: the least χ² over every observable.
-    let mut winner: Option<(Effect, &Map<String, Value>, &CaseObs, Residual)> = None;
+    let mut bests: Vec<(Effect, &Map<String, Value>, &CaseObs, Residual)> = Vec::new();
     for (effect, cases) in &recal {
         let mut best_of: Option<(&Map<String, Value>, &CaseObs, Residual)> = None;
         for (params, o) in cases {
@@ -674,13 +674,15 @@ async fn advance(state: &SharedState, row: &DiagnosisRow) -> Result<(), ApiError
         {
             row.chi2_dof_recalibrated = Some(r.chi2_dof_vr);
         }
-        if winner
-            .as_ref()
-            .is_none_or(|w| r.chi2_total < w.3.chi2_total)
-        {
-            winner = Some((*effect, params, o, r));
-        }
+        bests.push((*effect, params, o, r));
     }
+    // Between the contenders, the verdict (`diagnose::verdict`): the least χ², unless it beats
+    // the screen's leader by less than the χ²₁ critical value.
+    let screen: Vec<Effect> = attribution.candidates.iter().map(|c| c.effect).collect();
+    let totals: Vec<(Effect, f64)> = bests.iter().map(|b| (b.0, b.3.chi2_total)).collect();
+    let decided = diagnose::verdict(&screen, &totals, opts.alpha);
+    let n_recal = bests.len();
+    let winner = decided.and_then(|(e, _)| bests.into_iter().find(|b| b.0 == e));
     let before_summary = diagnose::Summary::of(&best.case_id, plan.best_params.clone(), &before);
     let mut report = diagnose::Report {
         parameter: None,
@@ -709,13 +711,18 @@ async fn advance(state: &SharedState, row: &DiagnosisRow) -> Result<(), ApiError
         });
         report.chi2_dof_after = Some(after.chi2_dof_vr);
         report.after = Some(diagnose::Summary::of(&o.case_id, params.clone(), &after));
-        let contest = if recal.len() > 1 {
-            format!(
-                " Recalibrated {} contenders; it left the least χ².",
-                recal.len()
-            )
-        } else {
-            String::new()
+        let contest = match decided.map(|d| d.1) {
+            Some(diagnose::Decided::ScreenLeader { rival, delta_chi2 }) => format!(
+                " Recalibrated {n_recal} contenders; {} left {delta_chi2:.1} less χ², under the \
+                 χ²₁ critical value {:.2}: the recalibrations cannot tell the two apart, and \
+                 the screen's leader stands.",
+                rival.key(),
+                diagnose::verdict::critical_chi2_1(opts.alpha)
+            ),
+            _ if n_recal > 1 => {
+                format!(" Recalibrated {n_recal} contenders; it left the least χ².")
+            }
+            _ => String::new(),
         };
         report.conclusion = format!(
             "{}: adding {} = {} cuts the v_r χ²/dof from {:.2} to {:.2} ({}).{contest}",

@@ -12,7 +12,7 @@ use serde::Deserialize;
 use serde_json::Value;
 use store::JobCaseRow;
 
-use crate::scheduler::{self, job_view};
+use crate::jobs::{self, case_json, job_view};
 use crate::{ApiError, SharedState};
 
 fn draw_error(e: report::Error) -> ApiError {
@@ -43,11 +43,11 @@ pub async fn job_inputs(
     case: Option<&str>,
 ) -> Result<JobInputs, ApiError> {
     let job = state.store.get_job(job_id).await?;
-    let req = scheduler::request_of(&job)?;
-    let preset = scheduler::preset_of(&req);
+    let req = jobs::request_of(&job)?;
+    let preset = jobs::preset_of(&req);
     let rows = state.store.job_cases(job_id).await?;
     let theta_w = theta_w_of(&rows);
-    let measured = scheduler::measured_of(&job, &req)?;
+    let measured = jobs::measured_of(&job, &req)?;
     let flow_points = rows
         .iter()
         .filter(|r| r.state == "done")
@@ -62,7 +62,7 @@ pub async fn job_inputs(
             })
         })
         .collect();
-    let ranking = scheduler::ranking_of(state, job_id).await?;
+    let ranking = jobs::ranking_of(state, job_id).await?;
     let chosen = match case {
         Some(id) => Some(
             rows.iter()
@@ -188,11 +188,11 @@ pub async fn job_report(state: &SharedState, job_id: &str) -> Result<report::Rep
     let job = serde_json::to_value(&view)
         .and_then(serde_json::from_value)
         .map_err(ApiError::internal)?;
-    let ranking = scheduler::ranking_of(state, job_id).await?;
+    let ranking = jobs::ranking_of(state, job_id).await?;
     let rows = state.store.job_cases(job_id).await?;
     let cases = rows
         .iter()
-        .map(|r| serde_json::from_value(crate::routes::case_json(r)))
+        .map(|r| serde_json::from_value(case_json(r)))
         .collect::<Result<Vec<_>, _>>()
         .map_err(ApiError::internal)?;
     let inputs = job_inputs(state, job_id, None).await?;

@@ -11,6 +11,7 @@ pub mod diagnosis;
 mod error;
 pub mod figures;
 mod guard;
+pub mod jobs;
 mod routes;
 pub mod scheduler;
 pub mod serve;
@@ -26,8 +27,8 @@ use anyhow::Context;
 use tokio::sync::watch;
 
 pub use error::ApiError;
+pub use jobs::{job_view, ranking_of, submit, JobView};
 pub use routes::{router, routes, Access};
-pub use scheduler::{job_view, ranking_of, submit, JobView};
 pub use slurm::{SlurmConfig, SlurmError};
 
 /// Settings of the API.

@@ -1,0 +1,407 @@
+//! The pair-force pass: every listed pair evaluated once (a half list), its force added to
+//! both particles straight away, in parallel, with no locks and no per-pair buffer.
+//!
+//! Why this shape. A half list halves the contact arithmetic, but the force on the second
+//! particle `j` must be written by whoever evaluates the pair. After the spatial sort the
+//! particles are numbered along the grid, y slowest, so a row's `j` lie within about one
+//! horizontal slab of `i` in index. The rows are cut into blocks at least that reach long
+//! ([`crate::neighbor::block_bounds`]): a row of block b writes only into blocks b and b + 1.
+//! The even blocks then write disjoint memory and run in parallel, then the odd ones; the few
+//! pairs that reach further (across the periodic boundary) are evaluated last, in order. The
+//! same blocks run in the same order on any number of threads — a thread only decides *who*
+//! runs a block — so every sum is taken in one fixed order and trajectories are bit-identical
+//! on 1 and on N threads.
+
+mod batched;
+mod scalar;
+
+use crate::config::SystemConfig;
+use crate::contact::{eq31, hooke_history, ContactInput, Eq31, Law, Touch};
+use crate::neighbor::{MinImage, NeighborList, Periods};
+use crate::params::Friction;
+use crate::slices::split_ranges;
+use crate::Vec3;
+use batched::*;
+use rayon::prelude::*;
+use scalar::*;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::Mutex;
+
+/// Where a body is and how big: all that the test "do these two touch?" reads, 32 bytes, so
+/// that the neighbours of a slab of rows stay in the first-level cache while every listed
+/// pair is tested. Refreshed from [`crate::Particles`] with [`Body`].
+#[derive(Clone, Copy, Debug, Default)]
+#[repr(C, align(32))]
+pub(crate) struct Sphere {
+    pub x: Vec3,
+    pub r: f64,
+}
+/// What a contact reads of one body besides its [`Sphere`], one 64-byte cache line, read only
+/// for pairs that touch. Refreshed from [`crate::Particles`] before each force pass.
+#[derive(Clone, Copy, Debug, Default)]
+#[repr(C, align(64))]
+pub(crate) struct Body {
+    pub v: Vec3,
+    /// Inverse mass; 0 for fixed grit.
+    pub im: f64,
+    pub w: Vec3,
+    /// Inverse moment of inertia.
+    pub ii: f64,
+}
+/// Force and torque summed on one body.
+#[derive(Clone, Copy, Debug, Default)]
+pub(crate) struct Acc {
+    pub f: Vec3,
+    pub t: Vec3,
+}
+/// Contacts touched and the largest overlap / d of a piece of the pass.
+#[derive(Clone, Copy, Default)]
+pub(crate) struct PassStats {
+    pub contacts: usize,
+    pub max_overlap_over_d: f64,
+}
+impl PassStats {
+    fn merge(self, o: PassStats) -> PassStats {
+        PassStats {
+            contacts: self.contacts + o.contacts,
+            max_overlap_over_d: self.max_overlap_over_d.max(o.max_overlap_over_d),
+        }
+    }
+}
+/// The read-only inputs of the pass.
+struct Kernel<'a> {
+    spheres: &'a [Sphere],
+    bodies: &'a [Body],
+    offsets: &'a [u32],
+    split: &'a [u32],
+    js: &'a [u32],
+    cfg: &'a SystemConfig,
+    image: MinImage,
+    has_roll_hist: bool,
+}
+/// A view of `acc`, `shear` and `roll` that starts at `acc_base` / `entry_base`.
+struct Out<'s> {
+    acc: &'s mut [Acc],
+    acc_base: usize,
+    shear: &'s mut [Vec3],
+    roll: &'s mut [Vec3],
+    entry_base: usize,
+}
+/// Pair forces of every listed pair into `acc` (zeroed by the caller), with the history in
+/// `nl` updated. With rolling resistance or adhesion on, rows go through the scalar kernel
+/// with the extensions ([`row`]); without them, through the batched plain eq 3.1.
+pub(crate) fn pair_pass(
+    spheres: &[Sphere],
+    bodies: &[Body],
+    acc: &mut [Acc],
+    nl: &mut NeighborList,
+    cfg: &SystemConfig,
+    periods: Periods,
+) -> PassStats {
+    // Extensions go through the scalar path; eq 3.1 alone through the batched one.
+    let ext = cfg.rolling.is_on() || cfg.adhesion.surface_energy_j_m2 > 0.0;
+    let NeighborList {
+        offsets,
+        j: js,
+        shear,
+        roll,
+        split,
+        far_rows,
+        blocks,
+        block_weight,
+        ..
+    } = nl;
+    let k = Kernel {
+        spheres,
+        bodies,
+        offsets,
+        split,
+        js,
+        cfg,
+        image: MinImage::new(&periods),
+        has_roll_hist: !roll.is_empty(),
+    };
+    let m = blocks.len().saturating_sub(1);
+    let mut stats = PassStats::default();
+    for phase in 0..2 {
+        let tasks: Vec<usize> = (phase..m).step_by(2).collect();
+        if tasks.is_empty() {
+            continue;
+        }
+        // Block b writes bodies [start(b), end(b + 1)) and owns the entries of its rows.
+        let acc_ranges: Vec<(usize, usize)> = tasks
+            .iter()
+            .map(|&b| (blocks[b], blocks[(b + 2).min(m)]))
+            .collect();
+        let entry_ranges: Vec<(usize, usize)> = tasks
+            .iter()
+            .map(|&b| (offsets[blocks[b]] as usize, offsets[blocks[b + 1]] as usize))
+            .collect();
+        let acc_parts = split_ranges(acc, &acc_ranges);
+        let shear_parts = split_ranges(shear, &entry_ranges);
+        let roll_parts = if k.has_roll_hist {
+            split_ranges(roll, &entry_ranges)
+        } else {
+            tasks.iter().map(|_| <&mut [Vec3]>::default()).collect()
+        };
+        let kr = &k;
+        let mut work: Vec<Task<'_>> = tasks
+            .iter()
+            .zip(acc_parts)
+            .zip(shear_parts)
+            .zip(roll_parts)
+            .zip(acc_ranges.iter().zip(&entry_ranges))
+            .map(
+                |((((&b, acc), shear), roll), (&(acc_base, _), &(entry_base, _)))| Task {
+                    rows: blocks[b]..blocks[b + 1],
+                    weight: block_weight[b],
+                    out: Out {
+                        acc,
+                        acc_base,
+                        shear,
+                        roll,
+                        entry_base,
+                    },
+                },
+            )
+            .collect();
+        let threads = rayon::current_num_threads();
+        let part = run_split(&mut work, threads, &|t: &mut Task<'_>| {
+            let mut s = PassStats::default();
+            if ext {
+                for i in t.rows.clone() {
+                    let range = kr.offsets[i] as usize..kr.split[i] as usize;
+                    row(kr, i, range, &mut t.out, &mut s);
+                }
+            } else {
+                rows_batched(kr, Rows::Near(t.rows.clone()), &mut t.out, &mut s);
+            }
+            s
+        });
+        stats = stats.merge(part);
+    }
+    // The far entries, in row order, on one thread.
+    let mut out = Out {
+        acc,
+        acc_base: 0,
+        shear,
+        roll,
+        entry_base: 0,
+    };
+    if ext {
+        for &i in far_rows.iter() {
+            let i = i as usize;
+            let range = k.split[i] as usize..k.offsets[i + 1] as usize;
+            row(&k, i, range, &mut out, &mut stats);
+        }
+    } else {
+        rows_batched(&k, Rows::Far(far_rows), &mut out, &mut stats);
+    }
+    stats
+}
+/// One block of a phase: its rows and what it may write.
+struct Task<'s> {
+    rows: std::ops::Range<usize>,
+    /// Its expected cost, for splitting a phase between threads.
+    weight: usize,
+    out: Out<'s>,
+}
+/// Runs `tasks` (ascending blocks) on up to `threads` threads. Each thread starts on a home
+/// run of contiguous blocks of about equal expected cost (`NeighborList::block_weight`) and
+/// takes them from the front; a thread that runs out takes the last block of the nearest
+/// run that still has some. Contiguous home runs keep a thread on the same particles in
+/// both phases — and on the same index range as the per-particle passes, which rayon also
+/// splits in halves — so the force sums stay in that core's cache; taking from the back
+/// evens out what the weights mispredict and a core that the host slows down. Which thread
+/// runs a block does not change any result.
+fn run_split(
+    tasks: &mut [Task<'_>],
+    threads: usize,
+    f: &(impl Fn(&mut Task<'_>) -> PassStats + Sync),
+) -> PassStats {
+    if threads <= 1 || tasks.len() <= 1 {
+        return tasks
+            .iter_mut()
+            .map(f)
+            .fold(PassStats::default(), PassStats::merge);
+    }
+    let parts = threads.min(tasks.len());
+    let home = home_runs(&tasks.iter().map(|t| t.weight).collect::<Vec<_>>(), parts);
+    // Per home run, its next block from the front and one past its last from the back.
+    let runs: Vec<AtomicU64> = home
+        .windows(2)
+        .map(|w| AtomicU64::new(pack(w[0], w[1])))
+        .collect();
+    let cells: Vec<Mutex<&mut Task<'_>>> = tasks.iter_mut().map(Mutex::new).collect();
+    let run_one = |b: usize| match cells[b].lock() {
+        Ok(mut t) => f(&mut t),
+        // A block is claimed once, so its lock is never contended nor poisoned by another
+        // claim; a panic inside `f` propagates through rayon before this could be seen.
+        Err(_) => PassStats::default(),
+    };
+    (0..parts)
+        .into_par_iter()
+        .with_max_len(1)
+        .map(|k| {
+            let mut s = PassStats::default();
+            while let Some(b) = claim(&runs[k], true) {
+                s = s.merge(run_one(b));
+            }
+            for dist in 1..parts {
+                for other in [k + dist, k.wrapping_sub(dist)] {
+                    if let Some(run) = runs.get(other) {
+                        while let Some(b) = claim(run, false) {
+                            s = s.merge(run_one(b));
+                        }
+                    }
+                }
+            }
+
+            s
+        })
+        .reduce(PassStats::default, PassStats::merge)
+}
+/// Cuts blocks of cost `weights` into `parts` contiguous runs of about equal cost (each one
+/// block at least): the `parts + 1` bounds.
+fn home_runs(weights: &[usize], parts: usize) -> Vec<usize> {
+    let total: usize = weights.iter().sum();
+    let mut bounds = vec![0];
+    let mut acc = 0;
+    for (b, &w) in weights.iter().enumerate() {
+        let k = bounds.len();
+        if k == parts {
+            break;
+        }
+        // Close run k − 1 before block b once its cost reaches its share, keeping a block
+        // for each run still to come.
+        let target = total * k / parts;
+        let last = *bounds.last().unwrap_or(&0);
+        if b > last && (acc + w / 2 >= target || weights.len() - b <= parts - k) {
+            bounds.push(b);
+        }
+        acc += w;
+    }
+    while bounds.len() < parts {
+        let next = bounds.last().map_or(0, |&l| l + 1);
+        bounds.push(next.min(weights.len()));
+    }
+    bounds.push(weights.len());
+    bounds
+}
+fn pack(front: usize, back: usize) -> u64 {
+    ((front as u64) << 32) | back as u64
+}
+/// Takes the next block of a run from its front (or its back), if it has one left.
+fn claim(run: &AtomicU64, front: bool) -> Option<usize> {
+    let mut cur = run.load(Ordering::Acquire);
+    loop {
+        let (f, b) = ((cur >> 32) as usize, (cur & 0xffff_ffff) as usize);
+        if f >= b {
+            return None;
+        }
+        let (next, got) = if front {
+            (pack(f + 1, b), f)
+        } else {
+            (pack(f, b - 1), b - 1)
+        };
+        match run.compare_exchange_weak(cur, next, Ordering::AcqRel, Ordering::Acquire) {
+            Ok(_) => return Some(got),
+            Err(seen) => cur = seen,
+        }
+    }
+}
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::neighbor::block_bounds;
+
+    /// A row of block b writes below the end of block b + 1.
+    #[test]
+    fn rows_write_no_further_than_the_next_block() {
+        let cases: Vec<Vec<usize>> = vec![
+            (0..1000)
+                .map(|i| (i + 1 + (i * 37) % 300).min(1000))
+                .collect(),
+            (0..50).map(|i| i + 1).collect(),
+            vec![5, 5, 5, 5, 5],
+            vec![],
+        ];
+        for w in cases {
+            let b = block_bounds(&w, 16);
+            assert_eq!((b[0], *b.last().unwrap_or(&1)), (0, w.len()));
+            assert!(b.windows(2).all(|p| p[1] > p[0] || w.is_empty()), "{b:?}");
+            for k in 0..b.len() - 1 {
+                let limit = b[(k + 2).min(b.len() - 1)];
+                for i in b[k]..b[k + 1] {
+                    assert!(w[i] <= limit, "row {i} of block {k} writes to {}", w[i]);
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn home_runs_cut_contiguous_runs_of_about_equal_cost() {
+        let weights: Vec<usize> = (0..40).map(|b| 10 + (b * 7919) % 50).collect();
+        let total: usize = weights.iter().sum();
+        for parts in [1, 2, 3, 7, 40] {
+            let h = home_runs(&weights, parts);
+            assert_eq!(h.len(), parts + 1, "{parts}: {h:?}");
+            assert_eq!((h[0], h[parts]), (0, weights.len()));
+            assert!(h.windows(2).all(|w| w[1] > w[0]), "{parts}: {h:?}");
+            let widest = weights.iter().max().copied().unwrap_or(0);
+            for w in h.windows(2) {
+                let cost: usize = weights[w[0]..w[1]].iter().sum();
+                assert!(cost.abs_diff(total / parts) <= widest, "{parts}: {h:?}");
+            }
+        }
+        // More runs than blocks: the bounds stay within the blocks.
+        assert_eq!(home_runs(&[5, 5], 2), vec![0, 1, 2]);
+    }
+
+    /// Every block is run exactly once, whatever the number of threads and however the
+    /// threads steal from each other.
+    #[test]
+    fn run_split_runs_every_block_once() {
+        let weights: Vec<usize> = (0..37).map(|b| 1 + (b * 31) % 17).collect();
+        for threads in [1, 2, 3, 8] {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .expect("pool");
+            let mut tasks: Vec<Task<'_>> = weights
+                .iter()
+                .enumerate()
+                .map(|(b, &weight)| Task {
+                    rows: b..b + 1,
+                    weight,
+                    out: Out {
+                        acc: &mut [],
+                        acc_base: 0,
+                        shear: &mut [],
+                        roll: &mut [],
+                        entry_base: 0,
+                    },
+                })
+                .collect();
+            let ran = Mutex::new(Vec::new());
+            let stats = pool.install(|| {
+                run_split(&mut tasks, threads, &|t: &mut Task<'_>| {
+                    ran.lock().expect("lock").push(t.rows.start);
+                    PassStats {
+                        contacts: t.weight,
+                        max_overlap_over_d: t.rows.start as f64,
+                    }
+                })
+            });
+            let mut ran = ran.into_inner().expect("lock");
+            ran.sort_unstable();
+            assert_eq!(
+                ran,
+                (0..weights.len()).collect::<Vec<_>>(),
+                "{threads} threads"
+            );
+            assert_eq!(stats.contacts, weights.iter().sum::<usize>());
+            assert_eq!(stats.max_overlap_over_d, (weights.len() - 1) as f64);
+        }
+    }
+}

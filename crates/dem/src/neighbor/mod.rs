@@ -1,0 +1,338 @@
+//! Cell grid and Verlet half lists with a skin; tangential history lives with the list
+//! entries and is carried over each rebuild (and over the spatial reordering).
+
+mod grid;
+mod history;
+mod scan;
+
+use rayon::prelude::*;
+
+use crate::slices::split_ranges;
+use crate::Vec3;
+pub(crate) use grid::CellGrid;
+use history::*;
+use scan::*;
+
+/// Rows of particles processed together. Fixed, so that the work split — and therefore
+/// every floating-point result — does not depend on the number of threads.
+pub(crate) const CHUNK: usize = 256;
+/// Neighbour list in compressed-row form: row `i` of a mobile particle lists the `j > i`, and
+/// every fixed `j`, within the cutoff `r_i + r_j + skin` at the last build, with the contact
+/// history of each pair. History is i's tangential displacement relative to j.
+#[derive(Default)]
+pub(crate) struct NeighborList {
+    pub offsets: Vec<u32>,
+    pub j: Vec<u32>,
+    pub shear: Vec<Vec3>,
+    /// Rolling-spring history, empty unless the rolling model keeps one.
+    pub roll: Vec<Vec3>,
+    /// Per row, where its far entries start: `j > i + reach cap` (pairs across the periodic
+    /// boundary). Entries before it are near; they may be processed block-parallel.
+    pub split: Vec<u32>,
+    /// Rows that have far entries, ascending.
+    pub far_rows: Vec<u32>,
+    /// Boundaries of the blocks of rows for the pair pass (see `forces`): every near entry
+    /// of a row in block b has its `j` below the end of block b + 1.
+    pub blocks: Vec<usize>,
+    /// Per block, its expected cost for splitting the pair pass between threads: rows, listed
+    /// pairs, and [`CONTACT_COST`] per pair in contact at the build.
+    pub block_weight: Vec<usize>,
+    /// Positions at the last build, for the half-skin rebuild criterion.
+    pub x_ref: Vec<Vec3>,
+}
+
+/// Periods of the domain per axis (x, y, z): `Some((origin, length))` where periodic.
+pub(crate) type Periods = [Option<(f64, f64)>; 3];
+/// Shifts `d` to its nearest periodic image. Positions stay within about one period of the
+/// box (z is wrapped at each rebuild, y re-enters from below), so one correction suffices;
+/// comparisons instead of `round` keep this free of a libm call in the pair loop.
+#[inline(always)]
+pub(crate) fn min_image(d: &mut Vec3, periods: &Periods) {
+    for a in 1..3 {
+        if let Some((_, l)) = periods[a] {
+            let half = 0.5 * l;
+            if d[a] > half {
+                d[a] -= l;
+            } else if d[a] < -half {
+                d[a] += l;
+            }
+        }
+    }
+}
+/// [`min_image`] for the hot loops: the half-period and period of y and z, infinite and zero
+/// on an open axis, so that each axis is two comparisons that (almost) never pass instead of
+/// a test of which axes are periodic. Same arithmetic, same results.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct MinImage {
+    half: [f64; 2],
+    len: [f64; 2],
+}
+impl MinImage {
+    pub fn new(periods: &Periods) -> Self {
+        let mut m = MinImage {
+            half: [f64::INFINITY; 2],
+            len: [0.0; 2],
+        };
+        for a in 0..2 {
+            if let Some((_, l)) = periods[a + 1] {
+                m.half[a] = 0.5 * l;
+                m.len[a] = l;
+            }
+        }
+        m
+    }
+
+    /// The nearest image of one difference along y (`axis` 0) or z (1), with selects instead
+    /// of branches, so that the neighbour scan's lanes vectorize: an open axis (infinite
+    /// half-period) passes `x` through.
+    #[inline(always)]
+    pub fn wrap(&self, axis: usize, x: f64) -> f64 {
+        let (half, len) = (self.half[axis], self.len[axis]);
+        // Two selects in a row give the values of the `else if` of `apply`: after the first
+        // shift x − len ≥ −half, so the second cannot fire.
+        let x = if x > half { x - len } else { x };
+        if x < -half {
+            x + len
+        } else {
+            x
+        }
+    }
+
+    #[inline(always)]
+    pub fn apply(&self, d: &mut Vec3) {
+        for a in 0..2 {
+            // Loop-invariant: an open axis costs one predictable test.
+            if self.len[a] == 0.0 {
+                continue;
+            }
+            d[a + 1] = self.wrap(a, d[a + 1]);
+        }
+    }
+}
+/// Inputs of a rebuild that do not change with it.
+pub(crate) struct BuildParams<'a> {
+    pub pos: &'a [Vec3],
+    pub radius: &'a [f64],
+    pub inv_mass: &'a [f64],
+    pub skin: f64,
+    pub periods: Periods,
+    pub has_roll: bool,
+}
+/// Builds the new list from `grid` and carries the history of `old` (whose indices map to the
+/// new ones through `inv_perm`, when the particles were reordered). The new list reuses the
+/// old one's memory: fresh pages for a megabyte of entries at every rebuild cost more than
+/// filling them.
+///
+/// Everything per row — the scan, the history, the near/far split, how far a row writes —
+/// is done in parallel chunks of rows; what is left is concatenation and prefix sums.
+pub(crate) fn rebuild(
+    bp: &BuildParams<'_>,
+    grid: &CellGrid,
+    old: NeighborList,
+    inv_perm: Option<&[u32]>,
+    pool: &rayon::ThreadPool,
+) -> NeighborList {
+    let n = bp.pos.len();
+    let all_mobile = bp.inv_mass.iter().all(|&m| m != 0.0);
+    let hist = if inv_perm.is_none() && all_mobile && old.offsets.len() == n + 1 {
+        History::Same(&old)
+    } else {
+        History::Refiled(OldHistory::collect(&old, n, inv_perm, bp.has_roll))
+    };
+    let nchunks = n.div_ceil(CHUNK);
+    let cap = reach_cap(n);
+    let image = MinImage::new(&bp.periods);
+    // The half-stencil scan needs consecutive cell runs, and a pair with fixed grit is
+    // listed from its mobile side whatever the indices: with grit, the full scan.
+    let forward = grid.sorted && all_mobile;
+    // Positions and radii in cell order: a cell's candidates are then read as one stream
+    // instead of through `order`, one dependent load each, and tested eight at a time.
+    let cells = pool.install(|| CellOrdered::of(grid, bp));
+    let scan = Scan {
+        bp,
+        grid,
+        cells: &cells,
+        hist: &hist,
+        cap,
+        image,
+        forward,
+        all_mobile,
+    };
+    let chunks: Vec<ChunkRows> = pool.install(|| {
+        (0..nchunks)
+            .into_par_iter()
+            .map(|c| scan_rows(&scan, c * CHUNK, ((c + 1) * CHUNK).min(n)))
+            .collect()
+    });
+    let total: usize = chunks.iter().map(|c| c.js.len()).sum();
+    drop(hist);
+    let mut nl = old;
+    nl.offsets.clear();
+    nl.j.clear();
+    nl.shear.clear();
+    nl.roll.clear();
+    nl.split.clear();
+    nl.far_rows.clear();
+    nl.offsets.reserve_exact(n + 1);
+    nl.split.reserve_exact(n);
+    let mut writes_below = Vec::with_capacity(n);
+    let mut touching = Vec::with_capacity(n);
+    let mut at = 0u32;
+    nl.offsets.push(0);
+    for c in &chunks {
+        for (&count, &near) in c.counts.iter().zip(&c.near) {
+            nl.split.push(at + near);
+            at += count;
+            nl.offsets.push(at);
+        }
+        nl.far_rows.extend_from_slice(&c.far_rows);
+        writes_below.extend_from_slice(&c.writes_below);
+        touching.extend_from_slice(&c.touching);
+    }
+    // The entries (a megabyte or so) are copied into place in parallel.
+    let pieces: Vec<(usize, usize)> = chunks
+        .iter()
+        .scan(0, |at, c| {
+            let s = *at;
+            *at += c.js.len();
+            Some((s, *at))
+        })
+        .collect();
+    pool.install(|| {
+        // (Exactly: a doubling would keep twice the entries' memory for good.)
+        nl.j.reserve_exact(total);
+        nl.shear.reserve_exact(total);
+        nl.j.resize(total, 0);
+        nl.shear.resize(total, Vec3::zeros());
+        if bp.has_roll {
+            nl.roll.reserve_exact(total);
+            nl.roll.resize(total, Vec3::zeros());
+        }
+        let roll_parts = if bp.has_roll {
+            split_ranges(&mut nl.roll, &pieces)
+        } else {
+            pieces.iter().map(|_| <&mut [Vec3]>::default()).collect()
+        };
+        split_ranges(&mut nl.j, &pieces)
+            .into_par_iter()
+            .zip(split_ranges(&mut nl.shear, &pieces))
+            .zip(roll_parts)
+            .zip(&chunks)
+            .for_each(|(((j, shear), roll), c)| {
+                j.copy_from_slice(&c.js);
+                shear.copy_from_slice(&c.shear);
+                roll.copy_from_slice(&c.roll);
+            });
+    });
+    nl.blocks = block_bounds(&writes_below, MIN_BLOCK);
+    nl.block_weight = nl
+        .blocks
+        .windows(2)
+        .map(|w| {
+            let (s, e) = (nl.offsets[w[0]] as usize, nl.offsets[w[1]] as usize);
+            let in_contact: usize = touching[w[0]..w[1]].iter().map(|&t| t as usize).sum();
+            (w[1] - w[0]) + (e - s) + CONTACT_COST * in_contact
+        })
+        .collect();
+    nl.x_ref.clear();
+    nl.x_ref.extend_from_slice(bp.pos);
+    nl
+}
+/// Entries with `j − i` beyond this are "far": after a sort along the grid only pairs across
+/// the periodic boundary are, and they are few.
+fn reach_cap(n: usize) -> usize {
+    (n / 8).max(64)
+}
+/// What a pair in contact costs in the pair pass, in listed pairs that are only tested
+/// (about 25 ns against 4 ns on the development machine): the dense bottom of a bed costs
+/// more per row than its loose top.
+const CONTACT_COST: usize = 6;
+/// Rows per block at least (less work than that is not worth a task).
+const MIN_BLOCK: usize = 64;
+/// Cuts the rows `0..n` into blocks, each as short as allowed: a block must reach at least
+/// as far as every row of the block before it writes (`writes_below[i]`: one past the
+/// highest mobile `j` of row i's near entries), so that a row of block b writes only into
+/// blocks b and b + 1.
+pub(crate) fn block_bounds(writes_below: &[usize], min_len: usize) -> Vec<usize> {
+    let n = writes_below.len();
+    let mut bounds = vec![0];
+    let mut need = 0;
+    let mut start = 0;
+    while start < n {
+        let end = need.max(start + min_len.max(1)).min(n);
+        need = writes_below[start..end]
+            .iter()
+            .copied()
+            .max()
+            .unwrap_or(end);
+        bounds.push(end);
+        start = end;
+    }
+    if n == 0 {
+        bounds.push(0);
+    }
+    bounds
+}
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Jittered positions filling a box 10 × 12 × 5 mm, some radii larger.
+    fn cloud() -> (Vec<Vec3>, Vec<f64>) {
+        let (mut pos, mut rad) = (Vec::new(), Vec::new());
+        let mut s: u64 = 12345;
+        let mut next = || {
+            s = s
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (s >> 11) as f64 / (1u64 << 53) as f64
+        };
+        for _ in 0..1500 {
+            pos.push(Vec3::new(0.010 * next(), 0.012 * next(), 0.005 * next()));
+            rad.push(0.0004 * (1.0 + 0.3 * next()));
+        }
+        (pos, rad)
+    }
+
+    /// The half-stencil scan of sorted particles lists exactly the pairs of the full scan,
+    /// across periodic boundaries too.
+    #[test]
+    fn forward_scan_lists_the_pairs_of_the_full_scan() {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(1)
+            .build()
+            .expect("pool");
+        let periodic: [Periods; 3] = [
+            [None, None, None],
+            [None, Some((0.0, 0.012)), None],
+            [None, Some((0.0, 0.012)), Some((0.0, 0.005))],
+        ];
+        for periods in periodic {
+            let (pos, rad) = cloud();
+            let h = 2.0 * 0.0004 * 1.3 + 0.0003;
+            // Renumber along the grid, as the engine's sort does.
+            let order = CellGrid::build(&pos, h, periods).order;
+            let pos: Vec<Vec3> = order.iter().map(|&o| pos[o as usize]).collect();
+            let rad: Vec<f64> = order.iter().map(|&o| rad[o as usize]).collect();
+            let inv_mass = vec![1.0; pos.len()];
+            let bp = BuildParams {
+                pos: &pos,
+                radius: &rad,
+                inv_mass: &inv_mass,
+                skin: 0.0003,
+                periods,
+                has_roll: false,
+            };
+            let full = CellGrid::build(&pos, h, periods);
+            let mut fwd = CellGrid::build(&pos, h, periods);
+            assert!(fwd.order.iter().enumerate().all(|(k, &o)| k == o as usize));
+            fwd.sorted = true;
+            let a = rebuild(&bp, &full, NeighborList::default(), None, &pool);
+            let b = rebuild(&bp, &fwd, NeighborList::default(), None, &pool);
+            assert!(a.j.len() > 3 * pos.len(), "{} pairs", a.j.len());
+            assert_eq!(a.offsets, b.offsets, "{periods:?}");
+            assert_eq!(a.j, b.j, "{periods:?}");
+            assert_eq!(a.far_rows, b.far_rows, "{periods:?}");
+        }
+    }
+}

@@ -1,0 +1,219 @@
+//! The candidate scan of a rebuild: for each particle the particles of its own and the
+//! forward neighbouring cells, tested eight at a time by an exact comparison, so that the
+//! list is the same on any vector width and thread count.
+
+use super::*;
+
+/// What the scan of one chunk of rows gives: the rows, and per row what the pair pass needs
+/// to know of it, so that the rebuild's serial tail is only prefix sums.
+#[derive(Default)]
+pub(super) struct ChunkRows {
+    pub(super) counts: Vec<u32>,
+    /// Per row, its near entries (`j ≤ i + reach cap`, the first ones).
+    pub(super) near: Vec<u32>,
+    /// Per row, one past its highest mobile near `j` (or `i + 1`).
+    pub(super) writes_below: Vec<usize>,
+    /// Per row, its pairs with history (in contact at the build).
+    pub(super) touching: Vec<u32>,
+    pub(super) far_rows: Vec<u32>,
+    pub(super) js: Vec<u32>,
+    pub(super) shear: Vec<Vec3>,
+    pub(super) roll: Vec<Vec3>,
+}
+
+/// A row's candidates are filtered into this buffer with no branch per candidate (whether a
+/// candidate is within the cutoff is a coin toss), and flushed when it fills.
+pub(super) const ROW_BUF: usize = 64;
+
+/// Positions and radii of the particles in cell order ([`CellGrid::order`]), one array per
+/// coordinate, so that the candidate test runs across vector lanes.
+pub(super) struct CellOrdered {
+    pub(super) x: Vec<f64>,
+    pub(super) y: Vec<f64>,
+    pub(super) z: Vec<f64>,
+    pub(super) r: Vec<f64>,
+}
+
+impl CellOrdered {
+    pub(super) fn of(grid: &CellGrid, bp: &BuildParams<'_>) -> Self {
+        let col = |f: &(dyn Fn(usize) -> f64 + Sync)| -> Vec<f64> {
+            grid.order
+                .par_iter()
+                .with_min_len(CHUNK)
+                .map(|&j| f(j as usize))
+                .collect()
+        };
+        // One group of lanes of padding, read past a range's end and never kept.
+        let pad = |mut v: Vec<f64>| {
+            v.resize(v.len() + SCAN_LANES, 0.0);
+            v
+        };
+        CellOrdered {
+            x: pad(col(&|j| bp.pos[j].x)),
+            y: pad(col(&|j| bp.pos[j].y)),
+            z: pad(col(&|j| bp.pos[j].z)),
+            r: pad(col(&|j| bp.radius[j])),
+        }
+    }
+}
+
+/// What the scan of a chunk of rows reads.
+pub(super) struct Scan<'a> {
+    pub(super) bp: &'a BuildParams<'a>,
+    pub(super) grid: &'a CellGrid,
+    pub(super) cells: &'a CellOrdered,
+    pub(super) hist: &'a History<'a>,
+    pub(super) cap: usize,
+    pub(super) image: MinImage,
+    pub(super) forward: bool,
+    pub(super) all_mobile: bool,
+}
+
+/// Candidates tested together by [`test_range`].
+pub(super) const SCAN_LANES: usize = 8;
+
+/// The squared distance between a particle at (x, y, z) of radius r and one at `p` of radius
+/// `rp`, and the squared cutoff: the one test of both scans is `d² < cut²`. The same
+/// arithmetic as `(p − x).norm_squared()` with [`MinImage::apply`] and `(rp + r + skin)²`,
+/// written with selects so that lanes vectorize.
+#[inline(always)]
+pub(super) fn separation(
+    p: &Vec3,
+    rp: f64,
+    skin: f64,
+    image: &MinImage,
+    c: [f64; 4],
+) -> (f64, f64) {
+    let [x, y, z, r] = c;
+    let dx = p.x - x;
+    let dy = image.wrap(0, p.y - y);
+    let dz = image.wrap(1, p.z - z);
+    let cut = rp + r + skin;
+    (dx * dx + dy * dy + dz * dz, cut * cut)
+}
+
+/// Calls `keep(k)` for every `k` of `range` (cell order) within the cutoff, in order; the
+/// tests run [`SCAN_LANES`] at a time.
+#[inline(always)]
+pub(super) fn test_range(
+    cells: &CellOrdered,
+    range: std::ops::Range<usize>,
+    p: &Vec3,
+    rp: f64,
+    skin: f64,
+    image: &MinImage,
+    mut keep: impl FnMut(usize),
+) {
+    let (mut k, e) = (range.start, range.end);
+    // Whole groups of lanes, the last one partly past the range (the columns are padded):
+    // no scalar remainder, whose per-range cost was most of the scan.
+    while k < e {
+        let (Some(x), Some(y), Some(z), Some(r)) = (
+            cells.x[k..].first_chunk::<SCAN_LANES>(),
+            cells.y[k..].first_chunk::<SCAN_LANES>(),
+            cells.z[k..].first_chunk::<SCAN_LANES>(),
+            cells.r[k..].first_chunk::<SCAN_LANES>(),
+        ) else {
+            break;
+        };
+        // Squared distance and squared cutoff per lane, as arrays (so that the loop is one
+        // vector expression), compared in the scalar loop that keeps them.
+        let (mut d2, mut c2) = ([0.0; SCAN_LANES], [0.0; SCAN_LANES]);
+        for l in 0..SCAN_LANES {
+            (d2[l], c2[l]) = separation(p, rp, skin, image, [x[l], y[l], z[l], r[l]]);
+        }
+        let mut hits = 0u32;
+        for l in 0..SCAN_LANES {
+            hits |= u32::from(d2[l] < c2[l]) << l;
+        }
+        // Only the lanes within the range; then one iteration per hit (about one candidate
+        // in ten), not per lane.
+        hits &= (1u32 << (e - k).min(SCAN_LANES)) - 1;
+        while hits != 0 {
+            keep(k + hits.trailing_zeros() as usize);
+            hits &= hits - 1;
+        }
+        k += SCAN_LANES;
+    }
+}
+
+/// The rows `i0..i1`: their neighbours, history, near/far split and reach.
+///
+/// Compiled for AVX-512, for AVX2 and for the baseline, chosen at run time; the candidate
+/// tests are exact comparisons, so every width lists the same pairs.
+#[multiversion::multiversion(targets("x86_64+avx512f+avx512vl+avx2+fma", "x86_64+avx2+fma",))]
+pub(super) fn scan_rows(sc: &Scan<'_>, i0: usize, i1: usize) -> ChunkRows {
+    let (bp, grid) = (sc.bp, sc.grid);
+    let rows = i1 - i0;
+    let mut out = ChunkRows {
+        counts: Vec::with_capacity(rows),
+        near: Vec::with_capacity(rows),
+        writes_below: Vec::with_capacity(rows),
+        touching: Vec::with_capacity(rows),
+        js: Vec::with_capacity(rows * 8),
+        shear: Vec::with_capacity(rows * 8),
+        ..Default::default()
+    };
+    let mut buf = [0u32; ROW_BUF];
+    for i in i0..i1 {
+        let row_start = out.js.len();
+        let pi = bp.pos[i];
+        let ri = bp.radius[i];
+        let mut m = 0;
+        // Every pair within the cutoff is written into slot `m`, and only one of this row
+        // advances it.
+        let mut keep = |j: u32, ok: bool, js: &mut Vec<u32>| {
+            buf[m] = j;
+            m += usize::from(ok);
+            if m == ROW_BUF {
+                js.extend_from_slice(&buf);
+                m = 0;
+            }
+        };
+        // Each pair once: mobile–mobile from the lower index, mobile–fixed from the mobile
+        // side (fixed grit has no rows, so it never scans its cells).
+        if sc.forward {
+            grid.for_each_forward(i, &pi, |range| {
+                test_range(sc.cells, range, &pi, ri, bp.skin, &sc.image, |k| {
+                    keep(k as u32, true, &mut out.js);
+                });
+            });
+        } else if bp.inv_mass[i] != 0.0 {
+            grid.for_each_near(&pi, |range| {
+                test_range(sc.cells, range, &pi, ri, bp.skin, &sc.image, |k| {
+                    let j = grid.order[k];
+                    let ju = j as usize;
+                    // Half of them are the other row's: no branch on that either.
+                    let mine = ju > i || (!sc.all_mobile && bp.inv_mass[ju] == 0.0 && ju != i);
+                    keep(j, mine, &mut out.js);
+                });
+            });
+        }
+        out.js.extend_from_slice(&buf[..m]);
+        let row = &mut out.js[row_start..];
+        // (The full scan goes in cell order, the forward ranges across a periodic boundary
+        // wrap.)
+        if !row.is_sorted() {
+            row.sort_unstable();
+        }
+        let row = &out.js[row_start..];
+        let touching = sc
+            .hist
+            .carry(i, row, bp.has_roll, &mut out.shear, &mut out.roll);
+        let near = row.partition_point(|&j| (j as usize) <= i + sc.cap);
+        if near < row.len() {
+            out.far_rows.push(i as u32);
+        }
+        let top = row[..near]
+            .iter()
+            .rev()
+            .map(|&j| j as usize)
+            .find(|&j| j > i && bp.inv_mass[j] != 0.0)
+            .unwrap_or(i);
+        out.counts.push(row.len() as u32);
+        out.near.push(near as u32);
+        out.writes_below.push(top + 1);
+        out.touching.push(touching);
+    }
+    out
+}

@@ -1,0 +1,156 @@
+//! The force pass: pair forces ([`crate::forces::pair_pass`]), then the wall contacts and the
+//! integration, fused per chunk of particles so that each is read once per step.
+
+use super::*;
+
+impl System {
+    /// Pair forces ([`forces::pair_pass`]), then per particle: the walls and the second half
+    /// kick (unless `pass` is [`Pass::ForceOnly`]), and with [`Pass::KickAndNext`] the next
+    /// step's first half kick and drift (whose report it returns). Every step runs the same blocks in the same order on any number of threads.
+    pub(super) fn compute_forces(&mut self, pass: Pass) -> Option<DriftOut> {
+        let fuse_next = pass == Pass::KickAndNext;
+        let kick = pass != Pass::ForceOnly;
+        let t0 = Instant::now();
+        let periods = self.periods();
+        let n = self.p.len();
+        if self.bodies.len() != n || self.spheres.len() != n || self.acc.len() != n {
+            self.refill_bodies();
+        }
+        let pass = forces::pair_pass(
+            &self.spheres,
+            &self.bodies,
+            &mut self.acc,
+            &mut self.nl,
+            &self.cfg,
+            periods,
+        );
+        self.contacts = pass.contacts;
+        let t1 = Instant::now();
+        let cfg = &self.cfg;
+        let walls = &self.walls;
+        let nw = walls.len();
+        let wall_mask = &self.wall_mask;
+        let step = StepConsts::of(cfg);
+        let law = Law::new(&cfg.law, cfg.dt);
+        let wall_roll_on = !self.wall_roll.is_empty();
+        let nchunks = n.div_ceil(CHUNK);
+        let pp = &mut self.p;
+        let x_ref = &self.nl.x_ref;
+        let wall_roll_parts = chunks_or_empty(&mut self.wall_roll, CHUNK * nw, nchunks);
+        let wall_shear_parts = chunks_or_empty(&mut self.wall_shear, CHUNK * nw, nchunks);
+        let body_parts = chunks_or_empty(&mut self.bodies, CHUNK, nchunks);
+        let sphere_parts = chunks_or_empty(&mut self.spheres, CHUNK, nchunks);
+        let chunk_out: Vec<(f64, DriftOut)> = pp
+            .force
+            .par_chunks_mut(CHUNK)
+            .zip(pp.torque.par_chunks_mut(CHUNK))
+            .zip(pp.vel.par_chunks_mut(CHUNK))
+            .zip(pp.omega.par_chunks_mut(CHUNK))
+            .zip(pp.pos.par_chunks_mut(CHUNK))
+            .zip(wall_shear_parts)
+            .zip(wall_roll_parts)
+            .zip(self.acc.par_chunks_mut(CHUNK))
+            .zip(body_parts)
+            .zip(sphere_parts)
+            .enumerate()
+            .map(
+                |(
+                    c,
+                    (
+                        ((((((((force, torque), vel), omega), pos), wshear), wroll), acc), bodies),
+                        spheres,
+                    ),
+                )| {
+                    let base = c * CHUNK;
+                    let mut max_ov: f64 = 0.0;
+                    let mut drift = DriftOut::default();
+                    for k in 0..force.len() {
+                        let i = base + k;
+                        // Taken, and zeroed for the next pass.
+                        let Acc { mut f, mut t } = std::mem::take(&mut acc[k]);
+                        // Within a run the motion lives in the kernel's records alone: this
+                        // pass reads and writes 200 bytes a bead instead of 400.
+                        let (body, sphere) = (&mut bodies[k], &mut spheres[k]);
+                        let (ri, im, ii) = (sphere.r, body.im, body.ii);
+                        // Only the walls that were within reach at the last rebuild (the others'
+                        // histories are zero): most beads touch none.
+                        let mut mask = wall_mask.get(i).copied().unwrap_or(0);
+                        while mask != 0 {
+                            let w = mask.trailing_zeros() as usize;
+                            mask &= mask - 1;
+                            let wall = &walls[w];
+                            let hs = &mut wshear[k * nw + w];
+                            let Some((dist, nrm)) = wall.separation_within(&sphere.x, ri) else {
+                                if *hs != Vec3::zeros() {
+                                    *hs = Vec3::zeros();
+                                }
+                                if wall_roll_on {
+                                    wroll[k * nw + w] = Vec3::zeros();
+                                }
+                                continue;
+                            };
+                            let delta = ri - dist;
+                            max_ov = max_ov.max(0.5 * delta / ri);
+                            let m = 1.0 / im;
+                            let input = ContactInput {
+                                touch: Touch {
+                                    n: nrm.into(),
+                                    delta,
+                                    v: body.v.into(),
+                                    arm: (ri * body.w).into(),
+                                    m_eff: m,
+                                    mu: wall.mu,
+                                },
+                                w_rel: body.w,
+                                r_eff: ri,
+                                i_roll: 1.0 / ii + m * ri * ri,
+                                inv_i_sum: ii,
+                            };
+                            let out = hooke_history(
+                                &input,
+                                &law,
+                                &cfg.rolling,
+                                &cfg.adhesion,
+                                hs,
+                                if wall_roll_on {
+                                    Some(&mut wroll[k * nw + w])
+                                } else {
+                                    None
+                                },
+                            );
+                            f += out.force;
+                            t += -ri * out.n_cross_ft + out.m_roll;
+                        }
+                        if im > 0.0 && kick {
+                            let forcing = (f, t, im, ii);
+                            half_kick(step, forcing, &mut body.v, &mut body.w);
+                            if fuse_next {
+                                let motion = (&mut sphere.x, &mut body.v, &mut body.w);
+                                kick_drift_one(step, forcing, motion, &x_ref[i], &mut drift);
+                            }
+                        }
+                        // At the end of a call the particles get the state, and the force
+                        // for the next call's first kick.
+                        if !fuse_next {
+                            force[k] = f;
+                            torque[k] = t;
+                            (pos[k], vel[k], omega[k]) = (sphere.x, body.v, body.w);
+                        }
+                    }
+                    (max_ov, drift)
+                },
+            )
+            .collect();
+        let t2 = Instant::now();
+        self.stats.max_overlap_over_d = self.stats.max_overlap_over_d.max(pass.max_overlap_over_d);
+        let mut drift = DriftOut::default();
+        for (m, d) in chunk_out {
+            self.stats.max_overlap_over_d = self.stats.max_overlap_over_d.max(m);
+            drift = drift.merge(d);
+        }
+        self.stats.times.pair_force_s += (t1 - t0).as_secs_f64();
+        self.stats.times.gather_wall_s += (t2 - t1).as_secs_f64();
+        self.copies_ahead = fuse_next;
+        fuse_next.then_some(drift)
+    }
+}

@@ -1,0 +1,10 @@
+//! The integration tests of `store`, one module per concern, linked as one binary: one
+//! link of the dependency tree instead of one per file, which is most of what a fresh build
+//! of the tests costs. Run one module with `cargo test --release -p store --test it MODULE`.
+
+mod common;
+
+mod concurrency;
+mod pages;
+mod placement;
+mod repo;

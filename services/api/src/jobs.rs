@@ -1,0 +1,364 @@
+//! Jobs in the store: a job's view and state, its request, preset and measured data, the
+//! submission of its grid as cases, and the objectives and the ranking as results arrive.
+//! Every decision is a row in the store, so a restarted API picks up where it stopped.
+
+use calib::{JobRequest, Objectives, RankInput, Ranking};
+use hopper::Preset;
+use serde::Serialize;
+use serde_json::{json, Map, Value};
+use store::{Counts, JobAgg, JobCaseRow, JobRow, NewJob, NewJobCase, ObjectiveCols};
+
+use crate::{ApiError, SharedState};
+
+/// A job as the API shows it.
+#[derive(Clone, Debug, Serialize)]
+pub struct JobView {
+    pub id: String,
+    pub name: Option<String>,
+    pub state: String,
+    pub created_at: f64,
+    pub finished_at: Option<f64>,
+    pub counts: Counts,
+    pub total: i64,
+    /// Fraction of the job's work done, 0…1 (running cases count by their progress).
+    pub progress: f64,
+    /// Seconds to go, from the mean wall time of the finished cases and the workers busy now.
+    pub eta_s: Option<f64>,
+    pub preset: String,
+    pub request: Value,
+    /// Why housekeeping could not refresh the job last time (its objectives or ranking are
+    /// then missing); absent once a refresh succeeds.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub error: Option<String>,
+    /// The Slurm job arrays submitted for the job (single-job views; none with local workers).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub slurm_arrays: Vec<store::SlurmArrayRow>,
+}
+
+/// The state of a job from its counts.
+pub fn job_state(job: &JobRow, c: &Counts) -> &'static str {
+    if job.cancelled {
+        "cancelled"
+    } else if c.finished() {
+        if c.failed > 0 {
+            "failed"
+        } else {
+            "done"
+        }
+    } else if c.running > 0 || c.done + c.failed > 0 {
+        "running"
+    } else {
+        "queued"
+    }
+}
+
+pub(crate) fn request_of(job: &JobRow) -> Result<JobRequest, ApiError> {
+    serde_json::from_str(&job.spec_json).map_err(ApiError::internal)
+}
+
+pub(crate) fn preset_of(req: &JobRequest) -> Preset {
+    req.preset
+        .as_deref()
+        .and_then(|p| Preset::parse(p).ok())
+        .unwrap_or(Preset::Quick)
+}
+
+pub async fn job_view(state: &SharedState, id: &str) -> Result<JobView, ApiError> {
+    let job = state.store.get_job(id).await?;
+    let agg = state
+        .store
+        .job_aggregates(std::slice::from_ref(&job.id))
+        .await?
+        .remove(&job.id)
+        .unwrap_or_default();
+    let mut view = view_from_agg(&job, &agg);
+    view.slurm_arrays = state.store.job_slurm_arrays(id).await?;
+    Ok(view)
+}
+
+/// A job's view from its aggregated cases (see [`store::Store::job_aggregates`]), so a page
+/// of jobs is drawn without reading their cases.
+pub fn view_from_agg(job: &JobRow, agg: &JobAgg) -> JobView {
+    let c = agg.counts;
+    // Failed cases count as finished work.
+    let work = agg.running_progress + (c.done + c.failed) as f64;
+    let total = c.total();
+    // A job reads done (or failed) only once its ranking is stored, so whoever sees the end
+    // state also sees every objective.
+    let st = match job_state(job, &c) {
+        "done" | "failed" if job.ranking_json.is_none() => "running",
+        st => st,
+    };
+    let eta_s = if st == "running" || st == "queued" {
+        (agg.done_wall_n > 0).then(|| {
+            let mean = agg.done_wall_sum_s / agg.done_wall_n as f64;
+            let remaining = (total - c.cancelled) as f64 - work;
+            remaining.max(0.0) * mean / (c.running.max(1) as f64)
+        })
+    } else {
+        Some(0.0)
+    };
+    let req: Value = serde_json::from_str(&job.spec_json).unwrap_or(Value::Null);
+    JobView {
+        id: job.id.clone(),
+        name: req.get("name").and_then(|v| v.as_str()).map(String::from),
+        state: st.into(),
+        created_at: job.created_at,
+        finished_at: job.finished_at,
+        counts: c,
+        total,
+        progress: if total > 0 { work / total as f64 } else { 1.0 },
+        eta_s,
+        preset: req
+            .get("preset")
+            .and_then(|v| v.as_str())
+            .unwrap_or("quick")
+            .into(),
+        request: req,
+        error: job.error.clone(),
+        slurm_arrays: Vec::new(),
+    }
+}
+
+/// Every case of a live job has reached an end state (whether or not the ranking is stored).
+fn raw_finished(job: &JobRow, rows: &[JobCaseRow]) -> bool {
+    !job.cancelled
+        && rows
+            .iter()
+            .all(|r| r.state == "done" || r.state == "failed")
+}
+
+/// What `POST /v1/jobs` answers.
+#[derive(Clone, Debug, Serialize)]
+pub struct Submitted {
+    pub id: String,
+    pub cases: usize,
+    /// Cases that were already stored (run, running or queued by another job).
+    pub reused: usize,
+    #[serde(flatten)]
+    pub job: JobView,
+}
+
+/// Validates and stores a job; cases already stored are reused.
+pub async fn submit(state: &SharedState, req: &JobRequest) -> Result<Submitted, ApiError> {
+    let plan = calib::plan(req, state.config.max_cases)?;
+    let mut reused = 0;
+    for c in &plan.cases {
+        if state.store.get_case(&c.id).await.is_ok() {
+            reused += 1;
+        }
+    }
+    let open: i64 = state
+        .store
+        .case_state_totals()
+        .await?
+        .iter()
+        .filter(|(st, _)| st == "queued" || st == "running")
+        .map(|(_, n)| n)
+        .sum();
+    let adding = (plan.cases.len() - reused) as i64;
+    let cap = state.config.max_open_cases as i64;
+    if adding > 0 && open + adding > cap {
+        return Err(ApiError::new(
+            axum::http::StatusCode::TOO_MANY_REQUESTS,
+            "queue_full",
+            Some("grid".into()),
+            format!(
+                "{open} cases are queued or running and this job adds {adding}: more than the \
+                 limit of {cap}; retry once the queue drains"
+            ),
+        ));
+    }
+    let id = store::random_token();
+    let new = NewJob {
+        id: id.clone(),
+        spec_json: serde_json::to_string(&plan.request).map_err(ApiError::internal)?,
+        measured_csv: plan.measured_csv.clone(),
+        measured_mass_flow_g_s: plan.measured_mass_flow_g_s,
+        max_attempts: plan.max_attempts as i64,
+        cases: plan
+            .cases
+            .iter()
+            .map(|c| NewJobCase {
+                case_id: c.id.clone(),
+                spec_json: serde_json::to_string(&c.spec).unwrap_or_default(),
+                params_json: Value::Object(c.params.clone()).to_string(),
+            })
+            .collect(),
+    };
+    state.store.create_job(&new).await?;
+    state
+        .metrics
+        .jobs_created
+        .fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    tracing::info!(job = %id, cases = plan.cases.len(), reused, "job created");
+    refresh_job(state, &id).await?;
+    let job = job_view(state, &id).await?;
+    Ok(Submitted {
+        id,
+        cases: plan.cases.len(),
+        reused,
+        job,
+    })
+}
+
+/// Computes the objectives of the job's finished cases that lack them and, when the last case
+/// has finished, stores the ranking.
+pub async fn refresh_job(state: &SharedState, job_id: &str) -> Result<(), ApiError> {
+    let job = state.store.get_job(job_id).await?;
+    let req = request_of(&job)?;
+    let preset = preset_of(&req);
+    let rows = state.store.job_cases(job_id).await?;
+    let pending: Vec<&JobCaseRow> = rows
+        .iter()
+        .filter(|r| r.state == "done" && r.objectives_json.is_none())
+        .collect();
+    if !pending.is_empty() {
+        let measured = measured_of(&job, &req)?;
+        for r in pending {
+            let case = state.store.get_case(&r.case_id).await?;
+            let mut o = calib::evaluate(
+                &measured,
+                job.measured_mass_flow_g_s,
+                case.profile_csv.as_deref().unwrap_or(""),
+                case.mass_flow_g_s.unwrap_or(f64::NAN),
+                preset,
+                &req.ranking,
+            );
+            if let Some(v) = case
+                .result_json
+                .as_deref()
+                .and_then(|t| serde_json::from_str::<Value>(t).ok())
+            {
+                o.steady = v["mass_flow"]["steady"].as_bool();
+                o.reentry_blocked = v["reentry"]["blocked"].as_bool();
+            }
+            state
+                .store
+                .set_objectives(job_id, &r.case_id, &objective_cols(&o))
+                .await?;
+        }
+    }
+    // The ranking is a function of the stored objectives: it is stored only once every case
+    // has finished *and* every done case has its objectives, read back after this call wrote
+    // its own. Two last results refreshing the job together each see the other's case either
+    // with objectives (and rank it) or without (and store nothing); whichever sees all of them
+    // stores the ranking, and `set_ranking` keeps the first one stored. Housekeeping calls this
+    // again for every job without a ranking, so a job is never left with a partial one.
+    let rows = state.store.job_cases(job_id).await?;
+    if job.ranking_json.is_none() && ranking_complete(&job, &rows) {
+        let ranking = rank_rows(&job, &req, &rows, true);
+        let text = serde_json::to_string(&ranking).map_err(ApiError::internal)?;
+        if state.store.set_ranking(job_id, &text).await? {
+            tracing::info!(job = %job_id, "job finished, ranking stored");
+        }
+    }
+    Ok(())
+}
+
+/// The job's measured field, read against its base hopper ([`calib::base_spec`]) whatever the
+/// grid varies, as [`calib::plan`] validated it.
+pub(crate) fn measured_of(job: &JobRow, req: &JobRequest) -> Result<profile::Profile, ApiError> {
+    let spec = calib::base_spec(req).map_err(|e| ApiError::internal(e.to_string()))?;
+    calib::measured_profile(&job.measured_csv, &spec).map_err(ApiError::internal)
+}
+
+/// Every case has finished and every done case carries its objectives: the ranking drawn from
+/// these rows is final.
+pub(crate) fn ranking_complete(job: &JobRow, rows: &[JobCaseRow]) -> bool {
+    raw_finished(job, rows)
+        && rows
+            .iter()
+            .all(|r| r.state != "done" || r.objectives_json.is_some())
+}
+
+fn objective_cols(o: &Objectives) -> ObjectiveCols {
+    ObjectiveCols {
+        mass_flow_rel_err: o
+            .mass_flow_rel_err
+            .is_finite()
+            .then_some(o.mass_flow_rel_err),
+        within_tolerance: Some(o.within_tolerance),
+        vr_rmse_cm_s: o.vr_rmse_cm_s,
+        vr_rel_rmse: o.vr_rel_rmse,
+        chi2_per_dof: o.chi2_per_dof,
+        n_bins: o.n_bins.map(|n| n as i64),
+        r_min_cm: Some(o.r_range_cm.0),
+        r_max_cm: Some(o.r_range_cm.1),
+        score: o.score,
+        objectives_json: serde_json::to_string(o).ok(),
+    }
+}
+
+/// The ranking of a job: the stored one when it has finished, else computed now (partial).
+pub async fn ranking_of(state: &SharedState, job_id: &str) -> Result<Ranking, ApiError> {
+    let job = state.store.get_job(job_id).await?;
+    if let Some(text) = &job.ranking_json {
+        if let Ok(r) = serde_json::from_str::<Ranking>(text) {
+            return Ok(r);
+        }
+    }
+    let req = request_of(&job)?;
+    let rows = state.store.job_cases(job_id).await?;
+    let complete = ranking_complete(&job, &rows);
+    Ok(rank_rows(&job, &req, &rows, complete))
+}
+
+fn rank_rows(job: &JobRow, req: &JobRequest, rows: &[JobCaseRow], complete: bool) -> Ranking {
+    calib::rank(
+        rows.iter().map(rank_input).collect(),
+        preset_of(req),
+        job.measured_mass_flow_g_s,
+        &req.ranking,
+        complete,
+    )
+}
+
+fn rank_input(r: &JobCaseRow) -> RankInput {
+    let spec: Value = serde_json::from_str(&r.spec_json).unwrap_or(Value::Null);
+    let f = |k: &str| spec.get(k).and_then(|v| v.as_f64()).unwrap_or(f64::NAN);
+    RankInput {
+        case_id: r.case_id.clone(),
+        ord: r.ord,
+        params: serde_json::from_str::<Map<String, Value>>(&r.params_json).unwrap_or_default(),
+        state: r.state.clone(),
+        mu_g: f("mu_g"),
+        mu_p: f("mu_p"),
+        mu_w: f("mu_w"),
+        mass_flow_g_s: r.mass_flow_g_s,
+        a0: r.a0,
+        a1: r.a1,
+        b0: r.b0,
+        b1: r.b1,
+        fit_error: r.fit_error.clone(),
+        objectives: r
+            .objectives_json
+            .as_deref()
+            .and_then(|s| serde_json::from_str(s).ok()),
+        error_kind: r.error_kind.clone(),
+        error: r.error.clone(),
+    }
+}
+
+/// After a case finished: refresh every job that holds it.
+pub async fn case_finished(state: &SharedState, case_id: &str) -> Result<(), ApiError> {
+    for job in state.store.jobs_of_case(case_id).await? {
+        refresh_job(state, &job).await?;
+    }
+    Ok(())
+}
+
+/// A case of a job as `GET /v1/jobs/{id}/cases` lists it.
+pub(crate) fn case_json(r: &store::JobCaseRow) -> Value {
+    json!({
+        "case_id": r.case_id, "ord": r.ord,
+        "params": serde_json::from_str::<Value>(&r.params_json).unwrap_or(Value::Null),
+        "state": r.state, "attempts": r.attempts, "max_attempts": r.max_attempts,
+        "progress": r.progress, "phase": r.phase, "worker": r.worker,
+        "started_at": r.started_at, "finished_at": r.finished_at, "completions": r.completions,
+        "mass_flow_g_s": r.mass_flow_g_s, "mass_flow_se_g_s": r.mass_flow_se_g_s, "wall_time_s": r.wall_time_s,
+        "a0": r.a0, "a1": r.a1, "b0": r.b0, "b1": r.b1, "fit_error": r.fit_error,
+        "objectives": r.objectives_json.as_deref().and_then(|t| serde_json::from_str::<Value>(t).ok()),
+        "error_kind": r.error_kind, "error": r.error,
+    })
+}
