@@ -9,7 +9,7 @@ use serde_json::json;
 
 /// Leases every queued case of the API at `base` and posts a made-up result for each: the
 /// bundled measured field with v_r times `scale(k)` and ṁ = `mass_flow(k)` for the k-th
-/// case leased (see `report::verify::fake_run`), with the fit the worker would post.
+/// case leased (see `testkit::fake_run`), with the fit the worker would post.
 /// Returns the case ids in the order they were leased. Blocking.
 pub fn post_fake_results(
     base: &str,
@@ -33,7 +33,7 @@ pub fn post_fake_results(
         }
         let lease: LeaseResponse = r.error_for_status()?.json().context("lease response")?;
         let k = ids.len();
-        let (mut result, csv) = report::verify::fake_run(scale(k), mass_flow(k));
+        let (mut result, csv) = testkit::fake_run(scale(k), mass_flow(k));
         let theta_w = lease.spec["theta_w_deg"].as_f64().unwrap_or(20.0);
         let preset =
             serde_json::from_value(lease.spec["preset"].clone()).unwrap_or(hopper::Preset::Quick);

@@ -403,6 +403,46 @@ mod tests {
         }
     }
 
+    /// The contenders are the significant candidates within 80 % of the leader's Δχ², at most
+    /// three, in the screen's order (the smoke diagnosis of hidden cohesion: 99.3, 90.8 and
+    /// 82.5 are recalibrated, 65.1 is not); none when no effect is named.
+    #[test]
+    fn contenders_are_the_candidates_near_the_leader() {
+        let mut cands = Vec::new();
+        for (e, d) in [
+            (Effect::Cohesion, 99.3),
+            (Effect::RollingResistance, 90.8),
+            (Effect::Polydispersity, 82.5),
+            (Effect::RoughSidewalls, 65.1),
+        ] {
+            let mut c = score(e, 0.0, 0.1);
+            c.delta_chi2 = d;
+            cands.push(c);
+        }
+        let mut a = Attribution {
+            n_observables: 200,
+            chi2_best: 1000.0,
+            chi2_friction_only: 900.0,
+            friction_axes: Vec::new(),
+            alpha: 0.05,
+            candidates: cands,
+            effect: Effect::Cohesion,
+        };
+        let picked: Vec<Effect> = crate::contenders(&a).iter().map(|c| c.effect).collect();
+        assert_eq!(
+            picked,
+            [
+                Effect::Cohesion,
+                Effect::RollingResistance,
+                Effect::Polydispersity
+            ]
+        );
+        a.candidates[1].significant = false;
+        assert_eq!(crate::contenders(&a).len(), 2);
+        a.effect = Effect::None;
+        assert!(crate::contenders(&a).is_empty());
+    }
+
     /// The recalibration grid reaches further from the base than towards it, far enough to
     /// take in a truth the attenuated estimate undershoots by a quarter: cohesion estimated
     /// at 0.0215 J/m² for a hidden 0.03 (a symmetric grid stopped at 0.028).

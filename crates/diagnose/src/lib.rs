@@ -31,7 +31,7 @@ pub use attribute::{
 };
 pub use candidates::{applicable, candidate, Candidate, Effect, CANDIDATES};
 pub use residual::{Layout, Observation, Residual};
-pub use verdict::{verdict, Decided};
+pub use verdict::{contenders, verdict, Decided, CONTENDER_SHARE, MAX_CONTENDERS};
 
 /// Why a diagnosis cannot be computed.
 #[derive(Debug, thiserror::Error)]

@@ -5,7 +5,33 @@
 
 use statrs::distribution::{ChiSquared, ContinuousCDF};
 
+use crate::attribute::{Attribution, CandidateScore};
 use crate::candidates::Effect;
+
+/// Candidates whose Δχ² comes within this share of the leader's are all recalibrated, and the
+/// DEM decides between them: a linear signature from one probe run is a screen, not a verdict
+/// (two slowdowns — rolling resistance and cohesion — can look alike to first order, and the
+/// probe's own sampling noise is in the signature).
+pub const CONTENDER_SHARE: f64 = 0.8;
+/// At most this many contenders are recalibrated.
+pub const MAX_CONTENDERS: usize = 3;
+
+/// The candidates to recalibrate: every significant one whose Δχ² comes within
+/// [`CONTENDER_SHARE`] of the leader's, at most [`MAX_CONTENDERS`], in the screen's order;
+/// none when the attribution names no effect.
+pub fn contenders(attribution: &Attribution) -> Vec<CandidateScore> {
+    if attribution.effect == Effect::None {
+        return Vec::new();
+    }
+    let lead = attribution.candidates.first().map_or(0.0, |c| c.delta_chi2);
+    attribution
+        .candidates
+        .iter()
+        .filter(|c| c.significant && c.delta_chi2 >= CONTENDER_SHARE * lead)
+        .take(MAX_CONTENDERS)
+        .cloned()
+        .collect()
+}
 
 /// How the verdict was reached.
 #[derive(Clone, Copy, Debug, PartialEq)]

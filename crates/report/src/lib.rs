@@ -12,10 +12,9 @@ mod case;
 mod html;
 mod job;
 mod plot;
-#[cfg(feature = "verify")]
-pub mod verify;
 
 pub use case::{cartesian_map, mass_flow_time, MapQuantity};
+
 pub use html::{escape, report_html, utc_time, CaseFitRow, JobSummary, Report};
 pub use job::{
     f_r, mass_flow_grid, residual_map, vr0_inverse_r, vr_theta, vr_x2, FlowPoint, JobInputs,
@@ -94,6 +93,43 @@ pub const CASE_FIGURES: [FigureInfo; 4] = [
     },
 ];
 
+/// A case figure as the API dispatches it: a `match` on this has an arm per figure, so a new
+/// case figure cannot end up drawn by another's code. [`CASE_FIGURES`] lists them (key and
+/// title) for the dashboard, the report and `openapi.yaml`; tests hold the list, this enum
+/// and the spec together.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum CaseFigure {
+    /// A wall-layer map (figures 6–8).
+    Map(MapQuantity),
+    /// ṁ(t) with the measuring window.
+    MassFlowTime,
+}
+
+impl CaseFigure {
+    /// Every case figure, in [`CASE_FIGURES`]' order.
+    pub const ALL: [CaseFigure; 4] = [
+        CaseFigure::Map(MapQuantity::Vy),
+        CaseFigure::Map(MapQuantity::Vx),
+        CaseFigure::Map(MapQuantity::Phi),
+        CaseFigure::MassFlowTime,
+    ];
+
+    /// The figure of a route's key (`vy`, …, `mass-flow-t`), if there is one.
+    pub fn parse(key: &str) -> Option<Self> {
+        match key {
+            "mass-flow-t" => Some(CaseFigure::MassFlowTime),
+            k => MapQuantity::parse(k).map(CaseFigure::Map),
+        }
+    }
+
+    pub fn key(self) -> &'static str {
+        match self {
+            CaseFigure::Map(q) => q.key(),
+            CaseFigure::MassFlowTime => "mass-flow-t",
+        }
+    }
+}
+
 /// Draws the job figure `key` from `inputs`.
 pub fn job_figure(key: &str, inputs: &JobInputs) -> Result<String> {
     let model = inputs.model.as_ref();
@@ -116,4 +152,22 @@ pub fn job_figure(key: &str, inputs: &JobInputs) -> Result<String> {
 /// has); `None` when `svg` has none.
 pub fn figure_meta(svg: &str) -> Option<FigureMeta> {
     plot::read_meta(svg)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The figure list the dashboard, the report and the spec read is the enum the API
+    /// dispatches on, in the same order, and every key parses back to its figure.
+    #[test]
+    fn the_case_figure_list_is_the_dispatch_enum() {
+        let listed: Vec<&str> = CASE_FIGURES.iter().map(|f| f.key).collect();
+        let dispatched: Vec<&str> = CaseFigure::ALL.iter().map(|f| f.key()).collect();
+        assert_eq!(listed, dispatched);
+        for f in CaseFigure::ALL {
+            assert_eq!(CaseFigure::parse(f.key()), Some(f));
+        }
+        assert_eq!(CaseFigure::parse("mass-flow"), None);
+    }
 }

@@ -2,20 +2,10 @@
 // updates the page in place (no reload, no plotting library: the server draws the figures).
 "use strict";
 
-const JOB_FIGURES = [
-  ["mass-flow", "ṁ against μw per (μg, μp), measured ṁ and tolerance band (paper figure 22)"],
-  ["vr-theta", "v_r against θ at several r: measured and best case (figure 23)"],
-  ["vr-x2", "v_r against (θ/θw)² with the eq 4.1 fits (figure 24a)"],
-  ["vr0-r", "v_r0 against 1/r with eq 4.2 (figures 9b, 24b)"],
-  ["f-r", "F against r with eq 4.3 (figures 9c, 24c)"],
-  ["residual", "Residual map, measured − best case v_r over (r, θ)"],
-];
-const CASE_FIGURES = [
-  ["vy", "v_y map (paper figure 6)"],
-  ["vx", "v_x map (figure 7)"],
-  ["phi", "Area fraction φ map (figure 8)"],
-  ["mass-flow-t", "ṁ(t) with the measuring window"],
-];
+// The figure lists come from the server's registry (`report::JOB_FIGURES`, `CASE_FIGURES`),
+// written in where the placeholders stand when the script is served.
+const JOB_FIGURES = /*JOB_FIGURES*/[];
+const CASE_FIGURES = /*CASE_FIGURES*/[];
 const SMOKE_JOB = {
   name: "smoke",
   preset: "smoke",

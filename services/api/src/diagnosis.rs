@@ -87,14 +87,6 @@ pub struct RecalPlan {
     pub job_id: String,
 }
 
-/// Candidates whose Δχ² comes within this share of the leader's are all recalibrated, and the
-/// DEM decides between them: a linear signature from one probe run is a screen, not a verdict
-/// (two slowdowns — rolling resistance and cohesion — can look alike to first order, and the
-/// probe's own sampling noise is in the signature).
-pub const CONTENDER_SHARE: f64 = 0.8;
-/// At most this many contenders are recalibrated.
-pub const MAX_CONTENDERS: usize = 3;
-
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct ProbePlan {
     pub effect: Effect,
@@ -597,18 +589,7 @@ async fn advance(state: &SharedState, row: &DiagnosisRow) -> Result<(), ApiError
         if before.within_noise {
             attribution.close_gate("the best case already fits within noise");
         }
-        let contenders: Vec<diagnose::CandidateScore> = if attribution.effect == Effect::None {
-            Vec::new()
-        } else {
-            let lead = attribution.candidates.first().map_or(0.0, |c| c.delta_chi2);
-            attribution
-                .candidates
-                .iter()
-                .filter(|c| c.significant && c.delta_chi2 >= CONTENDER_SHARE * lead)
-                .take(MAX_CONTENDERS)
-                .cloned()
-                .collect()
-        };
+        let contenders = diagnose::contenders(&attribution);
         plan.attribution = Some(attribution);
         if !contenders.is_empty() {
             for score in &contenders {

@@ -107,6 +107,16 @@ pub async fn job_inputs(
     })
 }
 
+/// Runs CPU work — drawing a figure, fitting a profile — on tokio's blocking pool, so that a
+/// request for a large figure does not hold up the async threads that serve the others.
+async fn off_async<T: Send + 'static>(
+    work: impl FnOnce() -> T + Send + 'static,
+) -> Result<T, ApiError> {
+    tokio::task::spawn_blocking(work)
+        .await
+        .map_err(ApiError::internal)
+}
+
 /// One job figure as SVG.
 pub async fn job_figure(
     state: &SharedState,
@@ -118,7 +128,10 @@ pub async fn job_figure(
         return Err(ApiError::not_found(format!("figure {key}")));
     }
     let inputs = job_inputs(state, job_id, case).await?;
-    report::job_figure(key, &inputs).map_err(draw_error)
+    let key = key.to_string();
+    off_async(move || report::job_figure(&key, &inputs))
+        .await?
+        .map_err(draw_error)
 }
 
 /// The parts of a stored run result the case figures read.
@@ -148,9 +161,9 @@ pub async fn case_figure(
     key: &str,
     job: Option<&str>,
 ) -> Result<String, ApiError> {
-    if !report::CASE_FIGURES.iter().any(|f| f.key == key) {
+    let Some(figure) = report::CaseFigure::parse(key) else {
         return Err(ApiError::not_found(format!("figure {key}")));
-    }
+    };
     let c = state.store.get_case(case_id).await?;
     let Some(text) = c.result_json.as_deref() else {
         return Err(ApiError::not_found(format!(
@@ -159,26 +172,32 @@ pub async fn case_figure(
         )));
     };
     let run: StoredRun = serde_json::from_str(text).map_err(ApiError::internal)?;
-    let drawn = match report::MapQuantity::parse(key) {
-        Some(q) => match &run.maps {
-            Some(m) => report::cartesian_map(m, q, run.spec.theta_w_deg, run.spec.d0_cm),
-            None => return Err(ApiError::not_found(format!("case {case_id} has no maps"))),
-        },
-        None => {
+    // Each figure's data checked here; its drawing handed to the blocking pool.
+    let draw: Box<dyn FnOnce() -> report::Result<String> + Send> = match figure {
+        report::CaseFigure::Map(q) => {
+            let Some(maps) = run.maps else {
+                return Err(ApiError::not_found(format!("case {case_id} has no maps")));
+            };
+            let (theta_w, d0) = (run.spec.theta_w_deg, run.spec.d0_cm);
+            Box::new(move || report::cartesian_map(&maps, q, theta_w, d0))
+        }
+        report::CaseFigure::MassFlowTime => {
             let measured = match job {
                 Some(j) => Some(state.store.get_job(j).await?.measured_mass_flow_g_s),
                 None => None,
             };
-            report::mass_flow_time(
-                &run.mass_flow_series,
-                run.warmup_s,
-                run.mass_flow_g_s,
-                run.mass_flow_se_g_s.unwrap_or(f64::NAN),
-                measured,
-            )
+            Box::new(move || {
+                report::mass_flow_time(
+                    &run.mass_flow_series,
+                    run.warmup_s,
+                    run.mass_flow_g_s,
+                    run.mass_flow_se_g_s.unwrap_or(f64::NAN),
+                    measured,
+                )
+            })
         }
     };
-    drawn.map_err(draw_error)
+    off_async(draw).await?.map_err(draw_error)
 }
 
 /// The whole report of a job: its header, ranking, every case's fit, the job figures and the
@@ -196,13 +215,18 @@ pub async fn job_report(state: &SharedState, job_id: &str) -> Result<report::Rep
         .collect::<Result<Vec<_>, _>>()
         .map_err(ApiError::internal)?;
     let inputs = job_inputs(state, job_id, None).await?;
-    let mut figures = Vec::new();
-    for f in report::JOB_FIGURES {
-        figures.push((
-            f.title.to_string(),
-            report::job_figure(f.key, &inputs).map_err(draw_error)?,
-        ));
-    }
+    let (inputs, drawn) = off_async(move || {
+        let drawn: Vec<_> = report::JOB_FIGURES
+            .iter()
+            .map(|f| report::job_figure(f.key, &inputs).map(|svg| (f.title.to_string(), svg)))
+            .collect();
+        (inputs, drawn)
+    })
+    .await?;
+    let mut figures = drawn
+        .into_iter()
+        .collect::<Result<Vec<_>, _>>()
+        .map_err(draw_error)?;
     let best = ranking.entries.iter().find(|e| e.rank == Some(1));
     if let Some(b) = best {
         for f in report::CASE_FIGURES {

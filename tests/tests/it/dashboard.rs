@@ -7,9 +7,9 @@
 
 use std::time::Instant;
 
-use report::verify::{check, svgs_in};
 use report::Mark;
 use serde_json::{json, Value};
+use testkit::{check, svgs_in};
 
 async fn spawn_app(db: &std::path::Path, config: api::Config) -> api::Server {
     api::start(db, "127.0.0.1:0".parse().unwrap(), config, None)

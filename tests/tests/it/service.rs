@@ -190,131 +190,6 @@ async fn api_restart_mid_job_completes() {
     server.shutdown().await;
 }
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn bad_input_is_4xx_and_changes_nothing() {
-    let dir = tempfile::tempdir().unwrap();
-    let db = dir.path().join("hopper.db");
-    let cfg = api::Config {
-        max_cases: 10,
-        body_limit: 64 << 10,
-        user_token: Some("user-secret".into()),
-        worker_token: Some("worker-secret".into()),
-        ..Default::default()
-    };
-    let server = spawn_app(&db, cfg).await;
-    let base = server.url();
-    let c = reqwest::Client::new();
-    let user = "user-secret";
-    let ok = c
-        .post(format!("{base}/v1/jobs"))
-        .bearer_auth(user)
-        .json(&smoke_job(&[0.1]))
-        .send()
-        .await
-        .unwrap();
-    assert_eq!(ok.status(), 201);
-    let store = store::Store::open(&db).await.unwrap();
-    let before = store.fingerprint().await.unwrap();
-
-    let big_csv = format!("r_cm,theta_deg,vr_cm_s\n{}", "4.15,1,50\n".repeat(10_000));
-    let cases: Vec<(&str, String, Option<&str>, u16, &str)> = vec![
-        ("malformed JSON", "{\"preset\": ".into(), Some(user), 400, "body"),
-        ("not an object", "[1, 2]".into(), Some(user), 422, "body"),
-        ("unknown field", json!({"colour": "red"}).to_string(), Some(user), 422, "colour"),
-        ("unknown nested field", json!({"measured": {"dataset": "gs15-d25-smooth", "extra": 1}}).to_string(), Some(user), 422, "measured.extra"),
-        ("wrong type", json!({"seed": "one"}).to_string(), Some(user), 422, "seed"),
-        ("out of range grid value", json!({"preset": "smoke", "grid": {"mu_g": [-0.1]}}).to_string(), Some(user), 422, "grid.mu_g"),
-        ("unknown grid axis", json!({"preset": "smoke", "grid": {"mu_x": [0.1]}}).to_string(), Some(user), 422, "grid.mu_x"),
-        ("out of range override", json!({"preset": "smoke", "overrides": {"e": 1.5}}).to_string(), Some(user), 422, "overrides.e"),
-        ("unknown preset", json!({"preset": "giant"}).to_string(), Some(user), 422, "preset"),
-        ("bad tolerance", json!({"ranking": {"mass_flow_tolerance": -1}}).to_string(), Some(user), 422, "ranking.mass_flow_tolerance"),
-        ("CSV error", json!({"preset": "smoke", "grid": {"mu_g": [0.1]}, "measured": {"profile_csv": "r_cm,theta_deg,vr_cm_s\n4.15,1,abc\n", "mass_flow_g_s": 222.2}}).to_string(), Some(user), 422, "measured.profile_csv"),
-        ("grid too large", json!({"preset": "smoke", "grid": {"mu_g": [0.1, 0.2, 0.3, 0.4], "mu_p": [0.4, 0.5, 0.6]}}).to_string(), Some(user), 422, "grid"),
-        ("oversized body", json!({"measured": {"profile_csv": big_csv, "mass_flow_g_s": 1}}).to_string(), Some(user), 413, "body"),
-        ("no token", json!({}).to_string(), None, 401, "authorization"),
-        ("worker token creates a job", json!({}).to_string(), Some("worker-secret"), 403, "authorization"),
-        ("wrong token", json!({}).to_string(), Some("guess"), 403, "authorization"),
-    ];
-    for (what, body, token, status, field) in cases {
-        let mut r = c
-            .post(format!("{base}/v1/jobs"))
-            .header("content-type", "application/json")
-            .body(body);
-        if let Some(t) = token {
-            r = r.bearer_auth(t);
-        }
-        let r = r.send().await.unwrap();
-        assert_eq!(r.status().as_u16(), status, "{what}");
-        let v: Value = r
-            .json()
-            .await
-            .unwrap_or_else(|e| panic!("{what}: error body is not JSON: {e}"));
-        assert_eq!(v["field"], field, "{what}: {v}");
-        assert!(
-            v["reason"].as_str().is_some_and(|s| !s.is_empty()),
-            "{what}: {v}"
-        );
-    }
-    // Worker routes: unknown case, bad outcome, missing token.
-    let w = |path: &str, body: Value, tok: Option<&str>| {
-        let mut r = c.post(format!("{base}{path}")).json(&body);
-        if let Some(t) = tok {
-            r = r.bearer_auth(t.to_string());
-        }
-        r.send()
-    };
-    let r = w(
-        "/v1/worker/cases/nope/result",
-        json!({"lease_token": "x", "outcome": "failed"}),
-        Some("worker-secret"),
-    )
-    .await
-    .unwrap();
-    assert_eq!(r.status(), 404);
-    let r = w(
-        "/v1/worker/cases/nope/result",
-        json!({"lease_token": "x", "outcome": "maybe"}),
-        Some("worker-secret"),
-    )
-    .await
-    .unwrap();
-    assert_eq!(r.status(), 422);
-    let r = w("/v1/worker/lease", json!({"worker": "w"}), None)
-        .await
-        .unwrap();
-    assert_eq!(r.status(), 401);
-    let r = w(
-        "/v1/worker/lease",
-        json!({"wrker": "w"}),
-        Some("worker-secret"),
-    )
-    .await
-    .unwrap();
-    assert_eq!(r.status(), 422);
-    let r = c
-        .get(format!("{base}/v1/jobs/nope"))
-        .bearer_auth(user)
-        .send()
-        .await
-        .unwrap();
-    assert_eq!(r.status(), 404);
-    let r = c
-        .delete(format!("{base}/v1/jobs/nope"))
-        .bearer_auth(user)
-        .send()
-        .await
-        .unwrap();
-    assert_eq!(r.status(), 404);
-
-    assert_eq!(
-        store.fingerprint().await.unwrap(),
-        before,
-        "a bad request changed the database"
-    );
-    store.close().await;
-    server.shutdown().await;
-}
-
 /// `openapi.yaml`'s operations, read by indentation (two spaces: a path, four: a method),
 /// each with the access its `security` declares: `security: []` is open, the document's
 /// default is the user token, a `worker` requirement marks a worker route.
@@ -463,4 +338,40 @@ async fn cancel_and_delete_over_http() {
     let r = c.get(format!("{base}/v1/jobs/{id}")).send().await.unwrap();
     assert_eq!(r.status(), 404);
     server.shutdown().await;
+}
+
+/// The figure enums of `openapi.yaml` are the registry the API dispatches on and the
+/// dashboard lists (`report::JOB_FIGURES`, `report::CASE_FIGURES`), in order.
+#[test]
+fn openapi_figure_enums_are_the_registry() {
+    let text =
+        std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("../openapi.yaml"))
+            .expect("openapi.yaml");
+    let enum_after = |path: &str| -> Vec<String> {
+        let from = text
+            .find(&format!("  {path}:"))
+            .expect("the path is in the spec");
+        let line = text[from..]
+            .lines()
+            .find(|l| l.contains("enum: ["))
+            .expect("an enum for the figure");
+        let list = line.split("enum: [").nth(1).expect("enum list");
+        list.split(']')
+            .next()
+            .unwrap_or("")
+            .split(',')
+            .map(|k| k.trim().to_string())
+            .collect()
+    };
+    let svg = |figures: &[report::FigureInfo]| -> Vec<String> {
+        figures.iter().map(|f| format!("{}.svg", f.key)).collect()
+    };
+    assert_eq!(
+        enum_after("/v1/jobs/{id}/figures/{figure}"),
+        svg(&report::JOB_FIGURES)
+    );
+    assert_eq!(
+        enum_after("/v1/cases/{id}/figures/{figure}"),
+        svg(&report::CASE_FIGURES)
+    );
 }

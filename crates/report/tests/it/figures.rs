@@ -3,8 +3,8 @@
 #![allow(clippy::unwrap_used)]
 
 use profile::Profile;
-use report::verify::{check, drawn, fake_run, sample_maps, scaled_profile, svgs_in};
 use report::{FlowPoint, JobInputs, Mark, Measured, Model, COLORBAR_STEPS};
+use testkit::{check, drawn, fake_run, sample_maps, scaled_profile, svgs_in};
 
 fn measured() -> Measured {
     Measured::new(profile::datasets::gs15_d25_smooth().unwrap())

@@ -6,7 +6,7 @@
 use std::io::BufRead;
 use std::process::{Command, Stdio};
 
-use report::verify::{check, svgs_in};
+use testkit::{check, svgs_in};
 
 struct Kill(std::process::Child);
 impl Drop for Kill {

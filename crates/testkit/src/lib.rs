@@ -1,14 +1,14 @@
 //! Checks that a figure's SVG parses as XML and that every series its metadata declares is
 //! really drawn: as many circles, triangles or cells of its colour as it has points, a
-//! polyline with that many vertices; and the fixtures the tests draw from. Behind the `verify`
-//! feature, for the tests of every crate that serves or writes figures.
+//! polyline with that many vertices; and the fixtures the tests draw from (scaled profiles,
+//! sample maps, fake runs). A crate of its own so that no test fake ships in `report`: only
+//! the tests of the crates that serve or write figures depend on it.
 
 use hopper::measure::CartesianMaps;
 use profile::{Bin, Profile};
 use serde_json::{json, Value};
 
-use crate::plot::{read_meta, COLORBAR_STEPS};
-use crate::{FigureMeta, Mark};
+use report::{figure_meta as read_meta, FigureMeta, Mark, COLORBAR_STEPS};
 
 /// Counts of the marks drawn in one figure.
 #[derive(Clone, Debug, Default, PartialEq, Eq)]
