@@ -4,6 +4,7 @@
 use std::path::PathBuf;
 use std::time::Instant;
 
+use dem::System;
 use serde::{Deserialize, Serialize};
 
 use crate::bed::{make_bed, Bed};
@@ -22,6 +23,20 @@ pub use crate::system::{build_system, build_system_recycling, feed_mode, G};
 const SLOW_M_S: f64 = 0.3;
 /// A run whose largest overlap exceeds this fraction of a diameter has blown up.
 pub const MAX_OVERLAP_OVER_D: f64 = 0.25;
+/// Polar bins of the field: dr = 0.2 cm with edges at 0.05 + k dr cm (bin centres at
+/// 2.15, 2.35, … cm, the reference data's radii), dθ = 2°.
+const POLAR_DR_M: f64 = 0.002;
+const POLAR_R_OFFSET_M: f64 = 0.0005;
+const POLAR_DTHETA_DEG: f64 = 2.0;
+/// Cells of the Cartesian maps (figures 6–8): 0.2 cm.
+const MAP_CELL_M: f64 = 0.002;
+/// Batches of the measurement, for the standard errors of the binned field.
+const FIELD_BATCHES: usize = 10;
+/// A bin needs this many samples to be reported.
+const MIN_BIN_SAMPLES: u64 = 20;
+/// A bead "touches" a glass wall (and counts towards the area fraction there) within this
+/// fraction of a mean diameter of contact.
+const TOUCH_TOLERANCE_OVER_D: f64 = 0.05;
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "snake_case")]
@@ -211,16 +226,22 @@ pub fn run_case(spec: &CaseSpec, mut opts: RunOptions<'_>) -> Result<RunResult> 
     let d = spec.derived()?;
     let g = Geometry::from_spec(spec);
     let mut sys = build_system(spec, bed.to_particles(spec.rho_kg_m3), opts.threads, true)?;
-    let n_total = sys.p.len();
     let warm_steps = (spec.warmup_s / d.dt).round() as u64;
     let meas_steps = (spec.measure_s / d.dt).round() as u64;
     let sample_every = ((spec.sample_interval_s / d.dt).round() as u64).max(1);
     let total = warm_steps + meas_steps;
-    let nbatch = 10;
+    let nbatch = FIELD_BATCHES;
     let d_mean = d_mean_m(spec);
     let r_max = g.polar(g.half_width(g.height), g.height).0;
-    let mut polar = PolarSampler::new(&g, r_max, 0.002, 0.0005, 2f64.to_radians(), nbatch);
-    let mut cart = CartesianSampler::new(&g, 0.002);
+    let mut polar = PolarSampler::new(
+        &g,
+        r_max,
+        POLAR_DR_M,
+        POLAR_R_OFFSET_M,
+        POLAR_DTHETA_DEG.to_radians(),
+        nbatch,
+    );
+    let mut cart = CartesianSampler::new(&g, MAP_CELL_M);
     let (mut surf_max, mut surf_sum, mut surf_n) = (0.0f64, 0.0f64, 0u64);
     let started = Instant::now();
     // Steps run in blocks that end at each sample of the measurement (and every ~1 % of the
@@ -240,76 +261,12 @@ pub fn run_case(spec: &CaseSpec, mut opts: RunOptions<'_>) -> Result<RunResult> 
         let t = sys.time();
         if step > warm_steps && (step - warm_steps).is_multiple_of(sample_every) {
             let batch = (((step - warm_steps) as f64 / meas_steps as f64) * nbatch as f64) as usize;
-            polar.begin_frame(batch);
-            cart.begin_frame();
-            let mut surf: f64 = 0.0;
-            for i in 0..n_total {
-                if sys.p.is_fixed(i) {
-                    continue;
-                }
-                let x = sys.p.pos[i];
-                let v = sys.p.vel[i];
-                if x.y > 0.0 && v.norm() < SLOW_M_S {
-                    surf = surf.max(x.y + sys.p.radius[i]);
-                }
-                if x.y <= 0.0 || x.y > g.height + d_mean {
-                    continue;
-                }
-                let (r, theta) = g.polar(x.x, x.y);
-                if theta > g.theta_w {
-                    continue;
-                }
-                let xf = x.x.abs();
-                let cxf = if x.x < 0.0 { -v.x } else { v.x };
-                let yy = x.y - g.y_apex();
-                let c_r = (cxf * xf + v.y * yy) / r;
-                let c_t = (cxf * yy - v.y * xf) / r;
-                let ri = sys.p.radius[i];
-                // Velocities from the layer one diameter thick at each glass wall (the paper's
-                // DEM sampling); area fraction from the beads touching the glass (its images).
-                let wall_layer = x.z < d_mean || x.z > g.b - d_mean;
-                let touching = x.z.min(g.b - x.z) < ri + 0.05 * d_mean;
-                let disc = std::f64::consts::PI * ri * ri;
-                let layer = if wall_layer { Layer::Wall } else { Layer::Bulk };
-                let area = if wall_layer {
-                    if touching {
-                        disc
-                    } else {
-                        0.0
-                    }
-                } else {
-                    disc
-                };
-                polar.add(layer, batch, r, theta, c_r, c_t, area);
-                if wall_layer {
-                    cart.add(x.x, x.y, v.x, v.y, area);
-                }
-            }
+            let surf = sample_frame(&sys, &g, d_mean, batch, &mut polar, &mut cart);
             surf_max = surf_max.max(surf);
             surf_sum += surf;
             surf_n += 1;
         }
-        if opts
-            .cancel
-            .is_some_and(|c| c.load(std::sync::atomic::Ordering::Relaxed))
-        {
-            return Err(Error::Cancelled { sim_time_s: t });
-        }
-        if sys.stats.non_finite {
-            return Err(Error::Failed {
-                kind: FailureKind::NonFinite,
-                detail: format!("non-finite position at t = {t:.4} s"),
-            });
-        }
-        if sys.stats.max_overlap_over_d > MAX_OVERLAP_OVER_D {
-            return Err(Error::Failed {
-                kind: FailureKind::BlownUpOverlap,
-                detail: format!(
-                    "overlap reached {:.3} d at t = {t:.4} s (limit {MAX_OVERLAP_OVER_D})",
-                    sys.stats.max_overlap_over_d
-                ),
-            });
-        }
+        check_health(&sys, t, &opts)?;
         if let Some(f) = opts.progress.as_mut() {
             f(&Progress {
                 phase: if step <= warm_steps {
@@ -355,7 +312,7 @@ pub fn run_case(spec: &CaseSpec, mut opts: RunOptions<'_>) -> Result<RunResult> 
     // inside the periodic boundaries).
     let walls_in_layer = 2.0;
     let bulk_layers = ((g.b - 2.0 * d_mean) / d_mean).max(1.0);
-    let min_samples = 20;
+    let min_samples = MIN_BIN_SAMPLES;
     Ok(RunResult {
         simulator_version: SIMULATOR_VERSION.into(),
         spec: spec.clone(),
@@ -394,4 +351,91 @@ pub fn run_case(spec: &CaseSpec, mut opts: RunOptions<'_>) -> Result<RunResult> 
         profile_bulk: polar.profile(Layer::Bulk, min_samples, bulk_layers),
         maps: cart.maps(walls_in_layer),
     })
+}
+
+/// One frame of the measurement: every mobile bead inside the hopper into the polar bins of
+/// its layer — the layer one diameter thick at each glass wall (the paper's DEM sampling) or
+/// the bulk — and, in the wall layer, into the Cartesian maps. Returns the height of the free
+/// surface there (the top of the highest slow bead), where the rain lands.
+fn sample_frame(
+    sys: &System,
+    g: &Geometry,
+    d_mean: f64,
+    batch: usize,
+    polar: &mut PolarSampler,
+    cart: &mut CartesianSampler,
+) -> f64 {
+    polar.begin_frame(batch);
+    cart.begin_frame();
+    let mut surf: f64 = 0.0;
+    for i in 0..sys.p.len() {
+        if sys.p.is_fixed(i) {
+            continue;
+        }
+        let x = sys.p.pos[i];
+        let v = sys.p.vel[i];
+        if x.y > 0.0 && v.norm() < SLOW_M_S {
+            surf = surf.max(x.y + sys.p.radius[i]);
+        }
+        if x.y <= 0.0 || x.y > g.height + d_mean {
+            continue;
+        }
+        let (r, theta) = g.polar(x.x, x.y);
+        if theta > g.theta_w {
+            continue;
+        }
+        // Velocity components about the apex, folded onto the right half of the wedge.
+        let xf = x.x.abs();
+        let cxf = if x.x < 0.0 { -v.x } else { v.x };
+        let yy = x.y - g.y_apex();
+        let c_r = (cxf * xf + v.y * yy) / r;
+        let c_t = (cxf * yy - v.y * xf) / r;
+        let ri = sys.p.radius[i];
+        // Area fraction in the wall layer from the beads touching the glass (its images).
+        let wall_layer = x.z < d_mean || x.z > g.b - d_mean;
+        let touching = x.z.min(g.b - x.z) < ri + TOUCH_TOLERANCE_OVER_D * d_mean;
+        let disc = std::f64::consts::PI * ri * ri;
+        let layer = if wall_layer { Layer::Wall } else { Layer::Bulk };
+        let area = if wall_layer {
+            if touching {
+                disc
+            } else {
+                0.0
+            }
+        } else {
+            disc
+        };
+        polar.add(layer, batch, r, theta, c_r, c_t, area);
+        if wall_layer {
+            cart.add(x.x, x.y, v.x, v.y, area);
+        }
+    }
+    surf
+}
+
+/// Ends a run that was cancelled or went wrong physically (non-finite state, an overlap past
+/// [`MAX_OVERLAP_OVER_D`]) at simulated time `t`.
+fn check_health(sys: &System, t: f64, opts: &RunOptions<'_>) -> Result<()> {
+    if opts
+        .cancel
+        .is_some_and(|c| c.load(std::sync::atomic::Ordering::Relaxed))
+    {
+        return Err(Error::Cancelled { sim_time_s: t });
+    }
+    if sys.stats.non_finite {
+        return Err(Error::Failed {
+            kind: FailureKind::NonFinite,
+            detail: format!("non-finite position at t = {t:.4} s"),
+        });
+    }
+    if sys.stats.max_overlap_over_d > MAX_OVERLAP_OVER_D {
+        return Err(Error::Failed {
+            kind: FailureKind::BlownUpOverlap,
+            detail: format!(
+                "overlap reached {:.3} d at t = {t:.4} s (limit {MAX_OVERLAP_OVER_D})",
+                sys.stats.max_overlap_over_d
+            ),
+        });
+    }
+    Ok(())
 }
