@@ -1,7 +1,7 @@
 //! One case's objectives against a job's measured data: ṁ against its tolerance, and the
 //! velocity field compared on the measured bins over the range the preset resolves.
 
-use hopper::{CaseSpec, Preset};
+use hopper::{CaseSpec, Preset, RunResult};
 use profile::compare::{compare, CompareOptions};
 use profile::{FieldFit, Profile};
 use serde::{Deserialize, Serialize};
@@ -113,14 +113,28 @@ pub fn model_profile_on(csv: &str, measured: &Profile) -> Result<Profile, String
     }
 }
 
-/// The fit of a DEM run's profile as the worker stores it: the two-stage fit of eqs 4.1–4.3
-/// over the r range the preset resolves faithfully (beyond it the free surface and the landing
-/// recycled beads bend v_r0 and F), as the ranking compares only there. The figures refit with
-/// this, so the constants they draw are the stored ones. The error says which step failed.
+/// The fit of a stored DEM run's profile CSV, as the worker stored it ([`fit_model_profile`]
+/// of [`model_profile`]). The figures refit with this, so the constants they draw are the
+/// stored ones. The error says which step failed.
 pub fn fit_model(csv: &str, theta_w_deg: f64, preset: Preset) -> Result<FieldFit, String> {
-    let (r_lo, r_hi) = preset.resolved_r_cm();
     let p = model_profile(csv, theta_w_deg).map_err(|e| format!("profile: {e}"))?;
-    let p = p
+    fit_model_profile(&p, preset)
+}
+
+/// The fit the worker stores for a run, from its profile in memory
+/// ([`RunResult::model_profile`], which holds the values its CSV reads back as): bit for bit
+/// [`fit_model`] of the run's profile CSV, error text included.
+pub fn fit_run(run: &RunResult) -> Result<FieldFit, String> {
+    let p = run.model_profile().map_err(|e| format!("profile: {e}"))?;
+    fit_model_profile(&p, run.spec.preset)
+}
+
+/// The fit of a DEM run's profile: the two-stage fit of eqs 4.1–4.3 over the r range the
+/// preset resolves faithfully (beyond it the free surface and the landing recycled beads bend
+/// v_r0 and F), as the ranking compares only there.
+pub fn fit_model_profile(model: &Profile, preset: Preset) -> Result<FieldFit, String> {
+    let (r_lo, r_hi) = preset.resolved_r_cm();
+    let p = model
         .restrict_r(Some(r_lo), Some(r_hi))
         .ok_or_else(|| format!("profile: no bins in r ∈ [{r_lo}, {r_hi}] cm"))?;
     profile::fit::fit_two_stage(&p, &profile::FitOptions::default())
@@ -199,4 +213,104 @@ pub fn evaluate(
         }
     }
     o
+}
+
+#[cfg(test)]
+mod tests {
+    use hopper::measure::{model_profile as in_memory, profile_csv, ProfileBin};
+    use hopper::Preset;
+
+    use super::{fit_model, fit_model_profile, model_profile};
+
+    const THETA_W: f64 = 20.0;
+
+    fn bin(r_cm: f64, theta_deg: f64, vr_cm_s: f64, se: f64) -> ProfileBin {
+        ProfileBin {
+            r_cm,
+            theta_deg,
+            vr_cm_s,
+            vr_se_cm_s: se,
+            vtheta_cm_s: 0.1 * theta_deg / r_cm,
+            vtheta_se_cm_s: se * 0.7,
+            vtheta_signed_cm_s: -0.1 * theta_deg / r_cm,
+            ur_cm_s: 5.0,
+            utheta_cm_s: 6.0,
+            phi: 0.5,
+            samples: 200 + (theta_deg as u64),
+        }
+    }
+
+    /// A smoke-like wall layer (r and θ rounded to 1e-6 as the sampler rounds them) whose
+    /// speeds and errors have digits past the fourth decimal, some on exact half-way cases.
+    fn field() -> Vec<ProfileBin> {
+        let round6 = |v: f64| (v * 1e6).round() / 1e6;
+        let mut out = Vec::new();
+        for ir in 0..18 {
+            let r = round6((0.02 + (ir as f64 + 0.5) * 0.001) * 100.0);
+            for it in 0..10 {
+                let theta = round6(((it as f64 + 0.5) * 2f64.to_radians()).to_degrees());
+                let x2 = (theta / THETA_W).powi(2);
+                let vr = (60.0 / r + 20.0) * (1.0 - (0.3 + 0.05 * r) * x2)
+                    + 1e-5 * ((ir * 7 + it * 3) % 11) as f64;
+                let se = 0.3 + 0.013_57 * it as f64;
+                out.push(bin(r, theta, vr, se));
+            }
+        }
+        // Half-way at the fifth decimal, exactly in binary: `{:.4}` rounds the exact value
+        // (to even), `(v * 1e4).round()` away from zero.
+        out[3].vr_cm_s = 47.03125;
+        out[4].vr_cm_s = 47.09375;
+        out[5].vr_se_cm_s = 0.40625;
+        // Seen in fewer than three batches: no standard errors.
+        out[7].vr_se_cm_s = f64::NAN;
+        out[7].vtheta_se_cm_s = f64::NAN;
+        out
+    }
+
+    #[test]
+    fn ties_are_rounded_as_the_writer_rounds_them() {
+        let p = in_memory(&field(), THETA_W).expect("in-memory profile");
+        assert_eq!(p.bins()[3].vr_cm_s.to_bits(), 47.0312f64.to_bits());
+        assert_eq!(p.bins()[4].vr_cm_s.to_bits(), 47.0938f64.to_bits());
+        assert_eq!(p.bins()[5].vr_se_cm_s, Some(0.4062));
+        assert_eq!(p.bins()[7].vr_se_cm_s, None);
+    }
+
+    /// The in-memory profile holds the bits the CSV reads back as (Debug prints every f64 in
+    /// its shortest round-trip form), and its fit is the CSV's fit bit for bit.
+    #[test]
+    fn the_profile_in_memory_fits_as_its_csv_does() {
+        let bins = field();
+        let csv = profile_csv(&bins);
+        let mem = in_memory(&bins, THETA_W).expect("in-memory profile");
+        let read = model_profile(&csv, THETA_W).expect("CSV profile");
+        assert_eq!(format!("{mem:?}"), format!("{read:?}"));
+        let a = fit_model_profile(&mem, Preset::Smoke).expect("in-memory fit");
+        let b = fit_model(&csv, THETA_W, Preset::Smoke).expect("CSV fit");
+        for (x, y) in [(a.a0, b.a0), (a.a1, b.a1), (a.b0, b.b0), (a.b1, b.b1)] {
+            assert_eq!(x.to_bits(), y.to_bits());
+        }
+        assert_eq!(format!("{a:?}"), format!("{b:?}"));
+    }
+
+    /// A bin the CSV cannot hold (a standard error that rounds to 0, a non-finite speed)
+    /// fails in memory with the reader's error, line included.
+    #[test]
+    fn bins_the_csv_refuses_are_refused_the_same_way() {
+        let err = |bins: &[ProfileBin]| {
+            let mem = in_memory(bins, THETA_W).expect_err("in memory");
+            let read = model_profile(&profile_csv(bins), THETA_W).expect_err("CSV");
+            assert_eq!(mem.to_string(), read.to_string());
+            mem.to_string()
+        };
+        let mut bins = field();
+        bins[12].vr_se_cm_s = 4e-5;
+        assert!(err(&bins).contains("line 14"), "{}", err(&bins));
+        let mut bins = field();
+        bins[20].vr_cm_s = f64::NAN;
+        err(&bins);
+        bins[20].vr_cm_s = f64::INFINITY;
+        err(&bins);
+        err(&[]);
+    }
 }

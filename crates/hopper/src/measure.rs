@@ -2,6 +2,7 @@
 //! velocity field binned in (r, θ) about the apex (eqs 2.5–2.9) and on a Cartesian grid
 //! (figures 6–8), in the layers one diameter thick at the glass walls and in the bulk.
 
+use profile::{Bin, Profile, ProfileError};
 use serde::{Deserialize, Serialize};
 
 use crate::geometry::Geometry;
@@ -361,6 +362,53 @@ fn round6(v: f64) -> f64 {
     (v * 1e6).round() / 1e6
 }
 
+/// A standard error as the profile CSV writes it: four decimals, or an empty cell where it is
+/// not finite (a bin seen in fewer than three batches).
+fn se_text(v: f64) -> String {
+    if v.is_finite() {
+        format!("{v:.4}")
+    } else {
+        String::new()
+    }
+}
+
+/// The number that reading back a value written with four decimals gives. Rust's `{:.4}`
+/// rounds the exact binary value to four decimals and the reader takes the nearest `f64` to
+/// that decimal; `(v * 1e4).round() / 1e4` rounds `v * 1e4` once more on the way and can land
+/// on the other side of a half-way case, so the value is made the way the writer makes it.
+fn as_written(v: f64) -> f64 {
+    format!("{v:.4}")
+        .parse()
+        .expect("a number written with `{:.4}` reads back")
+}
+
+/// The wall-layer profile as the fit and the comparison read it, without the CSV: the columns
+/// of the measured format (r, θ, v_r, v_θ and their standard errors) and the sample counts,
+/// each value exactly as reading [`profile_csv`] back gives it (r and θ are written in the
+/// shortest form that reads back as it is, speeds to four decimals, a standard error left out
+/// where it is not finite). So a fit of this profile is bit for bit the fit of the stored CSV
+/// (`calib::model_profile`), which the figures redo; the errors are those of the reader, with
+/// the same line numbers (bin k on line k + 2, below the header).
+pub fn model_profile(bins: &[ProfileBin], theta_w_deg: f64) -> Result<Profile, ProfileError> {
+    let stored_se = |v: f64| v.is_finite().then(|| as_written(v));
+    let bins = bins
+        .iter()
+        .map(|b| Bin {
+            r_cm: b.r_cm,
+            theta_deg: b.theta_deg,
+            vr_cm_s: as_written(b.vr_cm_s),
+            vr_se_cm_s: stored_se(b.vr_se_cm_s),
+            vtheta_cm_s: Some(as_written(b.vtheta_cm_s)),
+            vtheta_se_cm_s: stored_se(b.vtheta_se_cm_s),
+            phi: None,
+            count: Some(b.samples),
+            dr_cm: None,
+            dtheta_deg: None,
+        })
+        .collect();
+    Profile::new(bins, theta_w_deg)
+}
+
 /// The profile in the reference CSV format (columns of `shared/reference/README.md`, plus
 /// extra columns the reader ignores).
 pub fn profile_csv(bins: &[ProfileBin]) -> String {
@@ -368,21 +416,14 @@ pub fn profile_csv(bins: &[ProfileBin]) -> String {
         "r_cm,theta_deg,vr_cm_s,vr_se_cm_s,vtheta_cm_s,vtheta_se_cm_s,ur_cm_s,utheta_cm_s,phi,samples\n",
     );
     for b in bins {
-        let se = |v: f64| {
-            if v.is_finite() {
-                format!("{v:.4}")
-            } else {
-                String::new()
-            }
-        };
         s.push_str(&format!(
             "{},{},{:.4},{},{:.4},{},{:.4},{:.4},{:.4},{}\n",
             b.r_cm,
             b.theta_deg,
             b.vr_cm_s,
-            se(b.vr_se_cm_s),
+            se_text(b.vr_se_cm_s),
             b.vtheta_cm_s,
-            se(b.vtheta_se_cm_s),
+            se_text(b.vtheta_se_cm_s),
             b.ur_cm_s,
             b.utheta_cm_s,
             b.phi,

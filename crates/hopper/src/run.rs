@@ -165,6 +165,12 @@ impl RunResult {
         profile_csv(&self.profile)
     }
 
+    /// The wall-layer profile in memory, as reading its CSV back gives it
+    /// ([`crate::measure::model_profile`]).
+    pub fn model_profile(&self) -> std::result::Result<profile::Profile, profile::ProfileError> {
+        crate::measure::model_profile(&self.profile, self.spec.theta_w_deg)
+    }
+
     pub fn profile_bulk_csv(&self) -> String {
         profile_csv(&self.profile_bulk)
     }

@@ -448,8 +448,8 @@ fn execute(
             true,
         ));
     }
-    let csv = result.profile_csv();
-    let (fit, fit_error) = match calib::fit_model(&csv, spec.theta_w_deg, spec.preset) {
+    // The fit takes the profile in memory; the CSV is what is posted and stored.
+    let (fit, fit_error) = match calib::fit_run(&result) {
         Ok(f) => (
             Some(Fit {
                 a0: f.a0,
@@ -469,7 +469,7 @@ fn execute(
         lease_token: lease.lease_token.clone(),
         outcome: "done".into(),
         result: Some(value),
-        profile_csv: Some(csv),
+        profile_csv: Some(result.profile_csv()),
         fit,
         fit_error,
         error_kind: None,
