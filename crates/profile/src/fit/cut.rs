@@ -233,3 +233,27 @@ pub(super) fn score_cut_any(data: &[RadiusData], t: f64, scaling: SeScaling) -> 
     }
     Some(score)
 }
+
+/// The bins the fits of eqs 4.1–4.3 use: at each radius those below the cut's (θ/θw)²
+/// threshold (all of them without a cut). Every radius must keep the three bins eq 4.1 needs.
+pub(super) fn apply_cut(
+    data: &[RadiusData],
+    threshold: Option<f64>,
+) -> Result<Vec<RadiusData>, FitError> {
+    let kept: Vec<RadiusData> = data
+        .iter()
+        .map(|d| match threshold {
+            Some(t) => d.subset(|x| x < t).0,
+            None => d.clone(),
+        })
+        .collect();
+    for d in &kept {
+        if d.x.len() < 3 {
+            return Err(FitError::TooFewAngles {
+                r_cm: d.r,
+                kept: d.x.len(),
+            });
+        }
+    }
+    Ok(kept)
+}

@@ -40,6 +40,7 @@
 
 mod cut;
 mod stages;
+mod summary;
 
 use nalgebra::{DMatrix, DVector};
 use serde::{Deserialize, Serialize};
@@ -49,6 +50,7 @@ use crate::linfit::{r_squared, wls, LinFit, LinFitError};
 use crate::Profile;
 use cut::*;
 use stages::*;
+use summary::*;
 
 /// The four constants of eqs 4.2 and 4.3, which with eq 4.1 give the whole field.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -326,111 +328,23 @@ fn lin_err(what: impl Into<String>, e: LinFitError) -> FitError {
     }
 }
 /// The two-stage fit of section 4.2 (eqs 4.1–4.3); see the module docs for weights, standard
-/// errors and the rough-wall cut.
+/// errors and the rough-wall cut. Its steps, in the paper's order: the radii as fit inputs
+/// (`radius_data`), the rough-wall cut (`choose_cut`, `apply_cut`), stage 1 (eq 4.1 at each
+/// radius, then eqs 4.2 and 4.3 across radii: `stage_one`), stage 2 (eq 4.1 with F(r) of
+/// eq 4.3, then eq 4.2 again: `stage_two`), the covariance of (a0, a1) with the uncertainty of
+/// (b0, b1) (`a_covariance`) and the final field over the fitted bins (`field_residuals`,
+/// `radius_fits`).
 pub fn fit_two_stage(profile: &Profile, opts: &FitOptions) -> Result<FieldFit, FitError> {
     let theta_w = profile.theta_w_deg;
     let weighted = opts.weighting == Weighting::Auto && profile.has_vr_se();
-    let (groups, short): (Vec<_>, Vec<_>) =
-        profile.radii().into_iter().partition(|g| g.bins.len() >= 3);
-    let radii_left_out: Vec<LeftOutRadius> = short
-        .iter()
-        .map(|g| LeftOutRadius {
-            r_cm: g.r_cm,
-            n_angles: g.bins.len(),
-        })
-        .collect();
-    if groups.len() < 3 {
-        return Err(FitError::TooFewRadii {
-            found: groups.len(),
-        });
-    }
-    let data: Vec<RadiusData> = groups
-        .iter()
-        .map(|g| RadiusData {
-            r: g.r_cm,
-            x: g.bins.iter().map(|b| b.x2(theta_w)).collect(),
-            y: g.bins.iter().map(|b| b.vr_cm_s).collect(),
-            w: weighted.then(|| {
-                g.bins
-                    .iter()
-                    .map(|b| b.vr_se_cm_s.map_or(1.0, |se| 1.0 / (se * se)))
-                    .collect()
-            }),
-        })
-        .collect();
-
+    let (data, radii_left_out) = radius_data(profile, weighted)?;
     let cut = choose_cut(&data, opts.rough_wall, theta_w, weighted, opts.se_scaling)?;
-    let kept: Vec<RadiusData> = data
-        .iter()
-        .map(|d| match cut.threshold {
-            Some(t) => d.subset(|x| x < t).0,
-            None => d.clone(),
-        })
-        .collect();
-    for d in &kept {
-        if d.x.len() < 3 {
-            return Err(FitError::TooFewAngles {
-                r_cm: d.r,
-                kept: d.x.len(),
-            });
-        }
-    }
+    let kept = apply_cut(&data, cut.threshold)?;
 
-    // Stage 1: eq 4.1 at each radius, then eqs 4.2 and 4.3.
-    let stage1: Vec<Eq41> = kept
-        .iter()
-        .map(|d| fit_eq41(d, opts.se_scaling, weighted))
-        .collect::<Result<_, _>>()?;
-    let rs: Vec<f64> = kept.iter().map(|d| d.r).collect();
-    let eq42_design: fn(f64) -> [f64; 2] = |r| [1.0 / r, 1.0];
-    let eq43_design: fn(f64) -> [f64; 2] = |r| [1.0, r];
-    let vr0_1: Vec<f64> = stage1.iter().map(|s| s.vr0).collect();
-    let vr0_1_var: Vec<f64> = stage1.iter().map(|s| s.vr0_var_w).collect();
-    let eq42_1 = fit_across_radii(
-        "eq 4.2 (stage 1)",
-        &rs,
-        &vr0_1,
-        &vr0_1_var,
-        eq42_design,
-        opts.se_scaling,
-        opts.weight_radii,
-    )?;
-    let f_1: Vec<f64> = stage1.iter().map(|s| s.f).collect();
-    let f_1_var: Vec<f64> = stage1.iter().map(|s| s.f_var_w).collect();
-    let eq43 = fit_across_radii(
-        "eq 4.3",
-        &rs,
-        &f_1,
-        &f_1_var,
-        eq43_design,
-        opts.se_scaling,
-        opts.weight_radii,
-    )?;
-    let (b0, b1) = (eq43.params[0], eq43.params[1]);
-
-    // Stage 2: F(r) from eq 4.3, v_r0 refitted at each radius, then eq 4.2 again.
+    let stage1 = stage_one(&kept, weighted, opts)?;
+    let (b0, b1) = (stage1.eq43.params[0], stage1.eq43.params[1]);
     let (stage2, eq42) = stage_two(&kept, b0, b1, weighted, opts)?;
-    // Stage 2 conditions on F(r); the uncertainty of (b0, b1) adds J cov_b Jᵀ to the
-    // covariance of (a0, a1), J = ∂(a0, a1)/∂(b0, b1) by central differences.
-    let mut cov_a = eq42.cov.clone();
-    let se_b = [eq43.se(0), eq43.se(1)];
-    if se_b.iter().all(|s| s.is_finite() && *s > 0.0) {
-        let mut jac = DMatrix::zeros(2, 2);
-        for (j, se) in se_b.iter().enumerate() {
-            let h = 1e-3 * se;
-            let shift = |sign: f64| {
-                let (db0, db1) = if j == 0 {
-                    (sign * h, 0.0)
-                } else {
-                    (0.0, sign * h)
-                };
-                stage_two(&kept, b0 + db0, b1 + db1, weighted, opts).map(|(_, f)| f.params)
-            };
-            let d = (shift(1.0)? - shift(-1.0)?) / (2.0 * h);
-            jac.set_column(j, &d);
-        }
-        cov_a += &jac * &eq43.cov * jac.transpose();
-    }
+    let cov_a = a_covariance(&kept, &eq42, &stage1.eq43, weighted, opts)?;
     let se_a = |i: usize| cov_a[(i, i)].max(0.0).sqrt();
     let consts = FitConstants {
         a0: eq42.params[0],
@@ -439,45 +353,10 @@ pub fn fit_two_stage(profile: &Profile, opts: &FitOptions) -> Result<FieldFit, F
         b1,
     };
 
-    // The final field over every fitted bin.
-    let (mut ss_res, mut wsum, mut wy) = (0.0, 0.0, 0.0);
-    for d in &kept {
-        for i in 0..d.x.len() {
-            let w = d.weight(i);
-            let pred = consts.vr0_cm_s(d.r) * (1.0 - consts.f(d.r) * d.x[i]);
-            ss_res += w * (d.y[i] - pred).powi(2);
-            wsum += w;
-            wy += w * d.y[i];
-        }
-    }
-    let ybar = wy / wsum;
-    let ss_tot: f64 = kept
-        .iter()
-        .flat_map(|d| (0..d.x.len()).map(move |i| d.weight(i) * (d.y[i] - ybar).powi(2)))
-        .sum();
-    let n_used: usize = kept.iter().map(|d| d.x.len()).sum();
-
-    let radii: Vec<RadiusFit> = data
-        .iter()
-        .zip(&kept)
-        .zip(stage1.iter().zip(&stage2))
-        .map(|((d, k), (s1, s2))| RadiusFit {
-            r_cm: d.r,
-            n_bins: d.x.len(),
-            n_used: k.x.len(),
-            vr0_stage1_cm_s: s1.vr0,
-            vr0_stage1_se_cm_s: s1.vr0_se,
-            f_stage1: s1.f,
-            f_stage1_se: s1.f_se,
-            r2_stage1: s1.r2,
-            f_eq43: s2.f,
-            vr0_cm_s: s2.vr0,
-            vr0_se_cm_s: s2.vr0_se,
-            r2_stage2: s2.r2,
-        })
-        .collect();
+    let field = field_residuals(&kept, &consts);
+    let radii = radius_fits(&data, &kept, &stage1.radii, &stage2);
     let min = |f: fn(&RadiusFit) -> f64| radii.iter().map(f).fold(f64::INFINITY, f64::min);
-
+    let (eq42_1, eq43) = (&stage1.eq42, &stage1.eq43);
     Ok(FieldFit {
         a0: consts.a0,
         a0_se: se_a(0),
@@ -498,13 +377,14 @@ pub fn fit_two_stage(profile: &Profile, opts: &FitOptions) -> Result<FieldFit, F
         r2_eq42_stage1: eq42_1.r2,
         r2_eq41_min_stage1: min(|r| r.r2_stage1),
         r2_eq41_min_stage2: min(|r| r.r2_stage2),
-        r2_field: r_squared(ss_res, ss_tot),
-        chi2_per_dof_field: (weighted && n_used > 4).then(|| ss_res / (n_used - 4) as f64),
+        r2_field: r_squared(field.ss_res, field.ss_tot),
+        chi2_per_dof_field: (weighted && field.n_used > 4)
+            .then(|| field.ss_res / (field.n_used - 4) as f64),
         theta_w_deg: theta_w,
         weighted,
         se_scaling: opts.se_scaling,
         n_bins: profile.len(),
-        n_bins_used: n_used,
+        n_bins_used: field.n_used,
         radii,
         rough_wall_cut: cut.report,
         radii_left_out,
