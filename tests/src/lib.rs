@@ -4,8 +4,8 @@
 //! drawn from stored results without the minutes a DEM run costs.
 
 use anyhow::Context;
-use calib::wire::{Fit, LeaseResponse, ResultRequest};
 use serde_json::json;
+use wire::{Fit, LeaseResponse, ResultRequest};
 
 /// Leases every queued case of the API at `base` and posts a made-up result for each: the
 /// bundled measured field with v_r times `scale(k)` and ṁ = `mass_flow(k)` for the k-th

@@ -4,19 +4,16 @@
 //!
 //! No IO, no async: the API and the CLI call this; the store keeps what it returns.
 
-mod json;
 mod objectives;
 mod plan;
 mod ranking;
 mod request;
-mod slurm_time;
-pub mod wire;
 
-pub use json::{integer, object};
 pub use objectives::*;
 pub use plan::*;
 pub use ranking::*;
 pub use request::*;
+pub use wire::json::{integer, object};
 
 use serde::Serialize;
 

@@ -4,6 +4,8 @@ use hopper::Preset;
 use serde::{Deserialize, Serialize};
 use serde_json::{Map, Value};
 
+use wire::CaseState;
+
 use crate::{r_range, Metric, Objectives, RankingOptions};
 
 /// One case as the ranking sees it.
@@ -12,7 +14,7 @@ pub struct RankInput {
     pub case_id: String,
     pub ord: i64,
     pub params: Map<String, Value>,
-    pub state: String,
+    pub state: CaseState,
     pub mu_g: f64,
     pub mu_p: f64,
     pub mu_w: f64,
@@ -32,7 +34,9 @@ pub struct RankEntry {
     /// 1 = best; absent for cases without a result.
     pub rank: Option<usize>,
     pub case_id: String,
-    pub state: String,
+    pub state: CaseState,
+    /// The friction of the case's spec (every case has it, whatever the grid varies; the
+    /// axes the grid varies are `params`).
     pub mu_g: f64,
     pub mu_p: f64,
     pub mu_w: f64,
@@ -98,7 +102,7 @@ pub fn rank(
 ) -> Ranking {
     let key = |i: &RankInput| {
         let o = i.objectives.as_ref();
-        let has = o.is_some() && i.state == "done";
+        let has = o.is_some() && i.state == CaseState::Done;
         let within = o.is_some_and(|o| o.within_tolerance);
         let m = o
             .and_then(|o| metric_value(o, opts.metric))
@@ -122,7 +126,7 @@ pub fn rank(
         .into_iter()
         .map(|i| {
             let o = i.objectives.clone();
-            let rank = (i.state == "done" && o.is_some()).then(|| {
+            let rank = (i.state == CaseState::Done && o.is_some()).then(|| {
                 next += 1;
                 next - 1
             });

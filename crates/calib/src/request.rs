@@ -6,8 +6,8 @@ use std::collections::BTreeMap;
 use serde::{Deserialize, Serialize};
 use serde_json::{Map, Value};
 
-use crate::json::{integer, object};
 use crate::DEFAULT_DATASET;
+use wire::json::{integer, object};
 
 /// A bundled measured dataset.
 pub struct Dataset {

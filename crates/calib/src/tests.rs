@@ -81,7 +81,7 @@ fn bad_inputs_name_the_field() {
 fn ranking_puts_mass_flow_matches_first() {
     let mk = |id: &str, mdot: f64, rmse: f64| RankInput {
         case_id: id.into(),
-        state: "done".into(),
+        state: wire::CaseState::Done,
         mass_flow_g_s: Some(mdot),
         objectives: Some(Objectives {
             mass_flow_rel_err: (mdot - 229.0) / 229.0,
@@ -94,7 +94,7 @@ fn ranking_puts_mass_flow_matches_first() {
     };
     let failed = RankInput {
         case_id: "f".into(),
-        state: "failed".into(),
+        state: wire::CaseState::Failed,
         ..Default::default()
     };
     let r = rank(

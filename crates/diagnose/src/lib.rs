@@ -11,15 +11,17 @@
 //! 3. [`attribute`]: probe runs give each candidate's signature; the residual is regressed on
 //!    it beside the friction directions, and the candidates are ranked by ΔBIC with a
 //!    significance test;
-//! 4. the caller recalibrates with each contender's parameter as a new axis; [`verdict`]
-//!    decides between the contenders, and the caller builds a [`Report`] of the error before
-//!    and after.
+//! 4. the caller recalibrates with each contender's parameter as a new axis, on the grid
+//!    [`grid`] draws; [`verdict`] decides between the contenders, and [`conclude`] builds the
+//!    [`Report`] of the error before and after, with its conclusion in words.
 //!
 //! Nothing here runs the DEM or touches a database: the service runs the probes and the
 //! recalibration as ordinary cases and hands the results in.
 
 pub mod attribute;
 pub mod candidates;
+pub mod conclude;
+pub mod grid;
 pub mod residual;
 pub mod verdict;
 
@@ -30,6 +32,8 @@ pub use attribute::{
     attribute, recalibration_values, Attribution, CandidateScore, Direction, Probe,
 };
 pub use candidates::{applicable, candidate, Candidate, Effect, CANDIDATES};
+pub use conclude::{conclude, Case, Recalibration};
+pub use grid::{friction_neighbours, is_adjacent, recalibration_grid};
 pub use residual::{Layout, Observation, Residual};
 pub use verdict::{contenders, verdict, Decided, CONTENDER_SHARE, MAX_CONTENDERS};
 

@@ -163,7 +163,7 @@ fn ranking_table(h: &mut String, r: &Ranking) {
             notes.push(s.clone());
         }
         if e.rank.is_none() {
-            notes.push(e.state.clone());
+            notes.push(e.state.to_string());
         }
         let _ = writeln!(
             h,

@@ -3,6 +3,7 @@
 //! several requests read it.
 
 use serde::{Deserialize, Serialize};
+use wire::DiagnosisState;
 
 use crate::{now, Error, Result, Store};
 
@@ -12,7 +13,8 @@ pub struct DiagnosisRow {
     pub job_id: String,
     pub created_at: f64,
     pub updated_at: f64,
-    pub state: String,
+    #[sqlx(try_from = "String")]
+    pub state: DiagnosisState,
     pub options_json: String,
     pub plan_json: String,
     pub recal_job_id: Option<String>,
@@ -21,13 +23,26 @@ pub struct DiagnosisRow {
 }
 
 /// What a step of a diagnosis changes.
-#[derive(Clone, Debug, Default)]
+#[derive(Clone, Debug)]
 pub struct DiagnosisUpdate {
-    pub state: String,
+    pub state: DiagnosisState,
     pub plan_json: Option<String>,
     pub recal_job_id: Option<String>,
     pub report_json: Option<String>,
     pub error: Option<String>,
+}
+
+impl DiagnosisUpdate {
+    /// A step to `state` that changes nothing else.
+    pub fn new(state: DiagnosisState) -> Self {
+        Self {
+            state,
+            plan_json: None,
+            recal_job_id: None,
+            report_json: None,
+            error: None,
+        }
+    }
 }
 
 impl Store {
@@ -89,7 +104,7 @@ impl Store {
              recal_job_id = COALESCE(?, recal_job_id), report_json = COALESCE(?, report_json), \
              error = COALESCE(?, error) WHERE id = ?",
         )
-        .bind(&u.state)
+        .bind(u.state.as_str())
         .bind(now())
         .bind(&u.plan_json)
         .bind(&u.recal_job_id)

@@ -295,13 +295,21 @@ impl Store {
         .await?)
     }
 
-    /// Cases per stored state, over all jobs (metrics).
-    pub async fn case_state_totals(&self) -> Result<Vec<(String, i64)>> {
-        Ok(
-            sqlx::query_as("SELECT state, COUNT(*) FROM cases GROUP BY state ORDER BY state")
+    /// Cases per stored state, over all jobs (metrics), in the order of [`CaseState::ALL`].
+    pub async fn case_state_totals(&self) -> Result<Vec<(CaseState, i64)>> {
+        let rows: Vec<(String, i64)> =
+            sqlx::query_as("SELECT state, COUNT(*) FROM cases GROUP BY state")
                 .fetch_all(&self.pool)
-                .await?,
-        )
+                .await?;
+        let mut out = Vec::with_capacity(rows.len());
+        for (state, n) in rows {
+            let state = state
+                .parse::<CaseState>()
+                .map_err(|e| Error::Corrupt(e.to_string()))?;
+            out.push((state, n));
+        }
+        out.sort_by_key(|(s, _)| *s);
+        Ok(out)
     }
 
     pub async fn job_total(&self) -> Result<i64> {

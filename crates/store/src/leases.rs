@@ -219,10 +219,13 @@ impl Store {
             // This attempt has posted before (a retry after a lost answer).
             return Ok(CompleteOutcome::Duplicate);
         }
-        let live = state == "running" && live_token.as_deref() == Some(lease_token);
-        let reaped = state == "failed" && error_kind.as_deref() == Some("lease_expired");
-        if state == "done"
-            || (state == "failed" && !(reaped && matches!(outcome, Outcome::Done(_))))
+        let state: CaseState = state
+            .parse()
+            .map_err(|e: wire::UnknownState| Error::Corrupt(e.to_string()))?;
+        let live = state == CaseState::Running && live_token.as_deref() == Some(lease_token);
+        let reaped = state == CaseState::Failed && error_kind.as_deref() == Some("lease_expired");
+        if state == CaseState::Done
+            || (state == CaseState::Failed && !(reaped && matches!(outcome, Outcome::Done(_))))
         {
             return Ok(CompleteOutcome::Duplicate);
         }

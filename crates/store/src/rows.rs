@@ -1,6 +1,8 @@
-//! The rows the store takes and gives: plain strings and numbers, the JSON and CSV as text.
+//! The rows the store takes and gives: plain strings and numbers, states as `wire`'s enums,
+//! the JSON and CSV as text.
 
 use serde::{Deserialize, Serialize};
+use wire::CaseState;
 
 /// A job to insert with its cases.
 #[derive(Clone, Debug)]
@@ -75,7 +77,9 @@ pub struct JobCaseRow {
     pub ord: i64,
     pub params_json: String,
     pub spec_json: String,
-    pub state: String,
+    /// `cancelled` when the job was cancelled before the case finished.
+    #[sqlx(try_from = "String")]
+    pub state: CaseState,
     pub attempts: i64,
     pub max_attempts: i64,
     pub progress: Option<f64>,
@@ -111,7 +115,8 @@ pub struct JobCaseRow {
 pub struct CaseRow {
     pub id: String,
     pub spec_json: String,
-    pub state: String,
+    #[sqlx(try_from = "String")]
+    pub state: CaseState,
     pub attempts: i64,
     pub max_attempts: i64,
     pub error_kind: Option<String>,

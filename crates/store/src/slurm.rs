@@ -3,6 +3,7 @@
 //! managing the arrays it submitted before.
 
 use serde::{Deserialize, Serialize};
+use wire::CaseState;
 
 use crate::{now, Result, Store};
 
@@ -28,7 +29,8 @@ pub struct SlurmArrayRow {
 pub struct OpenCase {
     pub job_id: String,
     pub case_id: String,
-    pub state: String,
+    #[sqlx(try_from = "String")]
+    pub state: CaseState,
     pub slurm_job_id: Option<String>,
     pub slurm_array_task_id: Option<i64>,
 }

@@ -2,7 +2,7 @@
 //! database and on the dashboard, so each has a length cap and, where the OpenAPI document
 //! gives one, a value set. Requests past a bound get a 422 naming the field.
 
-use calib::wire::{HeartbeatRequest, LeaseRequest, Placement};
+use wire::{HeartbeatRequest, LeaseRequest, Placement};
 
 use crate::ApiError;
 

@@ -122,6 +122,40 @@ impl From<calib::Invalid> for ApiError {
     }
 }
 
+/// The one place a scheduler failure becomes a status code.
+impl From<scheduler::Error> for ApiError {
+    fn from(e: scheduler::Error) -> Self {
+        use scheduler::Error as E;
+        match e {
+            E::Invalid { field, reason } => ApiError::invalid(field, reason),
+            E::QueueFull { reason } => ApiError::new(
+                StatusCode::TOO_MANY_REQUESTS,
+                "queue_full",
+                Some("grid".into()),
+                reason,
+            ),
+            E::NotFound(what) => ApiError::not_found(what),
+            E::NotReady(reason) => ApiError::new(
+                StatusCode::CONFLICT,
+                "not_ready",
+                Some("job".into()),
+                reason,
+            ),
+            E::Undiagnosable { field, reason } => {
+                ApiError::new(StatusCode::CONFLICT, "not_diagnosable", Some(field), reason)
+            }
+            E::DiagnosisFailed(reason) => ApiError::new(
+                StatusCode::INTERNAL_SERVER_ERROR,
+                "diagnosis_failed",
+                None,
+                reason,
+            ),
+            E::Store(e) => e.into(),
+            e @ (E::Draw(_) | E::Internal(_)) => ApiError::internal(e),
+        }
+    }
+}
+
 impl IntoResponse for ApiError {
     fn into_response(self) -> Response {
         let body = json!({"error": self.error, "field": self.field, "reason": self.reason});

@@ -1,21 +1,17 @@
-//! The calibration service's HTTP API (axum, under `/v1`) and its scheduler: jobs fan out to
-//! cases in the store, workers lease them over HTTP, results are ranked against the measured
-//! data as they arrive. Only this crate knows HTTP; the scheduler's state lives in the store.
-//! It also serves the dashboard at `/` and the figures as SVG (drawn by the report crate).
-//! Workers come from a launcher: local processes next to the API, or Slurm job arrays.
+//! The calibration service's HTTP API (axum, under `/v1`): users submit jobs and read their
+//! state, ranking, diagnosis and figures; workers lease cases and post results. Only this
+//! crate knows HTTP. What happens to a job — its cases, objectives, ranking, diagnosis and
+//! workers — is the [`scheduler`] crate's; a route parses, checks bounds, calls it and maps
+//! its [`scheduler::Error`] to a status code (in `error.rs`, the one place that does).
+//! It also serves the dashboard at `/` and the figures as SVG.
 
 pub mod auth;
 pub mod bounds;
 mod dashboard;
-pub mod diagnosis;
 mod error;
-pub mod figures;
 mod guard;
-pub mod jobs;
 mod routes;
-pub mod scheduler;
 pub mod serve;
-pub mod slurm;
 
 use std::net::SocketAddr;
 use std::path::PathBuf;
@@ -27,9 +23,10 @@ use anyhow::Context;
 use tokio::sync::watch;
 
 pub use error::ApiError;
-pub use jobs::{job_view, ranking_of, submit, JobView};
 pub use routes::{router, routes, Access};
-pub use slurm::{SlurmConfig, SlurmError};
+pub use scheduler::{
+    worker_environment, Launcher, LocalLauncher, Scheduler, SlurmConfig, SlurmError, WORKER_ENV,
+};
 
 /// Settings of the API.
 #[derive(Clone, Debug)]
@@ -59,6 +56,17 @@ pub struct Config {
     pub limits: serve::Limits,
 }
 
+impl Config {
+    /// The limits the scheduler keeps, from these settings.
+    pub fn scheduler_settings(&self) -> scheduler::Settings {
+        scheduler::Settings {
+            lease_secs: self.lease_secs,
+            max_cases: self.max_cases,
+            max_open_cases: self.max_open_cases,
+        }
+    }
+}
+
 impl Default for Config {
     fn default() -> Self {
         Self {
@@ -80,7 +88,6 @@ impl Default for Config {
 #[derive(Debug, Default)]
 pub struct Metrics {
     pub http_requests: AtomicU64,
-    pub jobs_created: AtomicU64,
     pub leases: AtomicU64,
     pub heartbeats: AtomicU64,
     pub results_accepted: AtomicU64,
@@ -93,98 +100,27 @@ pub struct Metrics {
     pub server_errors: AtomicU64,
 }
 
+/// What the routes share: the scheduler (and through it the store), the API's settings and
+/// its counters.
 pub struct AppState {
-    pub store: store::Store,
+    pub sched: Arc<Scheduler>,
     pub config: Config,
     pub metrics: Metrics,
-    pub launcher_state: LauncherState,
 }
 
-/// What the routes tell the launcher.
-#[derive(Debug, Default)]
-pub struct LauncherState {
-    /// Poked when a job is created, cancelled or deleted, so a launcher that sizes its
-    /// capacity per job (Slurm) acts now rather than at its next periodic check.
-    pub wake: tokio::sync::Notify,
-    /// Slurm job ids whose workers asked for a lease (since this API started): an array that
-    /// ends without ever asking had workers that could not start or reach the API.
-    pub slurm_contacts: std::sync::Mutex<std::collections::HashSet<String>>,
+impl AppState {
+    /// The API over `store` with `config`; the scheduler takes its settings from it.
+    pub fn new(store: store::Store, config: Config) -> Self {
+        let sched = Scheduler::new(store, config.scheduler_settings());
+        Self {
+            sched: Arc::new(sched),
+            config,
+            metrics: Metrics::default(),
+        }
+    }
 }
 
 pub type SharedState = Arc<AppState>;
-
-/// Where the workers of the API come from.
-#[derive(Clone, Debug)]
-pub enum Launcher {
-    /// Worker processes on this machine, restarted when they exit.
-    Local(LocalLauncher),
-    /// Slurm job arrays of workers, one per job, sized by its open cases, topped up when
-    /// capacity is lost and scancelled with the job.
-    Slurm(Box<SlurmConfig>),
-}
-
-impl Launcher {
-    /// `workers` local copies of this executable's `worker` subcommand.
-    pub fn current_exe(workers: usize, threads: usize, bed_dir: PathBuf) -> anyhow::Result<Self> {
-        Ok(Self::Local(LocalLauncher::current_exe(
-            workers, threads, bed_dir,
-        )?))
-    }
-}
-
-/// How to start local worker processes next to the API.
-#[derive(Clone, Debug)]
-pub struct LocalLauncher {
-    /// How many worker processes.
-    pub workers: usize,
-    /// Threads per case.
-    pub threads: usize,
-    /// The program and the arguments before `--api URL` (default: this executable, `worker`).
-    pub program: PathBuf,
-    pub args: Vec<String>,
-    /// Bed cache shared by the local workers.
-    pub bed_dir: PathBuf,
-}
-
-impl LocalLauncher {
-    /// `workers` copies of this executable's `worker` subcommand.
-    pub fn current_exe(workers: usize, threads: usize, bed_dir: PathBuf) -> anyhow::Result<Self> {
-        Ok(Self {
-            workers,
-            threads,
-            program: std::env::current_exe().context("locating this executable")?,
-            args: vec!["worker".into()],
-            bed_dir,
-        })
-    }
-}
-
-/// The variables of the server's environment that a worker inherits; nothing else does (the
-/// user token, credentials and whatever else the server's shell holds stay behind). The
-/// worker token is added by the launcher.
-pub const WORKER_ENV: &[&str] = &[
-    "PATH",
-    "HOME",
-    "USER",
-    "LOGNAME",
-    "TMPDIR",
-    "LANG",
-    "LC_ALL",
-    "LC_CTYPE",
-    "TZ",
-    "RUST_LOG",
-    "RUST_BACKTRACE",
-    "NO_COLOR",
-    "LD_LIBRARY_PATH",
-];
-
-/// The [`WORKER_ENV`] variables this process has, with their values.
-pub fn worker_environment() -> Vec<(&'static str, std::ffi::OsString)> {
-    WORKER_ENV
-        .iter()
-        .filter_map(|k| std::env::var_os(k).map(|v| (*k, v)))
-        .collect()
-}
 
 /// How long a shutdown waits for open requests and the local workers.
 pub const SHUTDOWN_GRACE: Duration = Duration::from_secs(10);
@@ -217,7 +153,7 @@ impl Server {
                 t.abort();
             }
         }
-        self.state.store.close().await;
+        self.state.sched.store.close().await;
     }
 }
 
@@ -259,12 +195,7 @@ pub async fn start(
             "running leases kept for one lease period after the restart"
         );
     }
-    let state = Arc::new(AppState {
-        store,
-        config,
-        metrics: Metrics::default(),
-        launcher_state: LauncherState::default(),
-    });
+    let state = Arc::new(AppState::new(store, config));
     let listener = tokio::net::TcpListener::bind(bind)
         .await
         .with_context(|| format!("binding {bind}"))?;
@@ -274,15 +205,15 @@ pub async fn start(
     let limits = state.config.limits;
     let http = tokio::spawn(serve::serve(listener, app, limits, stop_rx.clone()));
     let mut tasks = vec![http];
-    tasks.push(tokio::spawn(scheduler::housekeeping(
-        state.clone(),
+    tasks.push(tokio::spawn(scheduler::housekeeping::run(
+        state.sched.clone(),
         stop_rx.clone(),
     )));
     // Workers are handed the worker token only, never the user token.
     let token = state.config.worker_token.clone();
     match launcher {
         Some(Launcher::Local(l)) if l.workers > 0 => {
-            tasks.push(tokio::spawn(scheduler::launch_local_workers(
+            tasks.push(tokio::spawn(scheduler::local::run(
                 l,
                 format!("http://{addr}"),
                 token,
@@ -293,10 +224,10 @@ pub async fn start(
             let url = cfg
                 .api_url
                 .clone()
-                .unwrap_or_else(|| slurm::reachable_url(addr));
+                .unwrap_or_else(|| scheduler::slurm::reachable_url(addr));
             tracing::info!(api = %url, "Slurm launcher");
-            tasks.push(tokio::spawn(slurm::run(
-                state.clone(),
+            tasks.push(tokio::spawn(scheduler::slurm::run(
+                state.sched.clone(),
                 *cfg,
                 url,
                 token,

@@ -17,13 +17,13 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use anyhow::Context;
-use calib::wire::{
-    Fit, HeartbeatRequest, HeartbeatResponse, LeaseRequest, LeaseResponse, Placement,
-    ReleaseRequest, ResultRequest, ResultResponse, EXPECTED_CASE_SECS_HEADER, JOB_FINISHED_HEADER,
-};
 use hopper::{CaseSpec, RunOptions};
 use reqwest::blocking::Client;
 use reqwest::StatusCode;
+use wire::{
+    Fit, HeartbeatRequest, HeartbeatResponse, LeaseRequest, LeaseResponse, Placement,
+    ReleaseRequest, ResultRequest, ResultResponse, EXPECTED_CASE_SECS_HEADER, JOB_FINISHED_HEADER,
+};
 
 #[derive(clap::Args, Clone, Debug)]
 pub struct WorkerArgs {
@@ -115,10 +115,7 @@ fn deadline(args: &WorkerArgs) -> Option<f64> {
     match out {
         Ok(o) if o.status.success() => {
             let text = String::from_utf8_lossy(&o.stdout);
-            let left = text
-                .lines()
-                .next()
-                .and_then(calib::wire::slurm_duration_secs);
+            let left = text.lines().next().and_then(wire::slurm_duration_secs);
             if left.is_none() {
                 tracing::info!("squeue gives no time limit ({:?})", text.trim());
             }

@@ -3,3 +3,5 @@
 //! of the tests costs. Run one module with `cargo test --release -p diagnose --test it MODULE`.
 
 mod attribution;
+mod conclusion;
+mod world;

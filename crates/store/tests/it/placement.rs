@@ -145,7 +145,7 @@ async fn slurm_arrays_and_open_cases() {
     .unwrap();
     let open = s.open_cases().await.unwrap();
     assert_eq!(open.len(), 2);
-    assert_eq!(open[0].state, "running");
+    assert_eq!(open[0].state, wire::CaseState::Running);
     assert_eq!(open[0].slurm_job_id.as_deref(), Some("42"));
     assert_eq!(open[0].slurm_array_task_id, Some(1));
     assert_eq!(

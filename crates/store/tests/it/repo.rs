@@ -94,7 +94,7 @@ async fn expired_leases_are_retried_without_spending_attempts_then_failed() {
     }
     assert_eq!(lost, cap);
     let c = s.get_case("a").await.unwrap();
-    assert_eq!(c.state, "failed");
+    assert_eq!(c.state, wire::CaseState::Failed);
     assert_eq!(c.error_kind.as_deref(), Some("lease_expired"));
     assert!(
         c.error.as_deref().unwrap().contains("8 times"),
@@ -115,9 +115,15 @@ async fn a_released_lease_requeues_at_once_without_spending_an_attempt() {
     let l = s.lease("w1", 600.0).await.unwrap().unwrap();
     // Only the live lease can be released.
     assert!(!s.release("a", "not-the-token").await.unwrap());
-    assert_eq!(s.get_case("a").await.unwrap().state, "running");
+    assert_eq!(
+        s.get_case("a").await.unwrap().state,
+        wire::CaseState::Running
+    );
     assert!(s.release("a", &l.lease_token).await.unwrap());
-    assert_eq!(s.get_case("a").await.unwrap().state, "queued");
+    assert_eq!(
+        s.get_case("a").await.unwrap().state,
+        wire::CaseState::Queued
+    );
     // With one attempt allowed, the case can still run — and fail for good only now.
     let l2 = s.lease("w2", 600.0).await.unwrap().unwrap();
     assert_eq!(l2.attempt, 2);
@@ -128,13 +134,19 @@ async fn a_released_lease_requeues_at_once_without_spending_an_attempt() {
         s.complete("a", &l.lease_token, &done()).await.unwrap(),
         CompleteOutcome::Duplicate
     );
-    assert_eq!(s.get_case("a").await.unwrap().state, "running");
+    assert_eq!(
+        s.get_case("a").await.unwrap().state,
+        wire::CaseState::Running
+    );
     let io = common::io();
     assert_eq!(
         s.complete("a", &l2.lease_token, &io).await.unwrap(),
         CompleteOutcome::Accepted
     );
-    assert_eq!(s.get_case("a").await.unwrap().state, "failed");
+    assert_eq!(
+        s.get_case("a").await.unwrap().state,
+        wire::CaseState::Failed
+    );
 }
 
 #[tokio::test]
@@ -196,7 +208,10 @@ async fn failures_permanent_or_retried() {
     );
     // A physical failure is not retried by a new job.
     s.create_job(&job("j2", &["a"], 3)).await.unwrap();
-    assert_eq!(s.get_case("a").await.unwrap().state, "failed");
+    assert_eq!(
+        s.get_case("a").await.unwrap().state,
+        wire::CaseState::Failed
+    );
 }
 
 #[tokio::test]
@@ -243,7 +258,10 @@ async fn results_without_a_lease_of_the_case_are_refused_and_change_nothing() {
         );
     }
     assert_eq!(s.fingerprint().await.unwrap(), before);
-    assert_eq!(s.get_case("a").await.unwrap().state, "running");
+    assert_eq!(
+        s.get_case("a").await.unwrap().state,
+        wire::CaseState::Running
+    );
 }
 
 /// A stale attempt's failure cannot requeue or fail the case another worker now runs; its
@@ -287,7 +305,7 @@ async fn a_stale_attempt_cannot_disturb_the_live_one() {
         s.complete("a", &l2.lease_token, &done()).await.unwrap(),
         CompleteOutcome::Duplicate
     );
-    assert_eq!(s.get_case("a").await.unwrap().state, "done");
+    assert_eq!(s.get_case("a").await.unwrap().state, wire::CaseState::Done);
 }
 
 /// The last lease a case may lose expires and the reaper fails the case; its result,

@@ -17,8 +17,8 @@ pub(super) async fn get_case(
     Path(id): Path<String>,
     Query(q): Query<CaseQuery>,
 ) -> Result<Json<Value>, ApiError> {
-    let c = s.store.get_case(&id).await?;
-    let attempts = s.store.case_attempts(&id).await?;
+    let c = s.sched.store.get_case(&id).await?;
+    let attempts = s.sched.store.case_attempts(&id).await?;
     let mut result = c
         .result_json
         .as_deref()
@@ -60,7 +60,7 @@ pub(super) async fn case_profile(
     State(s): State<SharedState>,
     Path(id): Path<String>,
 ) -> Result<Response, ApiError> {
-    let c = s.store.get_case(&id).await?;
+    let c = s.sched.store.get_case(&id).await?;
     match c.profile_csv {
         Some(csv) => Ok(([(header::CONTENT_TYPE, "text/csv; charset=utf-8")], csv).into_response()),
         None => Err(ApiError::not_found(format!(

@@ -32,8 +32,8 @@ pub(super) async fn job_figure(
     Query(q): Query<JobFigureQuery>,
 ) -> Result<Response, ApiError> {
     let key = figure_key(&figure)?;
-    Ok(svg(crate::figures::job_figure(
-        &s,
+    Ok(svg(scheduler::figures::job_figure(
+        &s.sched,
         &id,
         key,
         q.case.as_deref(),
@@ -53,8 +53,8 @@ pub(super) async fn case_figure(
     Query(q): Query<CaseFigureQuery>,
 ) -> Result<Response, ApiError> {
     let key = figure_key(&figure)?;
-    Ok(svg(crate::figures::case_figure(
-        &s,
+    Ok(svg(scheduler::figures::case_figure(
+        &s.sched,
         &id,
         key,
         q.job.as_deref(),
@@ -66,7 +66,7 @@ pub(super) async fn job_report(
     State(s): State<SharedState>,
     Path(id): Path<String>,
 ) -> Result<Response, ApiError> {
-    let r = crate::figures::job_report(&s, &id).await?;
+    let r = scheduler::figures::job_report(&s.sched, &id).await?;
     Ok((
         [(header::CONTENT_TYPE, "text/html; charset=utf-8")],
         report::report_html(&r),

@@ -9,8 +9,8 @@ pub(super) async fn create_job(
 ) -> Result<Response, ApiError> {
     let body = body_of(body, s.config.body_limit)?;
     let req: JobRequest = parse_json(&body)?;
-    let sub = jobs::submit(&s, &req).await?;
-    s.launcher_state.wake.notify_one();
+    let sub = jobs::submit(&s.sched, &req).await?;
+    s.sched.wake.notify_one();
     Ok((StatusCode::CREATED, Json(sub)).into_response())
 }
 
@@ -57,14 +57,14 @@ pub(super) async fn list_jobs(
     Query(q): Query<ListQuery>,
 ) -> Result<Json<Value>, ApiError> {
     let (limit, offset) = q.page()?;
-    let rows = s.store.list_jobs_page(limit, offset).await?;
+    let rows = s.sched.store.list_jobs_page(limit, offset).await?;
     let ids: Vec<String> = rows.iter().map(|j| j.id.clone()).collect();
-    let aggs = s.store.job_aggregates(&ids).await?;
+    let aggs = s.sched.store.job_aggregates(&ids).await?;
     let jobs: Vec<jobs::JobView> = rows
         .iter()
         .map(|j| jobs::view_from_agg(j, &aggs.get(&j.id).copied().unwrap_or_default()))
         .collect();
-    let total = s.store.job_total().await?;
+    let total = s.sched.store.job_total().await?;
     Ok(Json(
         json!({"jobs": jobs, "total": total, "limit": limit, "offset": offset}),
     ))
@@ -74,24 +74,24 @@ pub(super) async fn get_job(
     State(s): State<SharedState>,
     Path(id): Path<String>,
 ) -> Result<Json<jobs::JobView>, ApiError> {
-    Ok(Json(job_view(&s, &id).await?))
+    Ok(Json(job_view(&s.sched, &id).await?))
 }
 
 pub(super) async fn cancel_job(
     State(s): State<SharedState>,
     Path(id): Path<String>,
 ) -> Result<Json<jobs::JobView>, ApiError> {
-    s.store.cancel_job(&id).await?;
-    s.launcher_state.wake.notify_one();
-    Ok(Json(job_view(&s, &id).await?))
+    s.sched.store.cancel_job(&id).await?;
+    s.sched.wake.notify_one();
+    Ok(Json(job_view(&s.sched, &id).await?))
 }
 
 pub(super) async fn delete_job(
     State(s): State<SharedState>,
     Path(id): Path<String>,
 ) -> Result<StatusCode, ApiError> {
-    s.store.delete_job(&id).await?;
-    s.launcher_state.wake.notify_one();
+    s.sched.store.delete_job(&id).await?;
+    s.sched.wake.notify_one();
     Ok(StatusCode::NO_CONTENT)
 }
 
@@ -100,11 +100,11 @@ pub(super) async fn job_cases(
     Path(id): Path<String>,
     Query(q): Query<ListQuery>,
 ) -> Result<Json<Value>, ApiError> {
-    s.store.get_job(&id).await?;
+    s.sched.store.get_job(&id).await?;
     let (limit, offset) = q.page()?;
-    let rows = s.store.job_cases_page(&id, limit, offset).await?;
-    let total = s.store.job_counts(&id).await?.total();
-    let attempts = s.store.job_attempts(&id).await?;
+    let rows = s.sched.store.job_cases_page(&id, limit, offset).await?;
+    let total = s.sched.store.job_counts(&id).await?.total();
+    let attempts = s.sched.store.job_attempts(&id).await?;
     let cases: Vec<Value> = rows
         .iter()
         .map(|r| {
@@ -137,7 +137,7 @@ pub(super) async fn ranking(
             format!("must be at most {MAX_RANKING_LIMIT}, got {n}"),
         ));
     }
-    let mut r = jobs::ranking_of(&s, &id).await?;
+    let mut r = jobs::ranking_of(&s.sched, &id).await?;
     if let Some(n) = q.limit {
         r.entries.truncate(n);
     }
@@ -158,7 +158,7 @@ pub(super) async fn start_diagnosis(
     };
     Ok((
         StatusCode::ACCEPTED,
-        Json(diagnosis::start(&s, &id, opts).await?),
+        Json(diagnosis::start(&s.sched, &id, opts).await?),
     ))
 }
 
@@ -166,5 +166,5 @@ pub(super) async fn get_diagnosis(
     State(s): State<SharedState>,
     Path(id): Path<String>,
 ) -> Result<Json<diagnosis::DiagnosisView>, ApiError> {
-    Ok(Json(diagnosis::latest(&s, &id).await?))
+    Ok(Json(diagnosis::latest(&s.sched, &id).await?))
 }

@@ -19,21 +19,21 @@ use axum::middleware::{self, Next};
 use axum::response::{IntoResponse, Response};
 use axum::routing::MethodRouter;
 use axum::{Json, Router};
-use calib::wire::{
-    HeartbeatRequest, HeartbeatResponse, LeaseRequest, LeaseResponse, Placement, ResultRequest,
-    ResultResponse, EXPECTED_CASE_SECS_HEADER, JOB_FINISHED_HEADER,
-};
 use calib::JobRequest;
 use http_body_util::BodyExt;
 use serde::Deserialize;
 use serde_json::{json, Value};
 use store::{AttemptRow, CompleteOutcome, DoneResult, HeartbeatOutcome, LeaseQuery, Outcome};
 use tower_http::trace::TraceLayer;
+use wire::{
+    HeartbeatRequest, HeartbeatResponse, LeaseRequest, LeaseResponse, Placement, ResultRequest,
+    ResultResponse, EXPECTED_CASE_SECS_HEADER, JOB_FINISHED_HEADER,
+};
 
-use crate::diagnosis;
 use crate::error::{parse_json, Query};
-use crate::jobs::{self, case_json, job_view};
 use crate::{ApiError, SharedState};
+use scheduler::diagnosis;
+use scheduler::jobs::{self, case_json, job_view};
 
 /// Who may call a route: which token it needs and how large a body it may send.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -259,8 +259,8 @@ fn body_of(body: Result<Bytes, BytesRejection>, limit: usize) -> Result<Bytes, A
 /// 200 when the database answers and takes a write; 503 `storage_unavailable` when it cannot
 /// be written (disk full, read-only), so a load balancer or an operator sees it at once.
 async fn healthz(State(s): State<SharedState>) -> Result<Json<Value>, ApiError> {
-    s.store.job_total().await?;
-    s.store.probe_write().await?;
+    s.sched.store.job_total().await?;
+    s.sched.store.probe_write().await?;
     Ok(Json(
         json!({"status": "ok", "simulator_version": hopper::SIMULATOR_VERSION}),
     ))
@@ -270,14 +270,18 @@ async fn metrics(State(s): State<SharedState>) -> Result<Response, ApiError> {
     let m = &s.metrics;
     let mut out = String::new();
     out.push_str("# HELP hopper_cases Cases in the store by state.\n# TYPE hopper_cases gauge\n");
-    let totals = s.store.case_state_totals().await?;
-    for st in ["queued", "running", "done", "failed"] {
+    let totals = s.sched.store.case_state_totals().await?;
+    // Every stored state, zero or not, so a dashboard's series never vanish.
+    for st in wire::CaseState::ALL
+        .iter()
+        .filter(|s| **s != wire::CaseState::Cancelled)
+    {
         let n = totals.iter().find(|(k, _)| k == st).map_or(0, |(_, n)| *n);
         out.push_str(&format!("hopper_cases{{state=\"{st}\"}} {n}\n"));
     }
     out.push_str(&format!(
         "# HELP hopper_jobs Jobs in the store.\n# TYPE hopper_jobs gauge\nhopper_jobs {}\n",
-        s.store.job_total().await?
+        s.sched.store.job_total().await?
     ));
     let counters = [
         (
@@ -298,7 +302,7 @@ async fn metrics(State(s): State<SharedState>) -> Result<Response, ApiError> {
         (
             "hopper_jobs_created_total",
             "Jobs created.",
-            &m.jobs_created,
+            &s.sched.jobs_created,
         ),
         ("hopper_leases_total", "Leases granted.", &m.leases),
         (

@@ -23,9 +23,7 @@ pub(super) async fn lease(
     let lease_secs = s.config.lease_secs;
     let placement = store_placement(req.placement);
     if let Some(j) = &placement.slurm_job_id {
-        if let Ok(mut seen) = s.launcher_state.slurm_contacts.lock() {
-            seen.insert(j.clone());
-        }
+        s.sched.slurm_contact(j);
     }
     let query = LeaseQuery {
         worker: &req.worker,
@@ -34,11 +32,12 @@ pub(super) async fn lease(
         time_left_s: req.time_left_s,
         placement: &placement,
     };
-    match s.store.lease_with(&query).await? {
+    match s.sched.store.lease_with(&query).await? {
         None => {
             // Queued cases that do not fit the worker's walltime: say so, so it stops.
             let expected = match req.time_left_s {
                 Some(left) => s
+                    .sched
                     .store
                     .next_case_expected_secs(req.job_id.as_deref())
                     .await?
@@ -53,7 +52,7 @@ pub(super) async fn lease(
                     .into_response());
             }
             let finished = match req.job_id.as_deref() {
-                Some(job) => match s.store.job_counts(job).await {
+                Some(job) => match s.sched.store.job_counts(job).await {
                     Ok(c) => c.queued + c.running == 0,
                     Err(store::Error::NotFound(_)) => true,
                     Err(e) => return Err(e.into()),
@@ -95,6 +94,7 @@ pub(super) async fn heartbeat(
     crate::bounds::heartbeat(&req)?;
     s.metrics.heartbeats.fetch_add(1, Ordering::Relaxed);
     let out = s
+        .sched
         .store
         .heartbeat(
             &id,
@@ -105,7 +105,8 @@ pub(super) async fn heartbeat(
         )
         .await?;
     if out == HeartbeatOutcome::Renewed {
-        s.store
+        s.sched
+            .store
             .touch_attempt(&req.lease_token, &store_placement(req.placement))
             .await?;
     }
@@ -181,7 +182,11 @@ pub(super) async fn post_result(
             ))
         }
     };
-    let out = s.store.complete(&id, &req.lease_token, &outcome).await?;
+    let out = s
+        .sched
+        .store
+        .complete(&id, &req.lease_token, &outcome)
+        .await?;
     let status = match out {
         CompleteOutcome::Refused => {
             s.metrics.results_refused.fetch_add(1, Ordering::Relaxed);
@@ -202,7 +207,7 @@ pub(super) async fn post_result(
             // The result is stored: a failing refresh must not turn its answer into a 5xx
             // (the worker would retry a result that is already in). Housekeeping refreshes
             // the job again and records the error on it.
-            if let Err(e) = jobs::case_finished(&s, &id).await {
+            if let Err(e) = jobs::case_finished(&s.sched, &id).await {
                 tracing::warn!(case = %id, "refreshing the jobs of the case: {e}");
             }
             "accepted"
@@ -221,7 +226,8 @@ pub(super) async fn post_result(
         (CompleteOutcome::Accepted, Outcome::Failed { .. }) => "failed",
         _ => status,
     };
-    s.store
+    s.sched
+        .store
         .end_attempt(&req.lease_token, ended, &placement)
         .await?;
     tracing::info!(case = %id, status, "result");
@@ -256,10 +262,10 @@ pub(super) async fn release(
     body: Result<Bytes, BytesRejection>,
 ) -> Result<Json<Value>, ApiError> {
     let body = body_of(body, crate::bounds::SMALL_BODY_LIMIT)?;
-    let req: calib::wire::ReleaseRequest = parse_json(&body)?;
+    let req: wire::ReleaseRequest = parse_json(&body)?;
     crate::bounds::token(&req.lease_token)?;
-    s.store.get_case(&id).await?;
-    let released = s.store.release(&id, &req.lease_token).await?;
+    s.sched.store.get_case(&id).await?;
+    let released = s.sched.store.release(&id, &req.lease_token).await?;
     tracing::info!(case = %id, released, "lease released by its worker");
     Ok(Json(json!({
         "status": if released { "released" } else { "not_held" }

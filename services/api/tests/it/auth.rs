@@ -16,16 +16,12 @@ async fn state(dir: &tempfile::TempDir, user: bool, worker: bool) -> api::Shared
     let store = store::Store::open(&dir.path().join("auth.db"))
         .await
         .unwrap();
-    Arc::new(api::AppState {
-        store,
-        config: api::Config {
-            user_token: user.then(|| USER.into()),
-            worker_token: worker.then(|| WORKER.into()),
-            ..Default::default()
-        },
-        metrics: Default::default(),
-        launcher_state: Default::default(),
-    })
+    let config = api::Config {
+        user_token: user.then(|| USER.into()),
+        worker_token: worker.then(|| WORKER.into()),
+        ..Default::default()
+    };
+    Arc::new(api::AppState::new(store, config))
 }
 
 /// (method, path, body).
@@ -98,7 +94,7 @@ async fn each_token_configuration_opens_only_what_it_should() {
                 route.0, route.1
             ));
         }
-        s.store.close().await;
+        s.sched.store.close().await;
     }
     assert!(failures.is_empty(), "{}", failures.join("\n"));
 }

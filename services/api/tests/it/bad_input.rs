@@ -51,7 +51,7 @@ async fn bad_input_is_4xx_naming_the_field_and_changes_nothing() {
                      "measured": {"dataset": "gs15-d25-smooth", "mass_flow_g_s": 229}});
     let (st, created) = raw(&s, request("POST", "/v1/jobs", job.to_string(), Some(USER))).await;
     assert_eq!(st, 201, "{created}");
-    let before = s.store.fingerprint().await.unwrap();
+    let before = s.sched.store.fingerprint().await.unwrap();
 
     let big_csv = format!("r_cm,theta_deg,vr_cm_s\n{}", "4.15,1,50\n".repeat(10_000));
     let jobs: Vec<(&str, String, Option<&str>, u16, &str)> = vec![
@@ -145,7 +145,7 @@ async fn bad_input_is_4xx_naming_the_field_and_changes_nothing() {
         );
     }
     assert_eq!(
-        s.store.fingerprint().await.unwrap(),
+        s.sched.store.fingerprint().await.unwrap(),
         before,
         "a bad request changed the database"
     );

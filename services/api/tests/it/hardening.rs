@@ -37,7 +37,7 @@ async fn worker_requests_past_their_bounds_are_422_naming_the_field_and_change_n
     let dir = tempfile::tempdir().unwrap();
     let s = state(&dir).await;
     let (_, case, token) = job_and_lease(&s, json!({"mu_g": [0.1, 0.2]})).await;
-    let before = s.store.fingerprint().await.unwrap();
+    let before = s.sched.store.fingerprint().await.unwrap();
     let hb = format!("/v1/worker/cases/{case}/heartbeat");
     let res = format!("/v1/worker/cases/{case}/result");
     let long = "x".repeat(api::bounds::MAX_NAME + 1);
@@ -148,7 +148,7 @@ async fn worker_requests_past_their_bounds_are_422_naming_the_field_and_change_n
         assert_eq!(status, want, "{what}: {err}");
         assert_eq!(err["field"], field, "{what}: {err}");
     }
-    assert_eq!(s.store.fingerprint().await.unwrap(), before);
+    assert_eq!(s.sched.store.fingerprint().await.unwrap(), before);
     // In bounds: renewed, and the phase is stored as sent.
     let (status, ok) = call(
         &s,
@@ -168,7 +168,7 @@ async fn worker_requests_past_their_bounds_are_422_naming_the_field_and_change_n
     )
     .await;
     assert_eq!(status, 200);
-    let c = s.store.get_case(&case).await.unwrap();
+    let c = s.sched.store.get_case(&case).await.unwrap();
     let e = c.error.unwrap();
     assert!(e.len() < api::bounds::MAX_ERROR + 64, "{}", e.len());
     assert!(e.ends_with("bytes cut)"), "{}", &e[e.len() - 30..]);
@@ -186,14 +186,20 @@ async fn a_released_lease_is_queued_at_once_and_spends_no_attempt() {
         (200, Some("not_held")),
         "{r}"
     );
-    assert_eq!(s.store.get_case(&case).await.unwrap().state, "running");
+    assert_eq!(
+        s.sched.store.get_case(&case).await.unwrap().state,
+        wire::CaseState::Running
+    );
     let (status, r) = call(&s, "POST", &path, json!({"lease_token": token})).await;
     assert_eq!(
         (status, r["status"].as_str()),
         (200, Some("released")),
         "{r}"
     );
-    assert_eq!(s.store.get_case(&case).await.unwrap().state, "queued");
+    assert_eq!(
+        s.sched.store.get_case(&case).await.unwrap().state,
+        wire::CaseState::Queued
+    );
     let (_, again) = call(&s, "POST", "/v1/worker/lease", json!({"worker": "w2"})).await;
     assert_eq!(again["case_id"], case.as_str());
     let (status, _) = call(
@@ -214,7 +220,7 @@ async fn the_ranking_is_complete_only_once_every_done_case_has_objectives() {
     let dir = tempfile::tempdir().unwrap();
     let s = state(&dir).await;
     let (job, case_a, token_a) = job_and_lease(&s, json!({"mu_g": [0.1, 0.2]})).await;
-    let b = s.store.lease("w2", 60.0).await.unwrap().unwrap();
+    let b = s.sched.store.lease("w2", 60.0).await.unwrap().unwrap();
     for (case, token) in [(case_a, token_a), (b.case_id, b.lease_token)] {
         let done = store::Outcome::Done(store::DoneResult {
             result_json: "{}".into(),
@@ -223,21 +229,40 @@ async fn the_ranking_is_complete_only_once_every_done_case_has_objectives() {
             ..Default::default()
         });
         assert_eq!(
-            s.store.complete(&case, &token, &done).await.unwrap(),
+            s.sched.store.complete(&case, &token, &done).await.unwrap(),
             store::CompleteOutcome::Accepted
         );
     }
-    let partial = api::ranking_of(&s, &job).await.unwrap();
+    let partial = scheduler::ranking_of(&s.sched, &job).await.unwrap();
     assert!(
         !partial.complete,
         "every case is done but none has objectives"
     );
-    assert!(s.store.get_job(&job).await.unwrap().ranking_json.is_none());
-    api::jobs::refresh_job(&s, &job).await.unwrap();
-    let stored = s.store.get_job(&job).await.unwrap().ranking_json.unwrap();
+    assert!(s
+        .sched
+        .store
+        .get_job(&job)
+        .await
+        .unwrap()
+        .ranking_json
+        .is_none());
+    scheduler::jobs::refresh_job(&s.sched, &job).await.unwrap();
+    let stored = s
+        .sched
+        .store
+        .get_job(&job)
+        .await
+        .unwrap()
+        .ranking_json
+        .unwrap();
     let ranking: Value = serde_json::from_str(&stored).unwrap();
     assert_eq!(ranking["complete"], true);
-    assert!(api::ranking_of(&s, &job).await.unwrap().complete);
+    assert!(
+        scheduler::ranking_of(&s.sched, &job)
+            .await
+            .unwrap()
+            .complete
+    );
 }
 
 /// A job whose measured CSV cannot be read (stored before a validation existed, say) fails its
@@ -259,8 +284,8 @@ async fn one_bad_job_does_not_stop_housekeeping_and_a_theta_w_grid_is_ranked() {
             params_json: "{}".into(),
         }],
     };
-    s.store.create_job(&bad).await.unwrap();
-    let l = s.store.lease("w", 60.0).await.unwrap().unwrap();
+    s.sched.store.create_job(&bad).await.unwrap();
+    let l = s.sched.store.lease("w", 60.0).await.unwrap().unwrap();
     let done = || {
         store::Outcome::Done(store::DoneResult {
             result_json: "{}".into(),
@@ -269,7 +294,8 @@ async fn one_bad_job_does_not_stop_housekeeping_and_a_theta_w_grid_is_ranked() {
             ..Default::default()
         })
     };
-    s.store
+    s.sched
+        .store
         .complete(&l.case_id, &l.lease_token, &done())
         .await
         .unwrap();
@@ -283,17 +309,18 @@ async fn one_bad_job_does_not_stop_housekeeping_and_a_theta_w_grid_is_ranked() {
     .await;
     assert_eq!(st, 201, "{created}");
     let good = created["id"].as_str().unwrap().to_string();
-    while let Some(l) = s.store.lease("w", 60.0).await.unwrap() {
-        s.store
+    while let Some(l) = s.sched.store.lease("w", 60.0).await.unwrap() {
+        s.sched
+            .store
             .complete(&l.case_id, &l.lease_token, &done())
             .await
             .unwrap();
     }
-    api::scheduler::tick(&s).await;
-    let good_row = s.store.get_job(&good).await.unwrap();
+    scheduler::housekeeping::tick(&s.sched).await;
+    let good_row = s.sched.store.get_job(&good).await.unwrap();
     assert!(good_row.ranking_json.is_some(), "{:?}", good_row.error);
     assert_eq!(good_row.error, None);
-    let bad_row = s.store.get_job("bad").await.unwrap();
+    let bad_row = s.sched.store.get_job("bad").await.unwrap();
     assert!(bad_row.ranking_json.is_none());
     let err = bad_row.error.expect("the bad job's error is recorded");
     assert!(err.contains("column") || err.contains("r_cm"), "{err}");
@@ -396,7 +423,7 @@ async fn posts_are_json_only_same_origin_and_loopback_servers_check_host() {
         .body(Body::empty())
         .unwrap();
     assert_eq!(raw(&s, cancel).await.0, 415);
-    assert_eq!(s.store.job_total().await.unwrap(), 0);
+    assert_eq!(s.sched.store.job_total().await.unwrap(), 0);
     // The same request as JSON from the same origin is taken, charset and all.
     let ok = post(
         Some("application/json; charset=utf-8"),
@@ -431,14 +458,12 @@ async fn an_unwritable_database_is_503_on_healthz_and_writes_and_loses_nothing()
     .await;
     assert_eq!(st, 201);
     assert_eq!(call(&rw, "GET", "/healthz", Value::Null).await.0, 200);
-    let before = rw.store.fingerprint().await.unwrap();
-    rw.store.close().await;
-    let ro = std::sync::Arc::new(api::AppState {
-        store: store::Store::open_read_only(&path).await.unwrap(),
-        config: api::Config::default(),
-        metrics: Default::default(),
-        launcher_state: Default::default(),
-    });
+    let before = rw.sched.store.fingerprint().await.unwrap();
+    rw.sched.store.close().await;
+    let ro = std::sync::Arc::new(api::AppState::new(
+        store::Store::open_read_only(&path).await.unwrap(),
+        api::Config::default(),
+    ));
     let (st, health) = call(&ro, "GET", "/healthz", Value::Null).await;
     assert_eq!(
         (st, health["error"].as_str()),
@@ -461,7 +486,7 @@ async fn an_unwritable_database_is_503_on_healthz_and_writes_and_loses_nothing()
     assert_eq!(st, 503, "{err}");
     // Reads still work, and nothing changed.
     assert_eq!(call(&ro, "GET", "/v1/jobs", Value::Null).await.0, 200);
-    assert_eq!(ro.store.fingerprint().await.unwrap(), before);
+    assert_eq!(ro.sched.store.fingerprint().await.unwrap(), before);
 }
 
 /// The queue over all jobs is capped: a job that would take it past the cap is 429 and stores
@@ -479,7 +504,7 @@ async fn a_job_past_the_open_case_cap_is_429_and_stores_nothing() {
         call(&s, "POST", "/v1/jobs", job(json!([0.1, 0.2]))).await.0,
         201
     );
-    let before = s.store.fingerprint().await.unwrap();
+    let before = s.sched.store.fingerprint().await.unwrap();
     let (st, err) = call(&s, "POST", "/v1/jobs", job(json!([0.3, 0.4]))).await;
     assert_eq!(
         (st, err["error"].as_str()),
@@ -487,7 +512,7 @@ async fn a_job_past_the_open_case_cap_is_429_and_stores_nothing() {
         "{err}"
     );
     assert_eq!(err["field"], "grid");
-    assert_eq!(s.store.fingerprint().await.unwrap(), before);
+    assert_eq!(s.sched.store.fingerprint().await.unwrap(), before);
     assert_eq!(call(&s, "POST", "/v1/jobs", job(json!([0.3]))).await.0, 201);
     assert_eq!(
         call(&s, "POST", "/v1/jobs", job(json!([0.1, 0.2]))).await.0,

@@ -27,7 +27,7 @@ async fn a_second_api_on_the_same_database_is_refused() {
     let err = format!("{:#}", second.err().expect("a second API must be refused"));
     assert!(err.contains("another hopper API is serving"), "{err}");
     // Nothing the first one stored was touched, and once it stops the file is free again.
-    assert_eq!(first.state.store.job_total().await.unwrap(), 0);
+    assert_eq!(first.state.sched.store.job_total().await.unwrap(), 0);
     first.shutdown().await;
     let again = api::start(&db, loopback(), config(30.0), None)
         .await
@@ -46,8 +46,15 @@ async fn a_restart_after_more_than_a_lease_keeps_the_running_cases() {
     let req: calib::JobRequest =
         serde_json::from_value(serde_json::json!({"preset": "smoke", "grid": {"mu_g": [0.1]}}))
             .unwrap();
-    api::submit(&server.state, &req).await.unwrap();
-    let l = server.state.store.lease("w", lease).await.unwrap().unwrap();
+    scheduler::submit(&server.state.sched, &req).await.unwrap();
+    let l = server
+        .state
+        .sched
+        .store
+        .lease("w", lease)
+        .await
+        .unwrap()
+        .unwrap();
     server.shutdown().await;
     // The API is away for 2.5 leases; the worker keeps computing and cannot heartbeat.
     tokio::time::sleep(Duration::from_secs_f64(2.5 * lease)).await;
@@ -58,6 +65,7 @@ async fn a_restart_after_more_than_a_lease_keeps_the_running_cases() {
     tokio::time::sleep(Duration::from_secs_f64(0.8 * lease)).await;
     let hb = server
         .state
+        .sched
         .store
         .heartbeat(
             &l.case_id,
@@ -69,14 +77,14 @@ async fn a_restart_after_more_than_a_lease_keeps_the_running_cases() {
         .await
         .unwrap();
     assert_eq!(hb, store::HeartbeatOutcome::Renewed);
-    let c = server.state.store.get_case(&l.case_id).await.unwrap();
+    let c = server.state.sched.store.get_case(&l.case_id).await.unwrap();
     assert_eq!((c.state.as_str(), c.attempts), ("running", 1));
     // A worker that never comes back loses the lease after the grace period, and its case is
     // queued again without spending an attempt.
     tokio::time::sleep(Duration::from_secs_f64(2.0 * lease)).await;
-    server.state.store.reap(store::now()).await.unwrap();
-    let c = server.state.store.get_case(&l.case_id).await.unwrap();
-    assert_eq!(c.state, "queued");
+    server.state.sched.store.reap(store::now()).await.unwrap();
+    let c = server.state.sched.store.get_case(&l.case_id).await.unwrap();
+    assert_eq!(c.state, wire::CaseState::Queued);
     server.shutdown().await;
 }
 

@@ -18,7 +18,7 @@ async fn a_result_without_the_cases_lease_is_409_and_changes_nothing() {
     assert_eq!(status, 200, "{a}");
     let (_, b) = call(&s, "POST", "/v1/worker/lease", json!({"worker": "w2"})).await;
     let (case_a, token_b) = (a["case_id"].as_str().unwrap(), b["lease_token"].clone());
-    let before = s.store.fingerprint().await.unwrap();
+    let before = s.sched.store.fingerprint().await.unwrap();
     let forged = json!({
         "outcome": "done",
         "result": {"mass_flow_g_s": 1.0, "simulator_version": hopper::SIMULATOR_VERSION},
@@ -45,6 +45,9 @@ async fn a_result_without_the_cases_lease_is_409_and_changes_nothing() {
     )
     .await;
     assert_eq!(status, 409);
-    assert_eq!(s.store.fingerprint().await.unwrap(), before);
-    assert_eq!(s.store.get_case(case_a).await.unwrap().state, "running");
+    assert_eq!(s.sched.store.fingerprint().await.unwrap(), before);
+    assert_eq!(
+        s.sched.store.get_case(case_a).await.unwrap().state,
+        wire::CaseState::Running
+    );
 }

@@ -113,7 +113,8 @@ pub fn run(args: CalibrateArgs) -> anyhow::Result<std::process::ExitCode> {
         let launcher = args.service.launcher(&args.db)?;
         let bind = "127.0.0.1:0".parse().context("loopback address")?;
         let server = api::start(&args.db, bind, args.service.config(), Some(launcher)).await?;
-        let sub = api::submit(&server.state, &req).await.map_err(|e| anyhow::anyhow!("{}: {}", e.field.unwrap_or_default(), e.reason))?;
+        let sched = &server.state.sched;
+        let sub = scheduler::submit(sched, &req).await.map_err(|e| anyhow::anyhow!("{e}"))?;
         let id = sub.id.clone();
         let bar = if args.quiet || args.json {
             indicatif::ProgressBar::hidden()
@@ -129,20 +130,20 @@ pub fn run(args: CalibrateArgs) -> anyhow::Result<std::process::ExitCode> {
             eprintln!("job {id}: {} case(s), {} already stored; database {}", sub.cases, sub.reused, args.db.display());
         }
         let view = loop {
-            let v = api::job_view(&server.state, &id).await.map_err(|e| anyhow::anyhow!("{}", e.reason))?;
+            let v = scheduler::job_view(sched, &id).await?;
             bar.set_position((v.progress * 1000.0) as u64);
             let eta = v.eta_s.map_or(String::from("eta -"), |e| format!("eta {e:.0} s"));
             bar.set_message(format!(
                 "{} done, {} running, {} queued, {} failed, {eta}",
                 v.counts.done, v.counts.running, v.counts.queued, v.counts.failed
             ));
-            if matches!(v.state.as_str(), "done" | "failed" | "cancelled") {
+            if v.state.is_finished() {
                 break v;
             }
             tokio::time::sleep(Duration::from_millis(500)).await;
         };
         bar.finish_and_clear();
-        let ranking = api::ranking_of(&server.state, &id).await.map_err(|e| anyhow::anyhow!("{}", e.reason))?;
+        let ranking = scheduler::ranking_of(sched, &id).await?;
         server.shutdown().await;
         if args.json {
             let doc = serde_json::json!({"job_id": id, "state": view.state, "counts": view.counts, "ranking": ranking});
@@ -151,7 +152,7 @@ pub fn run(args: CalibrateArgs) -> anyhow::Result<std::process::ExitCode> {
             println!("job {id}: {}", view.state);
             print!("{}", super::ranking::table(&ranking));
         }
-        let mut ok = view.state == "done" && view.counts.failed == 0;
+        let mut ok = view.state == wire::JobState::Done && view.counts.failed == 0;
         if let Some(pct) = args.max_flow_error {
             let best = ranking.entries.iter().find(|e| e.rank == Some(1));
             let err = best.and_then(|e| e.mass_flow_rel_err).map(|x| 100.0 * x.abs());

@@ -4,7 +4,6 @@
 //! code, so both give the same page.
 
 use std::path::PathBuf;
-use std::sync::Arc;
 
 use anyhow::Context;
 
@@ -60,16 +59,11 @@ fn from_db(db: &std::path::Path, job: &str) -> anyhow::Result<String> {
         let store = store::Store::open_read_only(db)
             .await
             .with_context(|| format!("opening {} read-only", db.display()))?;
-        let state = Arc::new(api::AppState {
-            store,
-            config: api::Config::default(),
-            metrics: api::Metrics::default(),
-            launcher_state: Default::default(),
-        });
-        let report = api::figures::job_report(&state, job)
+        let sched = scheduler::Scheduler::new(store, scheduler::Settings::default());
+        let report = scheduler::figures::job_report(&sched, job)
             .await
-            .map_err(|e| anyhow::anyhow!("job {job}: {}: {}", e.error, e.reason))?;
-        state.store.close().await;
+            .map_err(|e| anyhow::anyhow!("job {job}: {e}"))?;
+        sched.store.close().await;
         Ok(report::report_html(&report))
     })
 }

@@ -208,6 +208,7 @@ impl ServiceArgs {
         let threads = self.threads.max(1);
         let workers = self.workers.unwrap_or((cores / threads).max(1));
         api::Launcher::current_exe(workers, threads, self.bed_dir(db))
+            .context("locating this executable")
     }
 
     /// As `simulate`: `--bed-dir`, else $HOPPER_BED_DIR, else `.hopper-beds` next to the

@@ -17,12 +17,7 @@ pub async fn state_with(
     config: api::Config,
 ) -> api::SharedState {
     let store = store::Store::open(&dir.path().join(name)).await.unwrap();
-    Arc::new(api::AppState {
-        store,
-        config,
-        metrics: Default::default(),
-        launcher_state: Default::default(),
-    })
+    Arc::new(api::AppState::new(store, config))
 }
 
 /// Sends `req`; the status and the body as JSON (`Null` when it is not JSON).

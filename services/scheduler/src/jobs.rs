@@ -7,15 +7,16 @@ use hopper::Preset;
 use serde::Serialize;
 use serde_json::{json, Map, Value};
 use store::{Counts, JobAgg, JobCaseRow, JobRow, NewJob, NewJobCase, ObjectiveCols};
+use wire::{CaseState, JobState};
 
-use crate::{ApiError, SharedState};
+use crate::{off_async, Error, Result, Scheduler};
 
 /// A job as the API shows it.
 #[derive(Clone, Debug, Serialize)]
 pub struct JobView {
     pub id: String,
     pub name: Option<String>,
-    pub state: String,
+    pub state: JobState,
     pub created_at: f64,
     pub finished_at: Option<f64>,
     pub counts: Counts,
@@ -36,24 +37,24 @@ pub struct JobView {
 }
 
 /// The state of a job from its counts.
-pub fn job_state(job: &JobRow, c: &Counts) -> &'static str {
+pub fn job_state(job: &JobRow, c: &Counts) -> JobState {
     if job.cancelled {
-        "cancelled"
+        JobState::Cancelled
     } else if c.finished() {
         if c.failed > 0 {
-            "failed"
+            JobState::Failed
         } else {
-            "done"
+            JobState::Done
         }
     } else if c.running > 0 || c.done + c.failed > 0 {
-        "running"
+        JobState::Running
     } else {
-        "queued"
+        JobState::Queued
     }
 }
 
-pub(crate) fn request_of(job: &JobRow) -> Result<JobRequest, ApiError> {
-    serde_json::from_str(&job.spec_json).map_err(ApiError::internal)
+pub(crate) fn request_of(job: &JobRow) -> Result<JobRequest> {
+    Ok(serde_json::from_str(&job.spec_json)?)
 }
 
 pub(crate) fn preset_of(req: &JobRequest) -> Preset {
@@ -63,7 +64,7 @@ pub(crate) fn preset_of(req: &JobRequest) -> Preset {
         .unwrap_or(Preset::Quick)
 }
 
-pub async fn job_view(state: &SharedState, id: &str) -> Result<JobView, ApiError> {
+pub async fn job_view(state: &Scheduler, id: &str) -> Result<JobView> {
     let job = state.store.get_job(id).await?;
     let agg = state
         .store
@@ -86,10 +87,10 @@ pub fn view_from_agg(job: &JobRow, agg: &JobAgg) -> JobView {
     // A job reads done (or failed) only once its ranking is stored, so whoever sees the end
     // state also sees every objective.
     let st = match job_state(job, &c) {
-        "done" | "failed" if job.ranking_json.is_none() => "running",
+        JobState::Done | JobState::Failed if job.ranking_json.is_none() => JobState::Running,
         st => st,
     };
-    let eta_s = if st == "running" || st == "queued" {
+    let eta_s = if matches!(st, JobState::Running | JobState::Queued) {
         (agg.done_wall_n > 0).then(|| {
             let mean = agg.done_wall_sum_s / agg.done_wall_n as f64;
             let remaining = (total - c.cancelled) as f64 - work;
@@ -102,7 +103,7 @@ pub fn view_from_agg(job: &JobRow, agg: &JobAgg) -> JobView {
     JobView {
         id: job.id.clone(),
         name: req.get("name").and_then(|v| v.as_str()).map(String::from),
-        state: st.into(),
+        state: st,
         created_at: job.created_at,
         finished_at: job.finished_at,
         counts: c,
@@ -122,10 +123,7 @@ pub fn view_from_agg(job: &JobRow, agg: &JobAgg) -> JobView {
 
 /// Every case of a live job has reached an end state (whether or not the ranking is stored).
 fn raw_finished(job: &JobRow, rows: &[JobCaseRow]) -> bool {
-    !job.cancelled
-        && rows
-            .iter()
-            .all(|r| r.state == "done" || r.state == "failed")
+    !job.cancelled && rows.iter().all(|r| r.state.is_finished())
 }
 
 /// What `POST /v1/jobs` answers.
@@ -140,8 +138,8 @@ pub struct Submitted {
 }
 
 /// Validates and stores a job; cases already stored are reused.
-pub async fn submit(state: &SharedState, req: &JobRequest) -> Result<Submitted, ApiError> {
-    let plan = calib::plan(req, state.config.max_cases)?;
+pub async fn submit(state: &Scheduler, req: &JobRequest) -> Result<Submitted> {
+    let plan = calib::plan(req, state.settings.max_cases)?;
     let mut reused = 0;
     for c in &plan.cases {
         if state.store.get_case(&c.id).await.is_ok() {
@@ -153,26 +151,23 @@ pub async fn submit(state: &SharedState, req: &JobRequest) -> Result<Submitted, 
         .case_state_totals()
         .await?
         .iter()
-        .filter(|(st, _)| st == "queued" || st == "running")
+        .filter(|(st, _)| st.is_open())
         .map(|(_, n)| n)
         .sum();
     let adding = (plan.cases.len() - reused) as i64;
-    let cap = state.config.max_open_cases as i64;
+    let cap = state.settings.max_open_cases as i64;
     if adding > 0 && open + adding > cap {
-        return Err(ApiError::new(
-            axum::http::StatusCode::TOO_MANY_REQUESTS,
-            "queue_full",
-            Some("grid".into()),
-            format!(
+        return Err(Error::QueueFull {
+            reason: format!(
                 "{open} cases are queued or running and this job adds {adding}: more than the \
                  limit of {cap}; retry once the queue drains"
             ),
-        ));
+        });
     }
     let id = store::random_token();
     let new = NewJob {
         id: id.clone(),
-        spec_json: serde_json::to_string(&plan.request).map_err(ApiError::internal)?,
+        spec_json: serde_json::to_string(&plan.request)?,
         measured_csv: plan.measured_csv.clone(),
         measured_mass_flow_g_s: plan.measured_mass_flow_g_s,
         max_attempts: plan.max_attempts as i64,
@@ -188,7 +183,6 @@ pub async fn submit(state: &SharedState, req: &JobRequest) -> Result<Submitted, 
     };
     state.store.create_job(&new).await?;
     state
-        .metrics
         .jobs_created
         .fetch_add(1, std::sync::atomic::Ordering::Relaxed);
     tracing::info!(job = %id, cases = plan.cases.len(), reused, "job created");
@@ -204,39 +198,40 @@ pub async fn submit(state: &SharedState, req: &JobRequest) -> Result<Submitted, 
 
 /// Computes the objectives of the job's finished cases that lack them and, when the last case
 /// has finished, stores the ranking.
-pub async fn refresh_job(state: &SharedState, job_id: &str) -> Result<(), ApiError> {
+pub async fn refresh_job(state: &Scheduler, job_id: &str) -> Result<()> {
     let job = state.store.get_job(job_id).await?;
     let req = request_of(&job)?;
     let preset = preset_of(&req);
     let rows = state.store.job_cases(job_id).await?;
     let pending: Vec<&JobCaseRow> = rows
         .iter()
-        .filter(|r| r.state == "done" && r.objectives_json.is_none())
+        .filter(|r| r.state == CaseState::Done && r.objectives_json.is_none())
         .collect();
     if !pending.is_empty() {
-        let measured = measured_of(&job, &req)?;
+        let mut cases = Vec::with_capacity(pending.len());
         for r in pending {
-            let case = state.store.get_case(&r.case_id).await?;
-            let mut o = calib::evaluate(
-                &measured,
-                job.measured_mass_flow_g_s,
-                case.profile_csv.as_deref().unwrap_or(""),
-                case.mass_flow_g_s.unwrap_or(f64::NAN),
-                preset,
-                &req.ranking,
-            );
-            if let Some(v) = case
-                .result_json
-                .as_deref()
-                .and_then(|t| serde_json::from_str::<Value>(t).ok())
-            {
-                o.steady = v["mass_flow"]["steady"].as_bool();
-                o.reentry_blocked = v["reentry"]["blocked"].as_bool();
-            }
-            state
-                .store
-                .set_objectives(job_id, &r.case_id, &objective_cols(&o))
-                .await?;
+            cases.push(state.store.get_case(&r.case_id).await?);
+        }
+        let (measured_csv, m_dot, request) = (
+            job.measured_csv.clone(),
+            job.measured_mass_flow_g_s,
+            req.clone(),
+        );
+        let objectives = off_async(move || -> Result<Vec<(String, ObjectiveCols)>> {
+            let measured = measured_of(&measured_csv, &request)?;
+            Ok(cases
+                .iter()
+                .map(|case| {
+                    (
+                        case.id.clone(),
+                        objective_cols(&objectives_of(&measured, m_dot, case, preset, &request)),
+                    )
+                })
+                .collect())
+        })
+        .await??;
+        for (case_id, cols) in &objectives {
+            state.store.set_objectives(job_id, case_id, cols).await?;
         }
     }
     // The ranking is a function of the stored objectives: it is stored only once every case
@@ -248,7 +243,7 @@ pub async fn refresh_job(state: &SharedState, job_id: &str) -> Result<(), ApiErr
     let rows = state.store.job_cases(job_id).await?;
     if job.ranking_json.is_none() && ranking_complete(&job, &rows) {
         let ranking = rank_rows(&job, &req, &rows, true);
-        let text = serde_json::to_string(&ranking).map_err(ApiError::internal)?;
+        let text = serde_json::to_string(&ranking)?;
         if state.store.set_ranking(job_id, &text).await? {
             tracing::info!(job = %job_id, "job finished, ranking stored");
         }
@@ -256,11 +251,39 @@ pub async fn refresh_job(state: &SharedState, job_id: &str) -> Result<(), ApiErr
     Ok(())
 }
 
+/// One done case's objectives against the measured data (CPU: the model's field re-binned onto
+/// the measured bins and compared).
+fn objectives_of(
+    measured: &profile::Profile,
+    measured_mass_flow_g_s: f64,
+    case: &store::CaseRow,
+    preset: Preset,
+    req: &JobRequest,
+) -> Objectives {
+    let mut o = calib::evaluate(
+        measured,
+        measured_mass_flow_g_s,
+        case.profile_csv.as_deref().unwrap_or(""),
+        case.mass_flow_g_s.unwrap_or(f64::NAN),
+        preset,
+        &req.ranking,
+    );
+    if let Some(v) = case
+        .result_json
+        .as_deref()
+        .and_then(|t| serde_json::from_str::<Value>(t).ok())
+    {
+        o.steady = v["mass_flow"]["steady"].as_bool();
+        o.reentry_blocked = v["reentry"]["blocked"].as_bool();
+    }
+    o
+}
+
 /// The job's measured field, read against its base hopper ([`calib::base_spec`]) whatever the
 /// grid varies, as [`calib::plan`] validated it.
-pub(crate) fn measured_of(job: &JobRow, req: &JobRequest) -> Result<profile::Profile, ApiError> {
-    let spec = calib::base_spec(req).map_err(|e| ApiError::internal(e.to_string()))?;
-    calib::measured_profile(&job.measured_csv, &spec).map_err(ApiError::internal)
+pub(crate) fn measured_of(measured_csv: &str, req: &JobRequest) -> Result<profile::Profile> {
+    let spec = calib::base_spec(req).map_err(|e| Error::internal(e.to_string()))?;
+    calib::measured_profile(measured_csv, &spec).map_err(Error::internal)
 }
 
 /// Every case has finished and every done case carries its objectives: the ranking drawn from
@@ -269,7 +292,7 @@ pub(crate) fn ranking_complete(job: &JobRow, rows: &[JobCaseRow]) -> bool {
     raw_finished(job, rows)
         && rows
             .iter()
-            .all(|r| r.state != "done" || r.objectives_json.is_some())
+            .all(|r| r.state != CaseState::Done || r.objectives_json.is_some())
 }
 
 fn objective_cols(o: &Objectives) -> ObjectiveCols {
@@ -291,7 +314,7 @@ fn objective_cols(o: &Objectives) -> ObjectiveCols {
 }
 
 /// The ranking of a job: the stored one when it has finished, else computed now (partial).
-pub async fn ranking_of(state: &SharedState, job_id: &str) -> Result<Ranking, ApiError> {
+pub async fn ranking_of(state: &Scheduler, job_id: &str) -> Result<Ranking> {
     let job = state.store.get_job(job_id).await?;
     if let Some(text) = &job.ranking_json {
         if let Ok(r) = serde_json::from_str::<Ranking>(text) {
@@ -321,7 +344,7 @@ fn rank_input(r: &JobCaseRow) -> RankInput {
         case_id: r.case_id.clone(),
         ord: r.ord,
         params: serde_json::from_str::<Map<String, Value>>(&r.params_json).unwrap_or_default(),
-        state: r.state.clone(),
+        state: r.state,
         mu_g: f("mu_g"),
         mu_p: f("mu_p"),
         mu_w: f("mu_w"),
@@ -341,7 +364,7 @@ fn rank_input(r: &JobCaseRow) -> RankInput {
 }
 
 /// After a case finished: refresh every job that holds it.
-pub async fn case_finished(state: &SharedState, case_id: &str) -> Result<(), ApiError> {
+pub async fn case_finished(state: &Scheduler, case_id: &str) -> Result<()> {
     for job in state.store.jobs_of_case(case_id).await? {
         refresh_job(state, &job).await?;
     }
@@ -349,7 +372,7 @@ pub async fn case_finished(state: &SharedState, case_id: &str) -> Result<(), Api
 }
 
 /// A case of a job as `GET /v1/jobs/{id}/cases` lists it.
-pub(crate) fn case_json(r: &store::JobCaseRow) -> Value {
+pub fn case_json(r: &store::JobCaseRow) -> Value {
     json!({
         "case_id": r.case_id, "ord": r.ord,
         "params": serde_json::from_str::<Value>(&r.params_json).unwrap_or(Value::Null),

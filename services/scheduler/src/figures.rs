@@ -13,14 +13,7 @@ use serde_json::Value;
 use store::JobCaseRow;
 
 use crate::jobs::{self, case_json, job_view};
-use crate::{ApiError, SharedState};
-
-fn draw_error(e: report::Error) -> ApiError {
-    match e {
-        report::Error::UnknownFigure(k) => ApiError::not_found(format!("figure {k}")),
-        e => ApiError::internal(e),
-    }
-}
+use crate::{off_async, Error, Result, Scheduler};
 
 /// μg, μp, μw of a case row, from its spec.
 fn mus(row: &JobCaseRow) -> (f64, f64, f64) {
@@ -29,28 +22,17 @@ fn mus(row: &JobCaseRow) -> (f64, f64, f64) {
     (f("mu_g"), f("mu_p"), f("mu_w"))
 }
 
-fn theta_w_of(rows: &[JobCaseRow]) -> f64 {
-    rows.first()
-        .and_then(|r| serde_json::from_str::<hopper::CaseSpec>(&r.spec_json).ok())
-        .map_or(20.0, |s| s.theta_w_deg)
-}
-
 /// What the job figures of `job_id` are drawn from. The model is case `case` when given (it
 /// must belong to the job), else the best-ranked case; none before a case has finished.
-pub async fn job_inputs(
-    state: &SharedState,
-    job_id: &str,
-    case: Option<&str>,
-) -> Result<JobInputs, ApiError> {
+pub async fn job_inputs(state: &Scheduler, job_id: &str, case: Option<&str>) -> Result<JobInputs> {
     let job = state.store.get_job(job_id).await?;
     let req = jobs::request_of(&job)?;
     let preset = jobs::preset_of(&req);
+    let base = calib::base_spec(&req).map_err(|e| Error::internal(e.to_string()))?;
     let rows = state.store.job_cases(job_id).await?;
-    let theta_w = theta_w_of(&rows);
-    let measured = jobs::measured_of(&job, &req)?;
     let flow_points = rows
         .iter()
-        .filter(|r| r.state == "done")
+        .filter(|r| r.state == wire::CaseState::Done)
         .filter_map(|r| {
             let (mu_g, mu_p, mu_w) = mus(r);
             Some(FlowPoint {
@@ -67,7 +49,7 @@ pub async fn job_inputs(
         Some(id) => Some(
             rows.iter()
                 .find(|r| r.case_id == id)
-                .ok_or_else(|| ApiError::not_found(format!("case {id} in job {job_id}")))?,
+                .ok_or_else(|| Error::NotFound(format!("case {id} in job {job_id}")))?,
         ),
         None => ranking
             .entries
@@ -75,63 +57,75 @@ pub async fn job_inputs(
             .find(|e| e.rank == Some(1))
             .and_then(|e| rows.iter().find(|r| r.case_id == e.case_id)),
     };
-    let mut model = None;
+    // The model case's label, stored profile and wedge (its own spec's θw: a grid may vary it).
+    let mut model_src = None;
     if let Some(row) = chosen {
         if let Some(csv) = state.store.case_profile_csv(&row.case_id).await? {
             let (mu_g, mu_p, mu_w) = mus(row);
             let who = if case.is_some() { "case" } else { "best case" };
-            let (fit, fit_error) = match calib::fit_model(&csv, theta_w, preset) {
-                Ok(f) => (Some(f), None),
-                Err(e) => (None, Some(e)),
-            };
-            model = Some(Model {
-                label: format!("{who} μg = {mu_g:.2}, μp = {mu_p:.2}, μw = {mu_w:.2}"),
-                // On the measured bins (re-binned or interpolated) so that the profile lines
-                // and the residual map compare like with like, whatever the measured grid.
-                profile: match calib::model_profile_on(&csv, &measured) {
-                    Ok(p) => p,
-                    Err(_) => calib::model_profile(&csv, theta_w).map_err(ApiError::internal)?,
-                },
-                fit,
-                fit_error,
-            });
+            let theta_w = serde_json::from_str::<hopper::CaseSpec>(&row.spec_json)
+                .map_or(base.theta_w_deg, |s| s.theta_w_deg);
+            let label = format!("{who} μg = {mu_g:.2}, μp = {mu_p:.2}, μw = {mu_w:.2}");
+            model_src = Some((label, csv, theta_w));
         }
     }
-    Ok(JobInputs {
-        flow_points,
-        measured_mass_flow_g_s: job.measured_mass_flow_g_s,
-        mass_flow_tolerance: req.ranking.mass_flow_tolerance,
-        measured: Measured::new(measured),
-        model,
-        r_range_cm: ranking.r_range_cm,
+    let measured_csv = job.measured_csv;
+    let (m_dot, tolerance, r_range_cm) = (
+        job.measured_mass_flow_g_s,
+        req.ranking.mass_flow_tolerance,
+        ranking.r_range_cm,
+    );
+    // The parsing, re-binning and both fits on the blocking pool.
+    off_async(move || -> Result<JobInputs> {
+        let measured = jobs::measured_of(&measured_csv, &req)?;
+        let model = match model_src {
+            None => None,
+            Some((label, csv, theta_w)) => {
+                let (fit, fit_error) = match calib::fit_model(&csv, theta_w, preset) {
+                    Ok(f) => (Some(f), None),
+                    Err(e) => (None, Some(e)),
+                };
+                Some(Model {
+                    label,
+                    // On the measured bins (re-binned or interpolated) so that the profile
+                    // lines and the residual map compare like with like, whatever the
+                    // measured grid.
+                    profile: match calib::model_profile_on(&csv, &measured) {
+                        Ok(p) => p,
+                        Err(_) => calib::model_profile(&csv, theta_w).map_err(Error::internal)?,
+                    },
+                    fit,
+                    fit_error,
+                })
+            }
+        };
+        Ok(JobInputs {
+            flow_points,
+            measured_mass_flow_g_s: m_dot,
+            mass_flow_tolerance: tolerance,
+            measured: Measured::new(measured),
+            model,
+            r_range_cm,
+        })
     })
-}
-
-/// Runs CPU work — drawing a figure, fitting a profile — on tokio's blocking pool, so that a
-/// request for a large figure does not hold up the async threads that serve the others.
-async fn off_async<T: Send + 'static>(
-    work: impl FnOnce() -> T + Send + 'static,
-) -> Result<T, ApiError> {
-    tokio::task::spawn_blocking(work)
-        .await
-        .map_err(ApiError::internal)
+    .await?
 }
 
 /// One job figure as SVG.
 pub async fn job_figure(
-    state: &SharedState,
+    state: &Scheduler,
     job_id: &str,
     key: &str,
     case: Option<&str>,
-) -> Result<String, ApiError> {
+) -> Result<String> {
     if !report::JOB_FIGURES.iter().any(|f| f.key == key) {
-        return Err(ApiError::not_found(format!("figure {key}")));
+        return Err(Error::NotFound(format!("figure {key}")));
     }
     let inputs = job_inputs(state, job_id, case).await?;
     let key = key.to_string();
     off_async(move || report::job_figure(&key, &inputs))
         .await?
-        .map_err(draw_error)
+        .map_err(Error::from)
 }
 
 /// The parts of a stored run result the case figures read.
@@ -156,27 +150,27 @@ struct StoredSpec {
 
 /// One case figure as SVG; with `job`, ṁ(t) also shows that job's measured ṁ.
 pub async fn case_figure(
-    state: &SharedState,
+    state: &Scheduler,
     case_id: &str,
     key: &str,
     job: Option<&str>,
-) -> Result<String, ApiError> {
+) -> Result<String> {
     let Some(figure) = report::CaseFigure::parse(key) else {
-        return Err(ApiError::not_found(format!("figure {key}")));
+        return Err(Error::NotFound(format!("figure {key}")));
     };
     let c = state.store.get_case(case_id).await?;
     let Some(text) = c.result_json.as_deref() else {
-        return Err(ApiError::not_found(format!(
+        return Err(Error::NotFound(format!(
             "case {case_id} has no result yet (state {})",
             c.state
         )));
     };
-    let run: StoredRun = serde_json::from_str(text).map_err(ApiError::internal)?;
+    let run: StoredRun = serde_json::from_str(text).map_err(Error::internal)?;
     // Each figure's data checked here; its drawing handed to the blocking pool.
     let draw: Box<dyn FnOnce() -> report::Result<String> + Send> = match figure {
         report::CaseFigure::Map(q) => {
             let Some(maps) = run.maps else {
-                return Err(ApiError::not_found(format!("case {case_id} has no maps")));
+                return Err(Error::NotFound(format!("case {case_id} has no maps")));
             };
             let (theta_w, d0) = (run.spec.theta_w_deg, run.spec.d0_cm);
             Box::new(move || report::cartesian_map(&maps, q, theta_w, d0))
@@ -197,23 +191,23 @@ pub async fn case_figure(
             })
         }
     };
-    off_async(draw).await?.map_err(draw_error)
+    off_async(draw).await?.map_err(Error::from)
 }
 
 /// The whole report of a job: its header, ranking, every case's fit, the job figures and the
 /// best case's figures.
-pub async fn job_report(state: &SharedState, job_id: &str) -> Result<report::Report, ApiError> {
+pub async fn job_report(state: &Scheduler, job_id: &str) -> Result<report::Report> {
     let view = job_view(state, job_id).await?;
     let job = serde_json::to_value(&view)
         .and_then(serde_json::from_value)
-        .map_err(ApiError::internal)?;
+        .map_err(Error::internal)?;
     let ranking = jobs::ranking_of(state, job_id).await?;
     let rows = state.store.job_cases(job_id).await?;
     let cases = rows
         .iter()
         .map(|r| serde_json::from_value(case_json(r)))
         .collect::<Result<Vec<_>, _>>()
-        .map_err(ApiError::internal)?;
+        .map_err(Error::internal)?;
     let inputs = job_inputs(state, job_id, None).await?;
     let (inputs, drawn) = off_async(move || {
         let drawn: Vec<_> = report::JOB_FIGURES
@@ -226,7 +220,7 @@ pub async fn job_report(state: &SharedState, job_id: &str) -> Result<report::Rep
     let mut figures = drawn
         .into_iter()
         .collect::<Result<Vec<_>, _>>()
-        .map_err(draw_error)?;
+        .map_err(Error::from)?;
     let best = ranking.entries.iter().find(|e| e.rank == Some(1));
     if let Some(b) = best {
         for f in report::CASE_FIGURES {

@@ -18,7 +18,7 @@ pub struct Placement {
     #[serde(default)]
     pub slurm_job_id: Option<String>,
     /// `SLURM_ARRAY_TASK_ID`.
-    #[serde(default, deserialize_with = "crate::integer::option")]
+    #[serde(default, deserialize_with = "crate::json::integer::option")]
     pub slurm_array_task_id: Option<i64>,
 }
 
@@ -34,7 +34,7 @@ pub struct LeaseRequest {
     /// cases took longer is not leased (it would be killed mid-run and burn an attempt).
     #[serde(default)]
     pub time_left_s: Option<f64>,
-    #[serde(default, deserialize_with = "crate::object::option")]
+    #[serde(default, deserialize_with = "crate::json::object::option")]
     pub placement: Option<Placement>,
     /// The worker's `hopper::SIMULATOR_VERSION`: an API of another version refuses it.
     #[serde(default)]
@@ -77,7 +77,7 @@ pub struct HeartbeatRequest {
     pub progress: Option<f64>,
     #[serde(default)]
     pub phase: Option<String>,
-    #[serde(default, deserialize_with = "crate::object::option")]
+    #[serde(default, deserialize_with = "crate::json::object::option")]
     pub placement: Option<Placement>,
 }
 
@@ -106,7 +106,7 @@ pub struct ResultRequest {
     pub result: Option<Value>,
     #[serde(default)]
     pub profile_csv: Option<String>,
-    #[serde(default, deserialize_with = "crate::object::option")]
+    #[serde(default, deserialize_with = "crate::json::object::option")]
     pub fit: Option<Fit>,
     #[serde(default)]
     pub fit_error: Option<String>,
@@ -118,7 +118,7 @@ pub struct ResultRequest {
     /// Failed: retrying would fail the same way.
     #[serde(default)]
     pub permanent: bool,
-    #[serde(default, deserialize_with = "crate::object::option")]
+    #[serde(default, deserialize_with = "crate::json::object::option")]
     pub placement: Option<Placement>,
 }
 

@@ -1,55 +1,69 @@
-//! The scheduler's loop: expired leases back to the queue, jobs refreshed and diagnoses
-//! advanced every few seconds, and the local worker launcher.
+//! The local worker launcher: `workers` processes of the worker program next to the
+//! scheduler, each restarted when it exits (with a back-off for one that keeps exiting), and
+//! stopped with SIGTERM so that it releases its lease.
 
+use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
 use tokio::sync::watch;
 
-use crate::jobs::refresh_job;
-use crate::{LocalLauncher, SharedState};
+/// How to start local worker processes.
+#[derive(Clone, Debug)]
+pub struct LocalLauncher {
+    /// How many worker processes.
+    pub workers: usize,
+    /// Threads per case.
+    pub threads: usize,
+    /// The program and the arguments before `--api URL` (default: this executable, `worker`).
+    pub program: PathBuf,
+    pub args: Vec<String>,
+    /// Bed cache shared by the local workers.
+    pub bed_dir: PathBuf,
+}
 
-/// Expires leases and finishes jobs whose last case failed by expiry, every few seconds.
-pub async fn housekeeping(state: SharedState, mut stop: watch::Receiver<bool>) {
-    let every = Duration::from_secs_f64((state.config.lease_secs / 3.0).clamp(0.2, 5.0));
-    loop {
-        tokio::select! {
-            _ = stop.wait_for(|s| *s) => return,
-            _ = tokio::time::sleep(every) => {}
-        }
-        tick(&state).await;
+impl LocalLauncher {
+    /// `workers` copies of this executable's `worker` subcommand.
+    pub fn current_exe(workers: usize, threads: usize, bed_dir: PathBuf) -> std::io::Result<Self> {
+        Ok(Self {
+            workers,
+            threads,
+            program: std::env::current_exe()?,
+            args: vec!["worker".into()],
+            bed_dir,
+        })
     }
 }
 
-/// One round of housekeeping. Each step and each job stands alone: a job whose refresh
-/// fails is logged and recorded on the job (`error`, shown by `GET /v1/jobs/{id}`), and
-/// the others are refreshed all the same.
-pub async fn tick(state: &SharedState) {
-    if let Err(e) = state.store.reap(store::now()).await {
-        tracing::warn!("housekeeping: reaping leases: {e:?}");
-    }
-    match state.store.unranked_jobs().await {
-        Ok(ids) => {
-            for id in ids {
-                let outcome = refresh_job(state, &id).await;
-                let error = outcome.as_ref().err().map(|e| e.to_string());
-                if let Some(e) = &error {
-                    tracing::warn!(job = %id, "housekeeping: refreshing the job: {e}");
-                }
-                if let Err(e) = state.store.set_job_error(&id, error.as_deref()).await {
-                    tracing::warn!(job = %id, "housekeeping: recording the job's error: {e:?}");
-                }
-            }
-        }
-        Err(e) => tracing::warn!("housekeeping: listing jobs: {e:?}"),
-    }
-    if let Err(e) = crate::diagnosis::advance_all(state).await {
-        tracing::warn!("housekeeping: diagnoses: {e:?}");
-    }
+/// The variables of the server's environment that a worker inherits; nothing else does (the
+/// user token, credentials and whatever else the server's shell holds stay behind). The
+/// worker token is added by the launcher.
+pub const WORKER_ENV: &[&str] = &[
+    "PATH",
+    "HOME",
+    "USER",
+    "LOGNAME",
+    "TMPDIR",
+    "LANG",
+    "LC_ALL",
+    "LC_CTYPE",
+    "TZ",
+    "RUST_LOG",
+    "RUST_BACKTRACE",
+    "NO_COLOR",
+    "LD_LIBRARY_PATH",
+];
+
+/// The [`WORKER_ENV`] variables this process has, with their values.
+pub fn worker_environment() -> Vec<(&'static str, std::ffi::OsString)> {
+    WORKER_ENV
+        .iter()
+        .filter_map(|k| std::env::var_os(k).map(|v| (*k, v)))
+        .collect()
 }
 
 /// Starts `launcher.workers` worker processes against `api` and restarts any that exits, until
 /// `stop`.
-pub async fn launch_local_workers(
+pub async fn run(
     launcher: LocalLauncher,
     api: String,
     token: Option<String>,
@@ -70,7 +84,7 @@ pub async fn launch_local_workers(
             .stdout(std::process::Stdio::null())
             .kill_on_drop(true)
             .env_clear()
-            .envs(crate::worker_environment());
+            .envs(worker_environment());
         if let Some(t) = &token {
             cmd.env("HOPPER_WORKER_TOKEN", t);
         }
