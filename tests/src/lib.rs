@@ -34,10 +34,8 @@ pub fn post_fake_results(
         let lease: LeaseResponse = r.error_for_status()?.json().context("lease response")?;
         let k = ids.len();
         let (mut result, csv) = testkit::fake_run(scale(k), mass_flow(k));
-        let theta_w = lease.spec["theta_w_deg"].as_f64().unwrap_or(20.0);
-        let preset =
-            serde_json::from_value(lease.spec["preset"].clone()).unwrap_or(hopper::Preset::Quick);
-        result["spec"] = lease.spec.clone();
+        let (theta_w, preset) = (lease.spec.theta_w_deg, lease.spec.preset);
+        result["spec"] = serde_json::to_value(&lease.spec)?;
         let fit = calib::fit_model(&csv, theta_w, preset).ok().map(|f| Fit {
             a0: f.a0,
             a1: f.a1,

@@ -17,7 +17,6 @@ pub use rows::*;
 pub use slurm::{OpenCase, SlurmArrayRow};
 
 use std::path::Path;
-use std::str::FromStr;
 use std::time::{Duration, SystemTime, UNIX_EPOCH};
 
 use sqlx::sqlite::{SqliteConnectOptions, SqliteJournalMode, SqlitePoolOptions, SqliteSynchronous};
@@ -126,10 +125,11 @@ impl Store {
         Ok(Self { pool })
     }
 
-    /// An in-memory database (tests).
-    pub async fn open_memory() -> Result<Self> {
-        let opts = SqliteConnectOptions::from_str("sqlite::memory:")?.foreign_keys(true);
-        Self::connect(opts, 1).await
+    /// The store over a pool opened elsewhere (a `#[sqlx::test]` database: one fresh SQLite
+    /// file per test), migrated here like every other store.
+    pub async fn from_pool(pool: SqlitePool) -> Result<Self> {
+        MIGRATOR.run(&pool).await?;
+        Ok(Self { pool })
     }
 
     async fn connect(opts: SqliteConnectOptions, max: u32) -> Result<Self> {

@@ -61,8 +61,8 @@ pub const JOB_FINISHED_HEADER: &str = "hopper-job-finished";
 pub struct LeaseResponse {
     pub case_id: String,
     pub lease_token: String,
-    /// The complete case spec (`hopper::CaseSpec`).
-    pub spec: Value,
+    /// The complete case spec, as the API stored it when the job was planned.
+    pub spec: hopper::CaseSpec,
     pub attempt: i64,
     /// The lease lasts this long unless renewed; heartbeat every `heartbeat_secs`.
     pub lease_secs: f64,
@@ -126,4 +126,91 @@ pub struct ResultRequest {
 pub struct ResultResponse {
     /// `accepted`, `requeued` or `duplicate`.
     pub status: String,
+}
+
+/// What the service reads of a run's result (`hopper::RunResult`, posted whole as `result`
+/// and stored whole): a typed view of the same JSON, so the result route, the objectives and
+/// the diagnosis read one definition instead of picking keys each.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct RunSummary {
+    pub simulator_version: String,
+    pub mass_flow_g_s: f64,
+    #[serde(default)]
+    pub mass_flow_se_g_s: Option<f64>,
+    #[serde(default)]
+    pub wall_time_s: Option<f64>,
+    #[serde(default)]
+    pub mass_flow: FlowFlags,
+    #[serde(default)]
+    pub reentry: ReentryFlags,
+}
+
+/// `result.mass_flow`: whether ṁ(t) passed the steadiness test.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct FlowFlags {
+    #[serde(default)]
+    pub steady: Option<bool>,
+}
+
+/// `result.reentry`: whether recycled beads found their landing zone blocked.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct ReentryFlags {
+    #[serde(default)]
+    pub blocked: Option<bool>,
+}
+
+impl RunSummary {
+    /// The summary of a stored or posted result; the error names the field (`result.…`).
+    pub fn of(result: &Value) -> Result<Self, (String, String)> {
+        if !result.is_object() {
+            return Err(("result".into(), "must be a JSON object".into()));
+        }
+        serde_path_to_error::deserialize(result).map_err(|e| {
+            let reason = e.inner().to_string();
+            // A missing key is reported at its parent: name the key itself.
+            let missing = reason
+                .strip_prefix("missing field `")
+                .and_then(|r| r.split('`').next());
+            let mut field = String::from("result");
+            for part in [e.path().to_string(), missing.unwrap_or(".").to_string()] {
+                if part != "." {
+                    field = format!("{field}.{part}");
+                }
+            }
+            (field, reason)
+        })
+    }
+
+    /// The summary of stored result text (`None` when it does not read).
+    pub fn of_text(text: &str) -> Option<Self> {
+        serde_json::from_str(text).ok()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_summary_reads_a_run_result_and_names_a_bad_field() {
+        let v = serde_json::json!({
+            "simulator_version": "x+6", "mass_flow_g_s": 98.5, "mass_flow_se_g_s": 0.2,
+            "wall_time_s": 8.0, "mass_flow": {"steady": true, "series": [1, 2]},
+            "reentry": {"blocked": false}, "profile": []
+        });
+        let s = RunSummary::of(&v).expect("reads");
+        assert_eq!(s.mass_flow_g_s, 98.5);
+        assert_eq!(
+            (s.mass_flow.steady, s.reentry.blocked),
+            (Some(true), Some(false))
+        );
+        let bad = serde_json::json!({"simulator_version": "x", "mass_flow_g_s": "fast"});
+        let (field, _) = RunSummary::of(&bad).expect_err("a string ṁ");
+        assert_eq!(field, "result.mass_flow_g_s");
+        let (field, _) =
+            RunSummary::of(&serde_json::json!({"mass_flow_g_s": 1.0})).expect_err("no version");
+        assert_eq!(field, "result.simulator_version");
+        let (field, _) = RunSummary::of(&serde_json::json!([1])).expect_err("not an object");
+        assert_eq!(field, "result");
+    }
 }

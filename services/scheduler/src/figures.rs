@@ -12,7 +12,8 @@ use serde::Deserialize;
 use serde_json::Value;
 use store::JobCaseRow;
 
-use crate::jobs::{self, case_json, job_view};
+use crate::jobs::{self, job_view};
+use crate::views::JobCaseView;
 use crate::{off_async, Error, Result, Scheduler};
 
 /// μg, μp, μw of a case row, from its spec.
@@ -69,7 +70,7 @@ pub async fn job_inputs(state: &Scheduler, job_id: &str, case: Option<&str>) -> 
             model_src = Some((label, csv, theta_w));
         }
     }
-    let measured_csv = job.measured_csv;
+    let measured = jobs::measured(state, &job, &req).await?;
     let (m_dot, tolerance, r_range_cm) = (
         job.measured_mass_flow_g_s,
         req.ranking.mass_flow_tolerance,
@@ -77,7 +78,6 @@ pub async fn job_inputs(state: &Scheduler, job_id: &str, case: Option<&str>) -> 
     );
     // The parsing, re-binning and both fits on the blocking pool.
     off_async(move || -> Result<JobInputs> {
-        let measured = jobs::measured_of(&measured_csv, &req)?;
         let model = match model_src {
             None => None,
             Some((label, csv, theta_w)) => {
@@ -103,7 +103,7 @@ pub async fn job_inputs(state: &Scheduler, job_id: &str, case: Option<&str>) -> 
             flow_points,
             measured_mass_flow_g_s: m_dot,
             mass_flow_tolerance: tolerance,
-            measured: Measured::new(measured),
+            measured: Measured::new(std::sync::Arc::unwrap_or_clone(measured)),
             model,
             r_range_cm,
         })
@@ -205,7 +205,7 @@ pub async fn job_report(state: &Scheduler, job_id: &str) -> Result<report::Repor
     let rows = state.store.job_cases(job_id).await?;
     let cases = rows
         .iter()
-        .map(|r| serde_json::from_value(case_json(r)))
+        .map(|r| serde_json::to_value(JobCaseView::of(r, None)).and_then(serde_json::from_value))
         .collect::<Result<Vec<_>, _>>()
         .map_err(Error::internal)?;
     let inputs = job_inputs(state, job_id, None).await?;

@@ -5,7 +5,7 @@
 use calib::{JobRequest, Objectives, RankInput, Ranking};
 use hopper::Preset;
 use serde::Serialize;
-use serde_json::{json, Map, Value};
+use serde_json::{Map, Value};
 use store::{Counts, JobAgg, JobCaseRow, JobRow, NewJob, NewJobCase, ObjectiveCols};
 use wire::{CaseState, JobState};
 
@@ -212,13 +212,9 @@ pub async fn refresh_job(state: &Scheduler, job_id: &str) -> Result<()> {
         for r in pending {
             cases.push(state.store.get_case(&r.case_id).await?);
         }
-        let (measured_csv, m_dot, request) = (
-            job.measured_csv.clone(),
-            job.measured_mass_flow_g_s,
-            req.clone(),
-        );
+        let measured = measured(state, &job, &req).await?;
+        let (m_dot, request) = (job.measured_mass_flow_g_s, req.clone());
         let objectives = off_async(move || -> Result<Vec<(String, ObjectiveCols)>> {
-            let measured = measured_of(&measured_csv, &request)?;
             Ok(cases
                 .iter()
                 .map(|case| {
@@ -268,15 +264,45 @@ fn objectives_of(
         preset,
         &req.ranking,
     );
-    if let Some(v) = case
+    if let Some(s) = case
         .result_json
         .as_deref()
-        .and_then(|t| serde_json::from_str::<Value>(t).ok())
+        .and_then(wire::RunSummary::of_text)
     {
-        o.steady = v["mass_flow"]["steady"].as_bool();
-        o.reentry_blocked = v["reentry"]["blocked"].as_bool();
+        o.steady = s.mass_flow.steady;
+        o.reentry_blocked = s.reentry.blocked;
     }
     o
+}
+
+/// Jobs whose measured field is kept parsed; past it the cache starts again (a long-lived
+/// server sees many jobs, a refresh touches few).
+const MEASURED_CACHE: usize = 256;
+
+/// The job's measured field, parsed once per job and kept ([`measured_of`] on a miss, on the
+/// blocking pool): every refresh, figure and diagnosis step of the job reads this one.
+pub(crate) async fn measured(
+    state: &Scheduler,
+    job: &JobRow,
+    req: &JobRequest,
+) -> Result<std::sync::Arc<profile::Profile>> {
+    if let Some(p) = state
+        .measured
+        .lock()
+        .ok()
+        .and_then(|m| m.get(&job.id).cloned())
+    {
+        return Ok(p);
+    }
+    let (csv, request) = (job.measured_csv.clone(), req.clone());
+    let p = std::sync::Arc::new(off_async(move || measured_of(&csv, &request)).await??);
+    if let Ok(mut m) = state.measured.lock() {
+        if m.len() >= MEASURED_CACHE {
+            m.clear();
+        }
+        m.insert(job.id.clone(), p.clone());
+    }
+    Ok(p)
 }
 
 /// The job's measured field, read against its base hopper ([`calib::base_spec`]) whatever the
@@ -369,19 +395,4 @@ pub async fn case_finished(state: &Scheduler, case_id: &str) -> Result<()> {
         refresh_job(state, &job).await?;
     }
     Ok(())
-}
-
-/// A case of a job as `GET /v1/jobs/{id}/cases` lists it.
-pub fn case_json(r: &store::JobCaseRow) -> Value {
-    json!({
-        "case_id": r.case_id, "ord": r.ord,
-        "params": serde_json::from_str::<Value>(&r.params_json).unwrap_or(Value::Null),
-        "state": r.state, "attempts": r.attempts, "max_attempts": r.max_attempts,
-        "progress": r.progress, "phase": r.phase, "worker": r.worker,
-        "started_at": r.started_at, "finished_at": r.finished_at, "completions": r.completions,
-        "mass_flow_g_s": r.mass_flow_g_s, "mass_flow_se_g_s": r.mass_flow_se_g_s, "wall_time_s": r.wall_time_s,
-        "a0": r.a0, "a1": r.a1, "b0": r.b0, "b1": r.b1, "fit_error": r.fit_error,
-        "objectives": r.objectives_json.as_deref().and_then(|t| serde_json::from_str::<Value>(t).ok()),
-        "error_kind": r.error_kind, "error": r.error,
-    })
 }

@@ -17,10 +17,11 @@ pub mod housekeeping;
 pub mod jobs;
 pub mod local;
 pub mod slurm;
+pub mod views;
 
-use std::collections::HashSet;
+use std::collections::{HashMap, HashSet};
 use std::sync::atomic::AtomicU64;
-use std::sync::Mutex;
+use std::sync::{Arc, Mutex};
 
 pub use error::{off_async, Error, Result};
 pub use jobs::{job_view, ranking_of, submit, JobView, Submitted};
@@ -61,6 +62,9 @@ pub struct Scheduler {
     pub slurm_contacts: Mutex<HashSet<String>>,
     /// Jobs created since start (users' and diagnoses' child jobs), for `/metrics`.
     pub jobs_created: AtomicU64,
+    /// Each job's measured field, parsed once ([`jobs::measured`]): a stored job never
+    /// changes its measured data.
+    measured: Mutex<HashMap<String, Arc<profile::Profile>>>,
 }
 
 impl Scheduler {
@@ -71,6 +75,7 @@ impl Scheduler {
             wake: Default::default(),
             slurm_contacts: Default::default(),
             jobs_created: AtomicU64::new(0),
+            measured: Default::default(),
         }
     }
 

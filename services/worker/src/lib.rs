@@ -17,7 +17,7 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use anyhow::Context;
-use hopper::{CaseSpec, RunOptions};
+use hopper::RunOptions;
 use reqwest::blocking::Client;
 use reqwest::StatusCode;
 use wire::{
@@ -399,17 +399,7 @@ fn execute(
     progress: &Arc<Mutex<(f64, String)>>,
     stop: &AtomicBool,
 ) -> Option<ResultRequest> {
-    let spec: CaseSpec = match serde_json::from_value(lease.spec.clone()) {
-        Ok(s) => s,
-        Err(e) => {
-            return Some(failed(
-                lease,
-                "invalid_spec",
-                format!("case spec: {e}"),
-                true,
-            ))
-        }
-    };
+    let spec = &lease.spec;
     let mut cb = |p: &hopper::Progress| {
         if let Ok(mut g) = progress.lock() {
             let phase = serde_json::to_value(p.phase)
@@ -425,7 +415,7 @@ fn execute(
         progress: Some(&mut cb),
         cancel: Some(stop),
     };
-    let result = match hopper::run_case(&spec, opts) {
+    let result = match hopper::run_case(spec, opts) {
         Ok(r) => r,
         Err(hopper::Error::Cancelled { .. }) => return None,
         Err(hopper::Error::Failed { kind, detail }) => {

@@ -7,15 +7,10 @@
 
 use std::time::Instant;
 
+use crate::common::spawn_app;
 use report::Mark;
 use serde_json::{json, Value};
 use testkit::{check, svgs_in};
-
-async fn spawn_app(db: &std::path::Path, config: api::Config) -> api::Server {
-    api::start(db, "127.0.0.1:0".parse().unwrap(), config, None)
-        .await
-        .expect("server starts")
-}
 
 /// Six quick cases: μg × μw, on the bundled data.
 fn quick_job() -> Value {

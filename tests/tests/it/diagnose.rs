@@ -157,17 +157,11 @@ async fn diagnosis_names_the_hidden_effect_and_nothing_for_a_control() {
     let _g = common::dem_lock();
     let dir = tempfile::tempdir().unwrap();
     let db = dir.path().join("diag.db");
-    let server = api::start(
-        &db,
-        "127.0.0.1:0".parse().unwrap(),
-        api::Config {
-            lease_secs: 20.0,
-            ..Default::default()
-        },
-        None,
-    )
-    .await
-    .unwrap();
+    let config = api::Config {
+        lease_secs: 20.0,
+        ..Default::default()
+    };
+    let server = common::spawn_app(&db, config).await;
     let base = server.url();
     let _workers = Reaper(vec![
         spawn_worker_with(&base, 1, Some("w1")),

@@ -132,17 +132,11 @@ async fn the_diagnosis_names_rolling_resistance_in_a_lammps_field_and_nothing_in
     // One DEM-heavy test at a time in this binary: they share two cores.
     let _g = common::dem_lock();
     let dir = tempfile::tempdir().unwrap();
-    let server = api::start(
-        &dir.path().join("foreign.db"),
-        "127.0.0.1:0".parse().unwrap(),
-        api::Config {
-            lease_secs: 30.0,
-            ..Default::default()
-        },
-        None,
-    )
-    .await
-    .unwrap();
+    let config = api::Config {
+        lease_secs: 30.0,
+        ..Default::default()
+    };
+    let server = common::spawn_app(&dir.path().join("foreign.db"), config).await;
     let base = server.url();
     let _workers = Reaper(vec![
         spawn_worker_with(&base, 1, Some("f1")),

@@ -180,9 +180,7 @@ async fn api_restart_mid_job_completes() {
     wait_job(&c, &base, &id, 120, |v| v["counts"]["running"] == 1).await;
     server.shutdown().await;
     tokio::time::sleep(Duration::from_secs(2)).await;
-    let server = api::start(&db, addr, api::Config::default(), None)
-        .await
-        .expect("restart on the same port");
+    let server = common::spawn_app_with(&db, &addr.to_string(), api::Config::default(), None).await;
     let job = wait_job(&c, &base, &id, 400, done).await;
     assert_eq!(job["counts"]["done"], 2);
     let ranking = get(&c, &format!("{base}/v1/jobs/{id}/ranking")).await;

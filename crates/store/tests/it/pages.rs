@@ -20,9 +20,9 @@ fn done(wall: f64) -> Outcome {
     })
 }
 
-#[tokio::test]
-async fn aggregates_pages_and_profiles() {
-    let s = Store::open_memory().await.unwrap();
+#[sqlx::test(migrations = false)]
+async fn aggregates_pages_and_profiles(pool: sqlx::SqlitePool) {
+    let s = Store::from_pool(pool).await.unwrap();
     s.create_job(&job("j1", &["a", "b", "c"])).await.unwrap();
     s.create_job(&job("j2", &["c", "d"])).await.unwrap();
     s.create_job(&job("j3", &[])).await.unwrap();

@@ -25,9 +25,9 @@ fn done_in(wall_time_s: f64) -> Outcome {
     })
 }
 
-#[tokio::test]
-async fn attempts_record_where_each_ran_and_a_lost_one() {
-    let s = Store::open_memory().await.unwrap();
+#[sqlx::test(migrations = false)]
+async fn attempts_record_where_each_ran_and_a_lost_one(pool: sqlx::SqlitePool) {
+    let s = Store::from_pool(pool).await.unwrap();
     s.create_job(&job("j1", &["a"], 3)).await.unwrap();
     let p0 = on(0);
     // Task 0 leases the case and dies (its lease expires at once).
@@ -92,9 +92,9 @@ async fn attempts_record_where_each_ran_and_a_lost_one() {
     assert_eq!(lost[0].outcome, "lost");
 }
 
-#[tokio::test]
-async fn leases_keep_to_their_job_and_walltime() {
-    let s = Store::open_memory().await.unwrap();
+#[sqlx::test(migrations = false)]
+async fn leases_keep_to_their_job_and_walltime(pool: sqlx::SqlitePool) {
+    let s = Store::from_pool(pool).await.unwrap();
     s.create_job(&job("j1", &["a", "b"], 3)).await.unwrap();
     s.create_job(&job("j2", &["c"], 3)).await.unwrap();
     // Bound to j2: the older job's cases are not taken.
@@ -129,9 +129,9 @@ async fn leases_keep_to_their_job_and_walltime() {
     assert_eq!(s.lease_with(&q(150.0)).await.unwrap().unwrap().case_id, "b");
 }
 
-#[tokio::test]
-async fn slurm_arrays_and_open_cases() {
-    let s = Store::open_memory().await.unwrap();
+#[sqlx::test(migrations = false)]
+async fn slurm_arrays_and_open_cases(pool: sqlx::SqlitePool) {
+    let s = Store::from_pool(pool).await.unwrap();
     s.create_job(&job("j1", &["a", "b"], 3)).await.unwrap();
     s.add_slurm_array("j1", "42", 2).await.unwrap();
     let p = on(1);

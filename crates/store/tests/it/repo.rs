@@ -23,9 +23,9 @@ async fn file_store_is_wal_and_migrated() {
     assert_eq!(s.journal_mode().await.unwrap(), "wal");
 }
 
-#[tokio::test]
-async fn jobs_share_cases_and_results_are_accepted_once() {
-    let s = Store::open_memory().await.unwrap();
+#[sqlx::test(migrations = false)]
+async fn jobs_share_cases_and_results_are_accepted_once(pool: sqlx::SqlitePool) {
+    let s = Store::from_pool(pool).await.unwrap();
     s.create_job(&job("j1", &["a", "b"], 3)).await.unwrap();
     let l = s.lease("w1", 60.0).await.unwrap().unwrap();
     assert_eq!(l.case_id, "a");
@@ -61,9 +61,9 @@ async fn jobs_share_cases_and_results_are_accepted_once() {
     assert_eq!(s.lease("w1", 60.0).await.unwrap().unwrap().case_id, "b");
 }
 
-#[tokio::test]
-async fn expired_leases_are_retried_without_spending_attempts_then_failed() {
-    let s = Store::open_memory().await.unwrap();
+#[sqlx::test(migrations = false)]
+async fn expired_leases_are_retried_without_spending_attempts_then_failed(pool: sqlx::SqlitePool) {
+    let s = Store::from_pool(pool).await.unwrap();
     s.create_job(&job("j", &["a"], 2)).await.unwrap();
     let l1 = s.lease("w1", -1.0).await.unwrap().unwrap();
     // Expired immediately: the next lease takes it again (lease 2).
@@ -108,9 +108,9 @@ async fn expired_leases_are_retried_without_spending_attempts_then_failed() {
     assert_eq!(s.lease("w", 60.0).await.unwrap().unwrap().attempt, 1);
 }
 
-#[tokio::test]
-async fn a_released_lease_requeues_at_once_without_spending_an_attempt() {
-    let s = Store::open_memory().await.unwrap();
+#[sqlx::test(migrations = false)]
+async fn a_released_lease_requeues_at_once_without_spending_an_attempt(pool: sqlx::SqlitePool) {
+    let s = Store::from_pool(pool).await.unwrap();
     s.create_job(&job("j", &["a"], 1)).await.unwrap();
     let l = s.lease("w1", 600.0).await.unwrap().unwrap();
     // Only the live lease can be released.
@@ -149,9 +149,9 @@ async fn a_released_lease_requeues_at_once_without_spending_an_attempt() {
     );
 }
 
-#[tokio::test]
-async fn a_restart_extends_running_leases_by_a_grace_period() {
-    let s = Store::open_memory().await.unwrap();
+#[sqlx::test(migrations = false)]
+async fn a_restart_extends_running_leases_by_a_grace_period(pool: sqlx::SqlitePool) {
+    let s = Store::from_pool(pool).await.unwrap();
     s.create_job(&job("j", &["a", "b"], 1)).await.unwrap();
     let l = s.lease("w1", -1.0).await.unwrap().unwrap();
     // Expired while the API was away; the restart gives it time to heartbeat again.
@@ -168,9 +168,9 @@ async fn a_restart_extends_running_leases_by_a_grace_period() {
     );
 }
 
-#[tokio::test]
-async fn the_first_ranking_stored_stays() {
-    let s = Store::open_memory().await.unwrap();
+#[sqlx::test(migrations = false)]
+async fn the_first_ranking_stored_stays(pool: sqlx::SqlitePool) {
+    let s = Store::from_pool(pool).await.unwrap();
     s.create_job(&job("j", &["a"], 1)).await.unwrap();
     assert!(s.set_ranking("j", "first").await.unwrap());
     assert!(!s.set_ranking("j", "second").await.unwrap());
@@ -181,9 +181,9 @@ async fn the_first_ranking_stored_stays() {
     assert!(s.unranked_jobs().await.unwrap().is_empty());
 }
 
-#[tokio::test]
-async fn failures_permanent_or_retried() {
-    let s = Store::open_memory().await.unwrap();
+#[sqlx::test(migrations = false)]
+async fn failures_permanent_or_retried(pool: sqlx::SqlitePool) {
+    let s = Store::from_pool(pool).await.unwrap();
     s.create_job(&job("j", &["a", "b"], 3)).await.unwrap();
     let l = s.lease("w", 60.0).await.unwrap().unwrap();
     let io = common::io();
@@ -214,9 +214,9 @@ async fn failures_permanent_or_retried() {
     );
 }
 
-#[tokio::test]
-async fn cancelled_jobs_are_not_leased_and_delete_keeps_cases() {
-    let s = Store::open_memory().await.unwrap();
+#[sqlx::test(migrations = false)]
+async fn cancelled_jobs_are_not_leased_and_delete_keeps_cases(pool: sqlx::SqlitePool) {
+    let s = Store::from_pool(pool).await.unwrap();
     s.create_job(&job("j", &["a"], 3)).await.unwrap();
     s.cancel_job("j").await.unwrap();
     assert!(s.lease("w", 60.0).await.unwrap().is_none());
@@ -232,9 +232,11 @@ async fn cancelled_jobs_are_not_leased_and_delete_keeps_cases() {
 
 /// A result must carry the lease token of one of the case's own attempts (issue 16): a
 /// forged token, or another case's, changes nothing.
-#[tokio::test]
-async fn results_without_a_lease_of_the_case_are_refused_and_change_nothing() {
-    let s = Store::open_memory().await.unwrap();
+#[sqlx::test(migrations = false)]
+async fn results_without_a_lease_of_the_case_are_refused_and_change_nothing(
+    pool: sqlx::SqlitePool,
+) {
+    let s = Store::from_pool(pool).await.unwrap();
     s.create_job(&job("j", &["a", "b"], 3)).await.unwrap();
     let la = s.lease("w1", 60.0).await.unwrap().unwrap();
     let lb = s.lease("w2", 60.0).await.unwrap().unwrap();
@@ -266,9 +268,9 @@ async fn results_without_a_lease_of_the_case_are_refused_and_change_nothing() {
 
 /// A stale attempt's failure cannot requeue or fail the case another worker now runs; its
 /// `done` is a real result and is taken; the live worker's later one is a duplicate.
-#[tokio::test]
-async fn a_stale_attempt_cannot_disturb_the_live_one() {
-    let s = Store::open_memory().await.unwrap();
+#[sqlx::test(migrations = false)]
+async fn a_stale_attempt_cannot_disturb_the_live_one(pool: sqlx::SqlitePool) {
+    let s = Store::from_pool(pool).await.unwrap();
     s.create_job(&job("j", &["a"], 3)).await.unwrap();
     let l1 = s.lease("w1", -1.0).await.unwrap().unwrap();
     let l2 = s.lease("w2", 60.0).await.unwrap().unwrap();
@@ -310,9 +312,9 @@ async fn a_stale_attempt_cannot_disturb_the_live_one() {
 
 /// The last lease a case may lose expires and the reaper fails the case; its result,
 /// arriving late, is still accepted because the case has no result.
-#[tokio::test]
-async fn a_late_result_of_the_last_attempt_is_accepted() {
-    let s = Store::open_memory().await.unwrap();
+#[sqlx::test(migrations = false)]
+async fn a_late_result_of_the_last_attempt_is_accepted(pool: sqlx::SqlitePool) {
+    let s = Store::from_pool(pool).await.unwrap();
     s.create_job(&job("j", &["a"], 1)).await.unwrap();
     let mut last = None;
     for _ in 0..store::LOST_LEASES_PER_ATTEMPT {

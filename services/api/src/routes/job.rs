@@ -1,6 +1,7 @@
 //! `/v1/jobs`: submit, list, read, cancel and delete jobs; their cases, ranking and diagnosis.
 
-use super::case::add_placement;
+use scheduler::views::{self, JobCaseView, Page, Placement};
+
 use super::*;
 
 pub(super) async fn create_job(
@@ -55,7 +56,7 @@ impl ListQuery {
 pub(super) async fn list_jobs(
     State(s): State<SharedState>,
     Query(q): Query<ListQuery>,
-) -> Result<Json<Value>, ApiError> {
+) -> Result<Json<Page<views::Jobs>>, ApiError> {
     let (limit, offset) = q.page()?;
     let rows = s.sched.store.list_jobs_page(limit, offset).await?;
     let ids: Vec<String> = rows.iter().map(|j| j.id.clone()).collect();
@@ -64,10 +65,12 @@ pub(super) async fn list_jobs(
         .iter()
         .map(|j| jobs::view_from_agg(j, &aggs.get(&j.id).copied().unwrap_or_default()))
         .collect();
-    let total = s.sched.store.job_total().await?;
-    Ok(Json(
-        json!({"jobs": jobs, "total": total, "limit": limit, "offset": offset}),
-    ))
+    Ok(Json(Page {
+        items: views::Jobs { jobs },
+        total: s.sched.store.job_total().await?,
+        limit,
+        offset,
+    }))
 }
 
 pub(super) async fn get_job(
@@ -99,25 +102,29 @@ pub(super) async fn job_cases(
     State(s): State<SharedState>,
     Path(id): Path<String>,
     Query(q): Query<ListQuery>,
-) -> Result<Json<Value>, ApiError> {
+) -> Result<Json<Page<views::JobCases>>, ApiError> {
     s.sched.store.get_job(&id).await?;
     let (limit, offset) = q.page()?;
     let rows = s.sched.store.job_cases_page(&id, limit, offset).await?;
     let total = s.sched.store.job_counts(&id).await?.total();
     let attempts = s.sched.store.job_attempts(&id).await?;
-    let cases: Vec<Value> = rows
+    let cases = rows
         .iter()
         .map(|r| {
-            let runs: Vec<&AttemptRow> =
-                attempts.iter().filter(|a| a.case_id == r.case_id).collect();
-            let mut v = case_json(r);
-            add_placement(&mut v, &runs);
-            v
+            let runs: Vec<AttemptRow> = attempts
+                .iter()
+                .filter(|a| a.case_id == r.case_id)
+                .cloned()
+                .collect();
+            JobCaseView::of(r, Some(Placement::of(runs)))
         })
         .collect();
-    Ok(Json(
-        json!({"job_id": id, "cases": cases, "total": total, "limit": limit, "offset": offset}),
-    ))
+    Ok(Json(Page {
+        items: views::JobCases { job_id: id, cases },
+        total,
+        limit,
+        offset,
+    }))
 }
 
 #[derive(Deserialize)]

@@ -33,7 +33,7 @@ use wire::{
 use crate::error::{parse_json, Query};
 use crate::{ApiError, SharedState};
 use scheduler::diagnosis;
-use scheduler::jobs::{self, case_json, job_view};
+use scheduler::jobs::{self, job_view};
 
 /// Who may call a route: which token it needs and how large a body it may send.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]

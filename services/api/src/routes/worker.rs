@@ -70,7 +70,32 @@ pub(super) async fn lease(
             tracing::info!(case = %l.case_id, worker = %req.worker, attempt = l.attempt,
                 host = ?placement.host, slurm_job = ?placement.slurm_job_id,
                 slurm_task = ?placement.slurm_array_task_id, "leased");
-            let spec: Value = serde_json::from_str(&l.spec_json).map_err(ApiError::internal)?;
+            // The stored spec is what `calib::plan` wrote from a `CaseSpec`; one that no longer
+            // reads as one (a database edited by hand) fails its case at once, for good,
+            // rather than being leased over and over.
+            let spec: hopper::CaseSpec = match serde_json::from_str(&l.spec_json) {
+                Ok(spec) => spec,
+                Err(e) => {
+                    let failure = Outcome::Failed {
+                        kind: "invalid_spec".into(),
+                        error: format!("stored case spec: {e}"),
+                        permanent: true,
+                    };
+                    tracing::error!(case = %l.case_id, "stored case spec does not read: {e}");
+                    s.sched
+                        .store
+                        .complete(&l.case_id, &l.lease_token, &failure)
+                        .await?;
+                    s.sched
+                        .store
+                        .end_attempt(&l.lease_token, "failed", &placement)
+                        .await?;
+                    if let Err(e) = jobs::case_finished(&s.sched, &l.case_id).await {
+                        tracing::warn!(case = %l.case_id, "refreshing the jobs of the case: {e}");
+                    }
+                    return Ok(StatusCode::NO_CONTENT.into_response());
+                }
+            };
             Ok(Json(LeaseResponse {
                 case_id: l.case_id,
                 lease_token: l.lease_token,
@@ -135,30 +160,21 @@ pub(super) async fn post_result(
             let result = req
                 .result
                 .ok_or_else(|| ApiError::invalid("result", "required when outcome is done"))?;
+            let summary = wire::RunSummary::of(&result)
+                .map_err(|(field, reason)| ApiError::invalid(field, reason))?;
             // A case id names the simulator version (see `calib::case_id`): a result from a
             // worker of another version is another simulator's answer and must not be stored
             // under it.
-            check_simulator(Some(
-                result
-                    .get("simulator_version")
-                    .and_then(Value::as_str)
-                    .ok_or_else(|| {
-                        ApiError::invalid("result.simulator_version", "missing or not a string")
-                    })?,
-            ))?;
+            check_simulator(Some(&summary.simulator_version))?;
             let csv = req
                 .profile_csv
                 .ok_or_else(|| ApiError::invalid("profile_csv", "required when outcome is done"))?;
-            let num = |k: &str| result.get(k).and_then(Value::as_f64);
-            let mdot = num("mass_flow_g_s").ok_or_else(|| {
-                ApiError::invalid("result.mass_flow_g_s", "missing or not a number")
-            })?;
             Outcome::Done(DoneResult {
                 result_json: result.to_string(),
                 profile_csv: csv,
-                mass_flow_g_s: mdot,
-                mass_flow_se_g_s: num("mass_flow_se_g_s").unwrap_or(f64::NAN),
-                wall_time_s: num("wall_time_s").unwrap_or(f64::NAN),
+                mass_flow_g_s: summary.mass_flow_g_s,
+                mass_flow_se_g_s: summary.mass_flow_se_g_s.unwrap_or(f64::NAN),
+                wall_time_s: summary.wall_time_s.unwrap_or(f64::NAN),
                 fit: req.fit.map(|f| [f.a0, f.a1, f.b0, f.b1]),
                 fit_error: req.fit_error,
             })

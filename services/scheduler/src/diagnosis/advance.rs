@@ -53,8 +53,8 @@ async fn stored(state: &Scheduler, case_id: &str) -> Option<Stored> {
     let se = c
         .result_json
         .as_deref()
-        .and_then(|t| serde_json::from_str::<Value>(t).ok())
-        .and_then(|v| v["mass_flow_se_g_s"].as_f64())
+        .and_then(wire::RunSummary::of_text)
+        .and_then(|s| s.mass_flow_se_g_s)
         .unwrap_or(0.0);
     Some(Stored {
         case_id: case_id.to_string(),
@@ -98,7 +98,7 @@ type Recal<P, C> = (Effect, Vec<(P, C)>);
 /// Everything one step reads, gathered from the store before the arithmetic.
 struct Gathered {
     req: calib::JobRequest,
-    measured_csv: String,
+    measured: std::sync::Arc<profile::Profile>,
     measured_mass_flow_g_s: f64,
     measured_mass_flow_se_g_s: f64,
     alpha: f64,
@@ -123,24 +123,23 @@ enum Next {
 /// recalibrations (or when there are no contenders), the report. Returns the attribution
 /// computed now (when probing) beside the decision.
 fn assess(g: &Gathered) -> Result<(Option<Attribution>, Next)> {
-    let measured = measured_profile(&g.measured_csv, &g.req)?;
+    let measured = &*g.measured;
     let meas = Observation {
-        profile: &measured,
+        profile: measured,
         mass_flow_g_s: g.measured_mass_flow_g_s,
         mass_flow_se_g_s: g.measured_mass_flow_se_g_s,
     };
-    let best =
-        CaseObs::of(&g.best, &measured).ok_or_else(|| fail("the best case has no result"))?;
+    let best = CaseObs::of(&g.best, measured).ok_or_else(|| fail("the best case has no result"))?;
     let friction: Vec<(&str, f64, CaseObs)> = g
         .friction
         .iter()
-        .filter_map(|(axis, d, s)| Some((axis.as_str(), *d, CaseObs::of(s, &measured)?)))
+        .filter_map(|(axis, d, s)| Some((axis.as_str(), *d, CaseObs::of(s, measured)?)))
         .collect();
     let probes: Vec<(&'static diagnose::Candidate, f64, f64, CaseObs)> = g
         .probes
         .iter()
         .filter_map(|(e, b, v, s)| {
-            Some((diagnose::candidate(*e)?, *b, *v, CaseObs::of(s, &measured)?))
+            Some((diagnose::candidate(*e)?, *b, *v, CaseObs::of(s, measured)?))
         })
         .collect();
     let recal: Vec<Recal<&Map<String, Value>, CaseObs>> = g
@@ -149,7 +148,7 @@ fn assess(g: &Gathered) -> Result<(Option<Attribution>, Next)> {
         .map(|(e, cases)| {
             let obs = cases
                 .iter()
-                .filter_map(|(p, s)| Some((p, CaseObs::of(s, &measured)?)))
+                .filter_map(|(p, s)| Some((p, CaseObs::of(s, measured)?)))
                 .collect();
             (*e, obs)
         })
@@ -160,7 +159,7 @@ fn assess(g: &Gathered) -> Result<(Option<Attribution>, Next)> {
     models.extend(probes.iter().map(|p| &p.3.profile));
     models.extend(recal.iter().flat_map(|r| r.1.iter().map(|c| &c.1.profile)));
     let diag_err = |e: diagnose::Error| super::bad("measured.profile_csv", e.to_string());
-    let layout = Layout::common(&measured, &models, range).map_err(diag_err)?;
+    let layout = Layout::common(measured, &models, range).map_err(diag_err)?;
     let before = Residual::of(&layout, &meas, &best.obs(), g.alpha).map_err(diag_err)?;
 
     let mut screened = None;
@@ -274,7 +273,7 @@ async fn gather(
             .mass_flow_se_g_s
             .unwrap_or(0.01 * job.measured_mass_flow_g_s),
         measured_mass_flow_g_s: job.measured_mass_flow_g_s,
-        measured_csv: job.measured_csv,
+        measured: measured_profile(state, &job, &req).await?,
         req,
         alpha: opts.alpha,
         best,

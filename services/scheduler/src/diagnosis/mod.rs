@@ -195,8 +195,9 @@ pub async fn start(
         .profile_csv
         .clone()
         .ok_or_else(|| conflict("the best case has no stored profile"))?;
-    let (measured_csv, request) = (job.measured_csv.clone(), req.clone());
-    off_async(move || residual_exists(&measured_csv, &request, &best_csv)).await??;
+    let measured = measured_profile(state, &job, &req).await?;
+    let request = req.clone();
+    off_async(move || residual_exists(&measured, &request, &best_csv)).await??;
 
     let mut plan = Plan {
         best_case_id: best.case_id.clone(),
@@ -294,12 +295,11 @@ async fn view(state: &Scheduler, row: &DiagnosisRow) -> Result<DiagnosisView> {
 
 /// Checks that the best case's field (`best_csv`) and the measured one share bins in the
 /// ranked r range: the residual a diagnosis explains.
-fn residual_exists(measured_csv: &str, req: &JobRequest, best_csv: &str) -> Result<()> {
-    let measured = measured_profile(measured_csv, req)?;
-    let best_on = calib::model_profile_on(best_csv, &measured)
+fn residual_exists(measured: &Profile, req: &JobRequest, best_csv: &str) -> Result<()> {
+    let best_on = calib::model_profile_on(best_csv, measured)
         .map_err(|e| undiagnosable("measured.profile_csv", format!("no field residual: {e}")))?;
     let range = calib::r_range(preset_of(req), &req.ranking);
-    Layout::common(&measured, &[&best_on], range).map_err(|e| {
+    Layout::common(measured, &[&best_on], range).map_err(|e| {
         undiagnosable(
             "measured.profile_csv",
             format!("no field residual to diagnose: {e}"),
@@ -308,9 +308,13 @@ fn residual_exists(measured_csv: &str, req: &JobRequest, best_csv: &str) -> Resu
     Ok(())
 }
 
-/// The job's measured field, which must carry its standard errors.
-fn measured_profile(measured_csv: &str, req: &JobRequest) -> Result<Profile> {
-    let p = crate::jobs::measured_of(measured_csv, req)?;
+/// The job's measured field ([`crate::jobs::measured`]), which must carry its standard errors.
+async fn measured_profile(
+    state: &Scheduler,
+    job: &store::JobRow,
+    req: &JobRequest,
+) -> Result<std::sync::Arc<Profile>> {
+    let p = crate::jobs::measured(state, job, req).await?;
     if !p.has_vr_se() {
         return Err(undiagnosable(
             "measured.profile_csv",

@@ -23,8 +23,22 @@ pub fn bed_dir() -> PathBuf {
     Path::new(env!("CARGO_TARGET_TMPDIR")).join("e2e-beds")
 }
 
+/// The real server on `db`, on any free loopback port, without workers (the tests start
+/// their own).
 pub async fn spawn_app(db: &Path, config: api::Config) -> api::Server {
-    api::start(db, "127.0.0.1:0".parse().unwrap(), config, None)
+    spawn_app_with(db, "127.0.0.1:0", config, None).await
+}
+
+/// The real server on `db` at `addr` (port 0: any free one) with `launcher`'s workers: the
+/// one way every end-to-end test starts the API.
+pub async fn spawn_app_with(
+    db: &Path,
+    addr: &str,
+    config: api::Config,
+    launcher: Option<api::Launcher>,
+) -> api::Server {
+    let addr: std::net::SocketAddr = addr.parse().expect("an address");
+    api::start(db, addr, config, launcher)
         .await
         .expect("server starts")
 }
@@ -122,14 +136,14 @@ pub async fn start_with_job(
     mu_g: &[f64],
 ) -> Started {
     let dir = tempfile::tempdir().unwrap();
-    let server = api::start(
+    let launcher = launcher(dir.path());
+    let server = spawn_app_with(
         &dir.path().join("hopper.db"),
-        "127.0.0.1:0".parse().unwrap(),
+        "127.0.0.1:0",
         config,
-        launcher(dir.path()),
+        launcher,
     )
-    .await
-    .expect("server starts");
+    .await;
     let base = server.url();
     let sub = post_job(&c, &base, &smoke_job(mu_g)).await;
     let id = sub["id"].as_str().unwrap().to_string();
