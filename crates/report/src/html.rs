@@ -137,8 +137,8 @@ pub fn report_html(r: &Report) -> String {
 fn ranking_table(h: &mut String, r: &Ranking) {
     let _ = write!(
         h,
-        "<h2>Ranking</h2>\n<p>{}{}</p>\n<table id=\"ranking\"><tr><th>rank</th><th>μg</th>\
-         <th>μp</th><th>μw</th><th>ṁ (g/s)</th><th>Δṁ (%)</th><th>v_r RMSE (cm/s)</th>\
+        "<h2>Ranking</h2>\n<p>{}{}</p>\n<table id=\"ranking\"><tr><th>rank</th>\
+         <th class=\"l\">grid point</th><th>ṁ (g/s)</th><th>Δṁ (%)</th><th>v_r RMSE (cm/s)</th>\
          <th>χ²/dof</th><th>score</th><th>a0 (cm²/s)</th><th>a1 (cm/s)</th><th>b0</th>\
          <th>b1 (1/cm)</th><th class=\"l\">notes</th></tr>\n",
         escape(&r.procedure),
@@ -167,13 +167,11 @@ fn ranking_table(h: &mut String, r: &Ranking) {
         }
         let _ = writeln!(
             h,
-            "<tr{cls}><td>{}</td><td>{:.2}</td><td>{:.2}</td><td>{:.2}</td><td>{}</td><td>{}</td>\
+            "<tr{cls}><td>{}</td><td class=\"l\">{}</td><td>{}</td><td>{}</td>\
              <td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td>\
              <td class=\"l\">{}</td></tr>",
             e.rank.map_or("–".into(), |k| k.to_string()),
-            e.mu_g,
-            e.mu_p,
-            e.mu_w,
+            escape(&params_label(&e.params)),
             num(e.mass_flow_g_s, 1),
             num(e.mass_flow_rel_err.map(|x| 100.0 * x), 1),
             num(e.vr_rmse_cm_s, 2),

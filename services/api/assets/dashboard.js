@@ -169,7 +169,7 @@ function rankingRows(entries) {
     for (const k of ["field_error", "fit_error", "error"]) if (e[k]) notes.push(e[k]);
     if (e.rank == null) notes.push(e.state);
     return `<tr class="${e.within_tolerance === true ? "ok" : ""}" data-case="${esc(e.case_id)}">
-      <td>${esc(e.rank ?? "–")}</td><td>${num(e.mu_g, 2)}</td><td>${num(e.mu_p, 2)}</td><td>${num(e.mu_w, 2)}</td>
+      <td>${esc(e.rank ?? "–")}</td><td class="l">${params(e.params)}</td>
       <td>${num(e.mass_flow_g_s, 1)}</td><td>${num(e.mass_flow_rel_err == null ? null : 100 * e.mass_flow_rel_err, 1)}</td>
       <td>${num(e.vr_rmse_cm_s, 2)}</td><td>${num(e.chi2_per_dof, 2)}</td><td>${num(e.score, 2)}</td>
       <td>${num(e.a0, 1)}</td><td>${num(e.a1, 2)}</td><td>${num(e.b0, 3)}</td><td>${num(e.b1, 4)}</td>
@@ -208,7 +208,7 @@ function jobView(id) {
     <p><button id="report-download">Download the HTML report</button> <button id="job-cancel">Cancel the job</button></p>
     <h2>Ranking</h2>
     <p class="muted" id="ranking-procedure"></p>
-    <table id="ranking"><thead><tr><th>rank</th><th>μg</th><th>μp</th><th>μw</th><th>ṁ (g/s)</th><th>Δṁ (%)</th>
+    <table id="ranking"><thead><tr><th>rank</th><th class="l">grid point</th><th>ṁ (g/s)</th><th>Δṁ (%)</th>
       <th>v_r RMSE (cm/s)</th><th>χ²/dof</th><th>score</th><th>a0 (cm²/s)</th><th>a1 (cm/s)</th><th>b0</th><th>b1 (1/cm)</th><th class="l">notes</th></tr></thead>
       <tbody><tr><td class="l" colspan="14">no case has finished yet</td></tr></tbody></table>
     <h2>Cases</h2>
