@@ -9,7 +9,6 @@
 use hopper::measure::CartesianMaps;
 use report::{FlowPoint, JobInputs, Measured, Model};
 use serde::Deserialize;
-use serde_json::Value;
 use store::JobCaseRow;
 
 use crate::jobs::{self, job_view};
@@ -18,9 +17,7 @@ use crate::{off_async, Error, Result, Scheduler};
 
 /// μg, μp, μw of a case row, from its spec.
 fn mus(row: &JobCaseRow) -> (f64, f64, f64) {
-    let spec: Value = serde_json::from_str(&row.spec_json).unwrap_or(Value::Null);
-    let f = |k: &str| spec.get(k).and_then(Value::as_f64).unwrap_or(f64::NAN);
-    (f("mu_g"), f("mu_p"), f("mu_w"))
+    jobs::friction_of(&row.spec_json)
 }
 
 /// What the job figures of `job_id` are drawn from. The model is case `case` when given (it
@@ -64,8 +61,8 @@ pub async fn job_inputs(state: &Scheduler, job_id: &str, case: Option<&str>) -> 
         if let Some(csv) = state.store.case_profile_csv(&row.case_id).await? {
             let (mu_g, mu_p, mu_w) = mus(row);
             let who = if case.is_some() { "case" } else { "best case" };
-            let theta_w = serde_json::from_str::<hopper::CaseSpec>(&row.spec_json)
-                .map_or(base.theta_w_deg, |s| s.theta_w_deg);
+            let theta_w =
+                jobs::case_spec(&row.spec_json).map_or(base.theta_w_deg, |s| s.theta_w_deg);
             let label = format!("{who} μg = {mu_g:.2}, μp = {mu_p:.2}, μw = {mu_w:.2}");
             model_src = Some((label, csv, theta_w));
         }

@@ -363,17 +363,27 @@ fn rank_rows(job: &JobRow, req: &JobRequest, rows: &[JobCaseRow], complete: bool
     )
 }
 
+/// A stored case spec, typed (`None` for one that does not read: a view shows NaN rather
+/// than failing).
+pub(crate) fn case_spec(spec_json: &str) -> Option<hopper::CaseSpec> {
+    serde_json::from_str(spec_json).ok()
+}
+
+/// The friction of a stored case spec (μg, μp, μw), NaN where it does not read.
+pub(crate) fn friction_of(spec_json: &str) -> (f64, f64, f64) {
+    case_spec(spec_json).map_or((f64::NAN, f64::NAN, f64::NAN), |s| (s.mu_g, s.mu_p, s.mu_w))
+}
+
 fn rank_input(r: &JobCaseRow) -> RankInput {
-    let spec: Value = serde_json::from_str(&r.spec_json).unwrap_or(Value::Null);
-    let f = |k: &str| spec.get(k).and_then(|v| v.as_f64()).unwrap_or(f64::NAN);
+    let (mu_g, mu_p, mu_w) = friction_of(&r.spec_json);
     RankInput {
         case_id: r.case_id.clone(),
         ord: r.ord,
         params: serde_json::from_str::<Map<String, Value>>(&r.params_json).unwrap_or_default(),
         state: r.state,
-        mu_g: f("mu_g"),
-        mu_p: f("mu_p"),
-        mu_w: f("mu_w"),
+        mu_g,
+        mu_p,
+        mu_w,
         mass_flow_g_s: r.mass_flow_g_s,
         a0: r.a0,
         a1: r.a1,
