@@ -20,8 +20,8 @@ use nalgebra::{DMatrix, DVector};
 use serde::{Deserialize, Serialize};
 
 use crate::candidates::{round_sig, Candidate, Effect};
+use crate::error::Error;
 use crate::residual::{chi2_sf, Layout, Observation};
-use crate::Error;
 
 /// A direction in parameter space with its observation: a friction neighbour on the grid.
 #[derive(Clone, Copy, Debug)]

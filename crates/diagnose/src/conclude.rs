@@ -6,9 +6,10 @@ use serde_json::{Map, Value};
 
 use crate::attribute::Attribution;
 use crate::candidates::{candidate, Effect};
+use crate::error::Error;
+use crate::report::{Fitted, Report, Summary};
 use crate::residual::{Layout, Observation, Residual};
 use crate::verdict::{critical_chi2_1, verdict, Decided};
-use crate::{Error, Fitted, Report, Summary};
 
 /// A case of the diagnosis: its id, grid point and observation.
 #[derive(Clone, Copy, Debug)]

@@ -13,7 +13,7 @@ use profile::Profile;
 use serde::{Deserialize, Serialize};
 use statrs::function::gamma::gamma_ur;
 
-use crate::Error;
+use crate::error::Error;
 
 /// A velocity field with the mass flow rate that goes with it: a measurement or one DEM case.
 #[derive(Clone, Copy, Debug)]

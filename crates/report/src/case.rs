@@ -4,11 +4,11 @@
 use hopper::measure::CartesianMaps;
 use plotters::prelude::*;
 
+use crate::error::Result;
 use crate::plot::{
     chart, colorbar, legend, mesh, message, render, span, swatch, Mark, Scale, MEASURED, MODEL,
     SIZE,
 };
-use crate::Result;
 
 /// Which map of [`CartesianMaps`].
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]

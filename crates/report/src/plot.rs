@@ -7,7 +7,7 @@ use plotters::coord::Shift;
 use plotters::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use crate::{Error, Result};
+use crate::error::{Error, Result};
 
 /// The `id` of the `<metadata>` element every figure carries.
 pub const METADATA_ID: &str = "hopper-figure";

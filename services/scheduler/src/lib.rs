@@ -15,6 +15,7 @@ mod error;
 pub mod figures;
 pub mod housekeeping;
 pub mod jobs;
+mod launcher;
 pub mod local;
 pub mod slurm;
 pub mod views;
@@ -25,6 +26,7 @@ use std::sync::{Arc, Mutex};
 
 pub use error::{off_async, Error, Result};
 pub use jobs::{job_view, ranking_of, submit, JobView, Submitted};
+pub use launcher::Launcher;
 pub use local::{worker_environment, LocalLauncher, WORKER_ENV};
 pub use slurm::{SlurmConfig, SlurmError};
 
@@ -84,28 +86,5 @@ impl Scheduler {
         if let Ok(mut seen) = self.slurm_contacts.lock() {
             seen.insert(slurm_job_id.to_string());
         }
-    }
-}
-
-/// Where the workers come from.
-#[derive(Clone, Debug)]
-pub enum Launcher {
-    /// Worker processes on this machine, restarted when they exit.
-    Local(LocalLauncher),
-    /// Slurm job arrays of workers, one per job, sized by its open cases, topped up when
-    /// capacity is lost and scancelled with the job.
-    Slurm(Box<SlurmConfig>),
-}
-
-impl Launcher {
-    /// `workers` local copies of this executable's `worker` subcommand.
-    pub fn current_exe(
-        workers: usize,
-        threads: usize,
-        bed_dir: std::path::PathBuf,
-    ) -> std::io::Result<Self> {
-        Ok(Self::Local(LocalLauncher::current_exe(
-            workers, threads, bed_dir,
-        )?))
     }
 }

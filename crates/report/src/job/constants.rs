@@ -5,10 +5,10 @@ use plotters::prelude::*;
 use profile::FieldFit;
 
 use super::{Measured, Model};
+use crate::error::Result;
 use crate::plot::{
     chart, legend, mesh, message, render, span, swatch, Mark, MEASURED, MODEL, SIZE,
 };
-use crate::Result;
 
 /// One field's per-radius points (x, y, se) and its line, for figures 9b and 9c.
 struct Constants {

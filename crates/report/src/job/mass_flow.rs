@@ -5,8 +5,8 @@ use std::collections::BTreeMap;
 use plotters::prelude::*;
 
 use super::FlowPoint;
+use crate::error::Result;
 use crate::plot::{chart, color, legend, mesh, render, span, swatch, Mark, MEASURED, SIZE};
-use crate::Result;
 
 /// Figure 22: ṁ against μw, one line per (μg, μp), the measured ṁ and its tolerance band.
 pub fn mass_flow_grid(points: &[FlowPoint], measured_g_s: f64, tolerance: f64) -> Result<String> {

@@ -61,7 +61,7 @@ pub(super) fn vr_top(m: &Profile, model: Option<&Model>, radii: &[f64]) -> f64 {
 /// legend as "r = … cm".
 pub(super) fn measured_points(
     chart: &mut Chart<'_, '_>,
-    meta: &mut crate::FigureMeta,
+    meta: &mut crate::plot::FigureMeta,
     bins: &[&profile::Bin],
     x_of: impl Fn(&profile::Bin) -> f64,
     c: RGBColor,

@@ -4,8 +4,8 @@ use plotters::prelude::*;
 use profile::compare::{compare, CompareOptions};
 
 use super::{Measured, Model};
+use crate::error::Result;
 use crate::plot::{colorbar, mesh, message, render, span, Mark, Scale, FONT, SIZE};
-use crate::Result;
 
 /// The smallest gap between neighbouring distinct values (the bin width), or `default` when
 /// there is a single value.

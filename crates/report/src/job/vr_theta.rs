@@ -4,8 +4,8 @@ use plotters::prelude::*;
 
 use super::radii::{bins_at, measured_points, pick_radii, vr_top, RADII_SHOWN};
 use super::{Measured, Model};
+use crate::error::Result;
 use crate::plot::{chart, color, legend, mesh, render, Mark, SIZE};
-use crate::Result;
 
 /// Figure 23: measured v_r (points with error bars) and the model (lines) against θ at
 /// several r.

@@ -6,8 +6,8 @@ use profile::FieldFit;
 
 use super::radii::{bins_at, measured_points, pick_radii, vr_top, RADII_SHOWN};
 use super::{Measured, Model};
+use crate::error::Result;
 use crate::plot::{chart, color, legend, mesh, render, Mark, SIZE};
-use crate::Result;
 
 /// Samples of eq 4.1 at one radius, v_r0 (1 − F x²), for x² in [0, x2_max].
 fn eq41_line(vr0: f64, f: f64, x2_max: f64) -> Vec<(f64, f64)> {

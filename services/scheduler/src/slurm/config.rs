@@ -5,7 +5,7 @@ use std::path::PathBuf;
 
 use serde::{Deserialize, Serialize};
 
-use super::SlurmError;
+use super::error::SlurmError;
 
 /// Settings of the Slurm launcher (`hopper serve --launcher slurm`, the `[slurm]` table of
 /// `--slurm-config FILE`).

@@ -14,7 +14,7 @@
 //! wait for it to come back).
 
 use std::collections::{HashMap, HashSet};
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::Stdio;
 use std::time::{Duration, Instant};
 
@@ -28,26 +28,12 @@ use wire::CaseState;
 use crate::Scheduler;
 
 mod config;
+mod error;
 mod script;
 
 pub use config::SlurmConfig;
+pub use error::SlurmError;
 pub use script::{batch_script, job_name, parse_squeue, reachable_url, ScriptParams};
-
-/// A bad Slurm launcher setting, or a Slurm command that failed.
-#[derive(Debug, thiserror::Error)]
-pub enum SlurmError {
-    #[error("slurm.{field}: {reason}")]
-    Invalid { field: &'static str, reason: String },
-    #[error("{command}: {reason}")]
-    Command { command: String, reason: String },
-    #[error("writing {path}: {source}")]
-    Io {
-        path: PathBuf,
-        source: std::io::Error,
-    },
-    #[error(transparent)]
-    Store(#[from] store::Error),
-}
 
 /// Runs a Slurm command (with a timeout: a controller that does not answer must not stall
 /// the launcher) and returns its standard output.

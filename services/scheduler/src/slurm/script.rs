@@ -4,7 +4,7 @@
 use std::collections::{HashMap, HashSet};
 use std::net::SocketAddr;
 
-use super::SlurmConfig;
+use super::config::SlurmConfig;
 
 /// The URL of a bound address as another machine would reach it.
 pub fn reachable_url(addr: SocketAddr) -> String {
