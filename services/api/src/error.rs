@@ -216,3 +216,70 @@ where
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use scheduler::Error as E;
+
+    /// Every scheduler failure has one status, code and field, and a 5xx hides its detail.
+    #[test]
+    fn scheduler_errors_map_to_one_status_each() {
+        let table: Vec<(E, u16, &str, Option<&str>)> = vec![
+            (
+                E::invalid("grid.mu_p", "empty"),
+                422,
+                "invalid_request",
+                Some("grid.mu_p"),
+            ),
+            (
+                E::QueueFull {
+                    reason: "full".into(),
+                },
+                429,
+                "queue_full",
+                Some("grid"),
+            ),
+            (E::NotFound("job x".into()), 404, "not_found", None),
+            (E::NotReady("running".into()), 409, "not_ready", Some("job")),
+            (
+                E::undiagnosable("measured.profile_csv", "no se"),
+                409,
+                "not_diagnosable",
+                Some("measured.profile_csv"),
+            ),
+            (
+                E::DiagnosisFailed("no probe".into()),
+                500,
+                "diagnosis_failed",
+                None,
+            ),
+            (
+                E::Store(store::Error::Conflict("twice".into())),
+                409,
+                "conflict",
+                None,
+            ),
+            (
+                E::Store(store::Error::NotFound("case y".into())),
+                404,
+                "not_found",
+                None,
+            ),
+            (E::Internal("secret path".into()), 500, "internal", None),
+        ];
+        for (e, status, code, field) in table {
+            let what = e.to_string();
+            let a = ApiError::from(e);
+            assert_eq!(a.status.as_u16(), status, "{what}");
+            assert_eq!(a.error, code, "{what}");
+            assert_eq!(a.field.as_deref(), field, "{what}");
+            if status == 500 && code == "internal" {
+                assert!(
+                    !a.reason.contains("secret"),
+                    "{what}: a 5xx hides its detail"
+                );
+            }
+        }
+    }
+}
