@@ -18,7 +18,7 @@ use std::path::PathBuf;
 use dem::{RecycleMode, Vec3};
 use hopper::measure::{steady_stats, MassFlowMeter};
 use hopper::run::{build_system_recycling, feed_mode, obtain_bed};
-use hopper::{CaseSpec, Preset, RunOptions};
+use hopper::{Case, CaseSpec, Preset, RunOptions};
 
 fn main() {
     if let Err(e) = run() {
@@ -51,8 +51,10 @@ fn run() -> Result<(), String> {
             return Err(format!("{usage}: unexpected {a:?}"));
         }
     }
-    let spec =
-        CaseSpec::from_file_and_sets(Some(preset), None, &sets).map_err(|e| e.to_string())?;
+    let case = CaseSpec::from_file_and_sets(Some(preset), None, &sets)
+        .and_then(Case::new)
+        .map_err(|e| e.to_string())?;
+    let spec = case.spec();
     let threads: usize = std::env::var("THREADS")
         .ok()
         .and_then(|s| s.parse().ok())
@@ -68,20 +70,18 @@ fn run() -> Result<(), String> {
     let mode = if periodic {
         RecycleMode::Periodic
     } else {
-        feed_mode(&spec)
+        feed_mode(&case)
     };
-    let bed = obtain_bed(&spec, &mut opts).map_err(|e| e.to_string())?;
-    let d = spec.derived().map_err(|e| e.to_string())?;
+    let bed = obtain_bed(&case, &mut opts).map_err(|e| e.to_string())?;
     let mut sys =
-        build_system_recycling(&spec, bed.to_particles(spec.rho_kg_m3), threads, Some(mode))
+        build_system_recycling(&case, bed.to_particles(spec.rho_kg_m3), threads, Some(mode))
             .map_err(|e| e.to_string())?;
-    let (lo, hi) = (-spec.exit_depth_cm * 1e-2, spec.height_cm * 1e-2);
+    let (lo, hi) = (-case.geometry().exit_depth, case.geometry().height);
     let period = hi - lo;
     let r_max = sys.p.radius.iter().cloned().fold(0.0, f64::max);
-    let warm = (spec.warmup_s / d.dt).round() as u64;
-    let meas = (spec.measure_s / d.dt).round() as u64;
-    let every = ((spec.sample_interval_s / d.dt).round() as u64).max(1);
-    sys.run(warm);
+    let steps = case.steps();
+    let (meas, every) = (steps.measure, steps.sample_every);
+    sys.run(steps.warmup);
     let (mut samples, mut with_any, mut total) = (0u64, 0u64, 0u64);
     let (mut peak_sum, mut peak_max) = (0.0f64, 0.0f64);
     let mut done = 0;

@@ -14,6 +14,7 @@ use rand::{Rng, SeedableRng};
 use rand_distr::{Distribution, Normal};
 use serde::{Deserialize, Serialize};
 
+use crate::case::Case;
 use crate::error::{Error, FailureKind, Result};
 use crate::geometry::{Geometry, WALL_FLOOR};
 use crate::spec::{grit_diameter_mm, CaseSpec};
@@ -123,8 +124,9 @@ pub const OVERFILL: f64 = 1.06;
 
 /// Diameters (m) drawn from normal(mean, sd) truncated at ±3 sd, until their volume fills
 /// `fill_fraction` of the hopper up to `OVERFILL` × the fill height.
-fn draw_diameters(spec: &CaseSpec, g: &Geometry, rng: &mut rand_pcg::Pcg64) -> Vec<f64> {
-    let mean = spec.d_mean_mm * 1e-3;
+fn draw_diameters(case: &Case, rng: &mut rand_pcg::Pcg64) -> Vec<f64> {
+    let (spec, g) = (case.spec(), case.geometry());
+    let mean = case.d_mean_m();
     let sd = spec.d_sd_mm * 1e-3;
     let h = OVERFILL * spec.fill_height_cm * 1e-2;
     let area = h * (g.d0 + h * g.theta_w.tan());
@@ -283,13 +285,13 @@ fn insert(diam: &[f64], g: &Geometry, margin: f64, rng: &mut rand_pcg::Pcg64) ->
 pub type SettleProgress<'a> = &'a mut dyn FnMut(f64, f64);
 
 /// The inserted, not yet settled particles (mobile first, then grit).
-pub fn fresh_fill(spec: &CaseSpec) -> Result<Particles> {
-    let g = Geometry::from_spec(spec);
+pub fn fresh_fill(case: &Case) -> Result<Particles> {
+    let (spec, g) = (case.spec(), case.geometry());
     let mut rng = rand_pcg::Pcg64::seed_from_u64(spec.seed);
-    let diam = draw_diameters(spec, &g, &mut rng);
-    let grit = grit_positions(spec, &g, &mut rng);
+    let diam = draw_diameters(case, &mut rng);
+    let grit = grit_positions(spec, g, &mut rng);
     let grit_margin = grit.iter().map(|gr| 2.0 * gr.1).fold(0.0, f64::max);
-    let pos = insert(&diam, &g, grit_margin, &mut rng);
+    let pos = insert(&diam, g, grit_margin, &mut rng);
     let mut p = Particles::default();
     for (x, d) in pos.iter().zip(&diam) {
         p.push_sphere(*x, 0.5 * d, spec.rho_kg_m3);
@@ -300,27 +302,21 @@ pub fn fresh_fill(spec: &CaseSpec) -> Result<Particles> {
     Ok(p)
 }
 
-/// Fills and settles a bed for `spec`: pours an over-filled bed ([`OVERFILL`]), lets it come
+/// Fills and settles a bed for `case`: pours an over-filled bed ([`OVERFILL`]), lets it come
 /// to rest, removes the beads that reach above the fill height and lets the rest settle again.
 /// The bed's top is then the fill height, and its solid fraction is measured, not assumed.
-pub fn make_bed(spec: &CaseSpec, threads: usize, progress: SettleProgress<'_>) -> Result<Bed> {
-    let p = fresh_fill(spec)?;
+pub fn make_bed(case: &Case, threads: usize, progress: SettleProgress<'_>) -> Result<Bed> {
+    let p = fresh_fill(case)?;
     let top = p.pos.iter().map(|x| x.y).fold(0.0, f64::max);
-    let mut settle_spec = spec.clone();
-    settle_spec.mu_g = 0.15;
-    settle_spec.mu_p = 0.4;
-    settle_spec.mu_w = 0.4;
-    settle_spec.mu_r = 0.0;
-    settle_spec.surface_energy_j_m2 = 0.0;
-    let d = spec.derived()?;
+    let settling = case.settling();
     let max_time = 5.0 + 2.0 * (2.0 * top / crate::system::G).sqrt();
-    let mut sys = crate::system::build_system(&settle_spec, p, threads, false)?;
-    let (t1, steps1) = settle(&mut sys, spec, &d, max_time, 0.0, progress)?;
+    let mut sys = crate::system::build_system(&settling, p, threads, false)?;
+    let (t1, steps1) = settle(&mut sys, case, max_time, 0.0, progress)?;
     // The cut: every mobile bead whose top is above the fill height goes.
-    let fill = spec.fill_height_cm * 1e-2;
+    let fill = case.spec().fill_height_cm * 1e-2;
     let kept = cut_above(&sys.p, fill);
-    let mut sys = crate::system::build_system(&settle_spec, kept, threads, false)?;
-    let (t2, steps2) = settle(&mut sys, spec, &d, max_time, t1, progress)?;
+    let mut sys = crate::system::build_system(&settling, kept, threads, false)?;
+    let (t2, steps2) = settle(&mut sys, case, max_time, t1, progress)?;
     debug_assert!(sys.walls()[WALL_FLOOR].enabled);
     let n_mobile = (0..sys.p.len()).filter(|&i| !sys.p.is_fixed(i)).count();
     let n_fixed = sys.p.len() - n_mobile;
@@ -335,7 +331,7 @@ pub fn make_bed(spec: &CaseSpec, threads: usize, progress: SettleProgress<'_>) -
         .get((tops.len() as f64 * 0.99) as usize)
         .copied()
         .unwrap_or(0.0);
-    let g = Geometry::from_spec(spec);
+    let g = case.geometry();
     let volume: f64 = (0..sys.p.len())
         .filter(|&i| !sys.p.is_fixed(i))
         .map(|i| 4.0 / 3.0 * std::f64::consts::PI * sys.p.radius[i].powi(3))
@@ -353,7 +349,7 @@ pub fn make_bed(spec: &CaseSpec, threads: usize, progress: SettleProgress<'_>) -
         .collect();
     Ok(Bed {
         format: BED_FORMAT,
-        key: spec.bed_key(),
+        key: case.bed_key(),
         particles,
         mobile: n_mobile,
         fixed: n_fixed,
@@ -390,14 +386,14 @@ fn cut_above(p: &Particles, y_max: f64) -> Particles {
 /// after at least 0.05 s); returns the time and steps it took. `t0` offsets the progress.
 fn settle(
     sys: &mut dem::System,
-    spec: &CaseSpec,
-    d: &crate::spec::Derived,
+    case: &Case,
     max_time: f64,
     t0: f64,
     progress: SettleProgress<'_>,
 ) -> Result<(f64, u64)> {
     let n = (0..sys.p.len()).filter(|&i| !sys.p.is_fixed(i)).count() as f64;
-    let dm = spec.d_mean_mm * 1e-3;
+    let d = case.derived();
+    let dm = case.d_mean_m();
     let threshold = 1e-6 * n * d.mean_mass * crate::system::G * dm;
     let check_every = ((0.01 / d.dt).round() as u64).max(1);
     loop {

@@ -6,6 +6,7 @@ use std::time::Instant;
 
 use serde::Serialize;
 
+use crate::case::Case;
 use crate::error::Result;
 use crate::run::{build_system, obtain_bed, RunOptions};
 use crate::spec::CaseSpec;
@@ -44,7 +45,8 @@ pub fn peak_rss_mb() -> Option<f64> {
 }
 
 /// Settles (or loads) the bed, discharges for `flow_s` on `warm_threads`, then times `steps`
-/// steps for each thread count in turn, continuing the same flow.
+/// steps for each thread count in turn, continuing the same flow. The spec is validated
+/// here ([`Case::new`]): the CLI's entry point.
 pub fn bench(
     spec: &CaseSpec,
     flow_s: f64,
@@ -53,10 +55,11 @@ pub fn bench(
     opts: RunOptions<'_>,
 ) -> Result<Vec<BenchLine>> {
     let mut opts = opts;
-    let bed = obtain_bed(spec, &mut opts)?;
-    let d = spec.derived()?;
+    let case = Case::new(spec.clone())?;
+    let bed = obtain_bed(&case, &mut opts)?;
+    let d = case.derived();
     let warm_threads = thread_counts.iter().copied().max().unwrap_or(1);
-    let mut sys = build_system(spec, bed.to_particles(spec.rho_kg_m3), warm_threads, true)?;
+    let mut sys = build_system(&case, bed.to_particles(spec.rho_kg_m3), warm_threads, true)?;
     let flow_steps = (flow_s / d.dt).round() as u64;
     sys.run(flow_steps);
     let mut out = Vec::new();
@@ -104,11 +107,13 @@ pub struct MemoryLine {
 }
 
 /// Builds the preset's full system from a fresh (unsettled) fill and steps it: the memory a
-/// run of that size needs, without the hours of settling a `paper` bed takes.
+/// run of that size needs, without the hours of settling a `paper` bed takes. The spec is
+/// validated here ([`Case::new`]).
 pub fn memory_check(spec: &CaseSpec, steps: u64, threads: usize) -> Result<MemoryLine> {
-    let p = crate::bed::fresh_fill(spec)?;
+    let case = Case::new(spec.clone())?;
+    let p = crate::bed::fresh_fill(&case)?;
     let mobile = (0..p.len()).filter(|&i| !p.is_fixed(i)).count();
-    let mut sys = build_system(spec, p, threads, false)?;
+    let mut sys = build_system(&case, p, threads, false)?;
     let t0 = Instant::now();
     sys.run(steps);
     let wall = t0.elapsed().as_secs_f64();

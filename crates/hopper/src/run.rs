@@ -8,6 +8,7 @@ use dem::System;
 use serde::{Deserialize, Serialize};
 
 use crate::bed::{make_bed, Bed};
+use crate::case::{Case, Steps};
 use crate::error::{Error, FailureKind, Result};
 use crate::geometry::Geometry;
 use crate::measure::{
@@ -15,7 +16,6 @@ use crate::measure::{
     ProfileBin, SteadyStats,
 };
 use crate::spec::{CaseSpec, SIMULATOR_VERSION};
-use crate::system::d_mean_m;
 pub use crate::system::{build_system, build_system_recycling, feed_mode, G};
 
 /// Below this speed (m/s) a bead is part of the bed, not of the rain (which re-enters at the
@@ -189,9 +189,9 @@ impl RunResult {
     }
 }
 
-/// Loads the bed for `spec` from `bed_dir` or makes (and files) it.
-pub fn obtain_bed(spec: &CaseSpec, opts: &mut RunOptions<'_>) -> Result<Bed> {
-    let key = spec.bed_key();
+/// Loads the bed for `case` from `bed_dir` or makes (and files) it.
+pub fn obtain_bed(case: &Case, opts: &mut RunOptions<'_>) -> Result<Bed> {
+    let key = case.bed_key();
     let path = opts
         .bed_dir
         .as_ref()
@@ -216,7 +216,7 @@ pub fn obtain_bed(spec: &CaseSpec, opts: &mut RunOptions<'_>) -> Result<Bed> {
             });
         }
     };
-    let bed = make_bed(spec, opts.threads, &mut cb)?;
+    let bed = make_bed(case, opts.threads, &mut cb)?;
     if let (Some(p), Some(dir)) = (&path, &opts.bed_dir) {
         std::fs::create_dir_all(dir)
             .map_err(|e| Error::io(format!("creating {}", dir.display()), e))?;
@@ -225,29 +225,35 @@ pub fn obtain_bed(spec: &CaseSpec, opts: &mut RunOptions<'_>) -> Result<Bed> {
     Ok(bed)
 }
 
-/// Runs one case to its result.
-pub fn run_case(spec: &CaseSpec, mut opts: RunOptions<'_>) -> Result<RunResult> {
-    spec.validate()?;
-    let bed = obtain_bed(spec, &mut opts)?;
-    let d = spec.derived()?;
-    let g = Geometry::from_spec(spec);
-    let mut sys = build_system(spec, bed.to_particles(spec.rho_kg_m3), opts.threads, true)?;
-    let warm_steps = (spec.warmup_s / d.dt).round() as u64;
-    let meas_steps = (spec.measure_s / d.dt).round() as u64;
-    let sample_every = ((spec.sample_interval_s / d.dt).round() as u64).max(1);
+/// Runs one case to its result: the spec is validated here ([`Case::new`]), as it arrives
+/// from a file, a request or a lease. The entry point of the worker and the CLI.
+pub fn run_case(spec: &CaseSpec, opts: RunOptions<'_>) -> Result<RunResult> {
+    run(&Case::new(spec.clone())?, opts)
+}
+
+/// Runs a validated case to its result.
+pub fn run(case: &Case, mut opts: RunOptions<'_>) -> Result<RunResult> {
+    let (spec, d, g) = (case.spec(), case.derived(), case.geometry());
+    let bed = obtain_bed(case, &mut opts)?;
+    let mut sys = build_system(case, bed.to_particles(spec.rho_kg_m3), opts.threads, true)?;
+    let Steps {
+        warmup: warm_steps,
+        measure: meas_steps,
+        sample_every,
+    } = case.steps();
     let total = warm_steps + meas_steps;
     let nbatch = FIELD_BATCHES;
-    let d_mean = d_mean_m(spec);
+    let d_mean = case.d_mean_m();
     let r_max = g.polar(g.half_width(g.height), g.height).0;
     let mut polar = PolarSampler::new(
-        &g,
+        g,
         r_max,
         POLAR_DR_M,
         POLAR_R_OFFSET_M,
         POLAR_DTHETA_DEG.to_radians(),
         nbatch,
     );
-    let mut cart = CartesianSampler::new(&g, MAP_CELL_M);
+    let mut cart = CartesianSampler::new(g, MAP_CELL_M);
     let (mut surf_max, mut surf_sum, mut surf_n) = (0.0f64, 0.0f64, 0u64);
     let started = Instant::now();
     // Steps run in blocks that end at each sample of the measurement (and every ~1 % of the
@@ -267,7 +273,7 @@ pub fn run_case(spec: &CaseSpec, mut opts: RunOptions<'_>) -> Result<RunResult> 
         let t = sys.time();
         if step > warm_steps && (step - warm_steps).is_multiple_of(sample_every) {
             let batch = (((step - warm_steps) as f64 / meas_steps as f64) * nbatch as f64) as usize;
-            let surf = sample_frame(&sys, &g, d_mean, batch, &mut polar, &mut cart);
+            let surf = sample_frame(&sys, g, d_mean, batch, &mut polar, &mut cart);
             surf_max = surf_max.max(surf);
             surf_sum += surf;
             surf_n += 1;

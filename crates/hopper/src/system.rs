@@ -7,32 +7,33 @@ use dem::{
     RollingModel, System, SystemConfig, Vec3,
 };
 
+use crate::case::Case;
 use crate::error::Result;
-use crate::geometry::{Geometry, WALL_FLOOR};
-use crate::spec::{CaseSpec, Derived, RollingKind};
+use crate::geometry::WALL_FLOOR;
+use crate::spec::RollingKind;
 
 /// Gravity (m/s²): the one value of g in the project, the analysis's
 /// [`profile::G_CM_S2`] in SI, so that Beverloo's and eq 4.6's ṁ use the g the DEM ran with.
 pub const G: f64 = profile::G_CM_S2 / 100.0;
 
-/// The DEM system for `spec` with `particles`; `discharge` opens the floor and recycles
+/// The DEM system for `case` with `particles`; `discharge` opens the floor and recycles
 /// (re-inserting at the top, [`feed_mode`]).
 pub fn build_system(
-    spec: &CaseSpec,
+    case: &Case,
     particles: Particles,
     threads: usize,
     discharge: bool,
 ) -> Result<System> {
-    build_system_recycling(spec, particles, threads, discharge.then(|| feed_mode(spec)))
+    build_system_recycling(case, particles, threads, discharge.then(|| feed_mode(case)))
 }
 
 /// The project's recycling (issue 14): beads that fall below the exit depth re-enter at the
 /// top as a rain over the hopper's whole cross-section ([`RecycleMode::Reinsert`]): x across
 /// the width the wedge has a skin below its top (so that a bead put a little below the top
 /// is still inside), z between the glass walls (or over the period without them).
-pub fn feed_mode(spec: &CaseSpec) -> RecycleMode {
-    let g = Geometry::from_spec(spec);
-    let skin = spec.skin_over_d * d_mean_m(spec);
+pub fn feed_mode(case: &Case) -> RecycleMode {
+    let (spec, g) = (case.spec(), case.geometry());
+    let skin = spec.skin_over_d * case.d_mean_m();
     let r_max = 0.5 * (spec.d_mean_mm + 3.0 * spec.d_sd_mm) * 1e-3;
     // The distance to a sidewall along its normal is the horizontal one times cos θw, so a
     // centre a radius inside the box in x must be r_max (1/cos θw − 1) further in to be a
@@ -49,14 +50,13 @@ pub fn feed_mode(spec: &CaseSpec) -> RecycleMode {
 /// set-up the project had before issue 14, kept for the study that replaced it
 /// (`examples/recycling.rs`).
 pub fn build_system_recycling(
-    spec: &CaseSpec,
+    case: &Case,
     particles: Particles,
     threads: usize,
     recycle: Option<RecycleMode>,
 ) -> Result<System> {
     let discharge = recycle.is_some();
-    let d: Derived = spec.derived()?;
-    let g = Geometry::from_spec(spec);
+    let (spec, d, g) = (case.spec(), case.derived(), case.geometry());
     let law = ContactLaw {
         kn: d.kn,
         kt: spec.kt_over_kn * d.kn,
@@ -86,6 +86,8 @@ pub fn build_system_recycling(
         },
         gravity: Vec3::new(0.0, -G, 0.0),
         dt: d.dt,
+        // (skin_over_d × d_mean_mm) × 1e-3, in that order: skin_over_d × case.d_mean_m() (the
+        // feed's skin) may round to another double, and the skin shapes the neighbour lists.
         skin: spec.skin_over_d * spec.d_mean_mm * 1e-3,
         domain: Domain {
             periodic_z: (!g.front_back_walls).then_some((0.0, g.b)),
@@ -101,8 +103,8 @@ pub fn build_system_recycling(
         // for the corner) count towards ṁ.
         flux_plane: Some(FluxPlane {
             y: 0.0,
-            x_min: -0.5 * g.d0 - d_mean_m(spec),
-            x_max: 0.5 * g.d0 + d_mean_m(spec),
+            x_min: -0.5 * g.d0 - case.d_mean_m(),
+            x_max: 0.5 * g.d0 + case.d_mean_m(),
             bin_s: spec.massflow_bin_s,
         }),
     };
@@ -111,10 +113,6 @@ pub fn build_system_recycling(
     // get half a step of its support in the first kick.
     walls[WALL_FLOOR].enabled = !discharge;
     Ok(System::new(particles, walls, cfg)?)
-}
-
-pub(crate) fn d_mean_m(spec: &CaseSpec) -> f64 {
-    spec.d_mean_mm * 1e-3
 }
 
 #[cfg(test)]

@@ -6,7 +6,7 @@
 use std::path::PathBuf;
 
 use hopper::bed::Bed;
-use hopper::{CaseSpec, Preset, RunOptions, RunResult};
+use hopper::{Case, CaseSpec, Preset, RunOptions, RunResult};
 use serde_json::{json, Map, Value};
 
 /// Beds shared by the tests of this file (settled once per bed key).
@@ -115,17 +115,17 @@ fn specs_beyond_the_work_budget_are_refused_and_presets_are_inside_it() {
 #[test]
 fn presets_follow_the_issue() {
     let q = Preset::Quick.spec();
-    let d = q.derived().unwrap();
+    let d = Case::new(q.clone()).unwrap().derived();
     // Collision time 5e-4 s, dt = 1e-5 s (1/50), kn ≈ 164.5 N/m for two mean GS1.5 beads.
     assert_eq!(d.dt, 1e-5);
     assert!((d.kn - 164.5).abs() < 0.5, "kn = {}", d.kn);
     assert_eq!((q.mu_g, q.mu_p, q.mu_w), (0.15, 0.4, 0.4));
     let p = Preset::Paper.spec();
-    assert_eq!(p.derived().unwrap().dt, 1.2e-6);
+    assert_eq!(Case::new(p.clone()).unwrap().derived().dt, 1.2e-6);
     assert_eq!(p.height_cm, 38.5);
     for preset in Preset::ALL {
         let s = preset.spec();
-        s.validate().unwrap();
+        Case::new(s).unwrap();
         let (lo, hi) = preset.resolved_r_cm();
         assert!(lo < hi);
     }
@@ -133,8 +133,9 @@ fn presets_follow_the_issue() {
 
 #[test]
 fn smoke_fill_is_small_and_the_bed_round_trips() {
-    let s = Preset::Smoke.spec();
-    let p = hopper::bed::fresh_fill(&s).unwrap();
+    let case = Case::new(Preset::Smoke.spec()).unwrap();
+    let s = case.spec();
+    let p = hopper::bed::fresh_fill(&case).unwrap();
     assert!(p.len() <= 2000 && p.len() > 1000, "{} particles", p.len());
     // Non-overlapping insertion.
     for i in 0..p.len() {
@@ -152,7 +153,7 @@ fn smoke_fill_is_small_and_the_bed_round_trips() {
         progress: None,
         cancel: None,
     };
-    let bed = hopper::run::obtain_bed(&s, &mut o).unwrap();
+    let bed = hopper::run::obtain_bed(&case, &mut o).unwrap();
     assert_eq!(bed.key, s.bed_key());
     // Settled: the bed sits near the target fill height.
     assert!(

@@ -9,7 +9,7 @@ use std::path::PathBuf;
 use dem::{Particles, RecycleMode, System};
 use hopper::bed::Bed;
 use hopper::run::{build_system, build_system_recycling, obtain_bed};
-use hopper::{CaseSpec, Preset, RunOptions};
+use hopper::{Case, CaseSpec, Preset, RunOptions};
 
 fn bed_dir() -> PathBuf {
     let d = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("beds");
@@ -60,10 +60,11 @@ fn contacts_across(sys: &mut System, dt: f64) -> Vec<i64> {
 
 #[test]
 fn no_contact_crosses_the_recycling_boundary() {
-    let spec = Preset::Smoke.spec();
-    let bed = obtain_bed(&spec, &mut opts(2)).unwrap();
-    let dt = spec.derived().unwrap().dt;
-    let mut sys = build_system(&spec, bed.to_particles(spec.rho_kg_m3), 2, true).unwrap();
+    let case = Case::new(Preset::Smoke.spec()).unwrap();
+    let bed = obtain_bed(&case, &mut opts(2)).unwrap();
+    let dt = case.derived().dt;
+    let rho = case.spec().rho_kg_m3;
+    let mut sys = build_system(&case, bed.to_particles(rho), 2, true).unwrap();
     let recycled0 = sys.stats.recycled;
     let across = contacts_across(&mut sys, dt);
     eprintln!(
@@ -78,13 +79,9 @@ fn no_contact_crosses_the_recycling_boundary() {
 
     // The periodic column (the set-up before issue 14): the exit jet touches the beads at the
     // top through the period.
-    let mut sys = build_system_recycling(
-        &spec,
-        bed.to_particles(spec.rho_kg_m3),
-        2,
-        Some(RecycleMode::Periodic),
-    )
-    .unwrap();
+    let mut sys =
+        build_system_recycling(&case, bed.to_particles(rho), 2, Some(RecycleMode::Periodic))
+            .unwrap();
     let across = contacts_across(&mut sys, dt);
     eprintln!("periodic: contacts across the boundary per check {across:?}");
     assert!(across.iter().all(|&c| c >= 0));
@@ -101,12 +98,12 @@ fn no_contact_crosses_the_recycling_boundary() {
 /// of the column.
 #[test]
 fn the_discharge_starts_with_the_floor_open() {
-    let spec = Preset::Smoke.spec();
-    let bed = obtain_bed(&spec, &mut opts(1)).unwrap();
-    let sys = build_system(&spec, bed.to_particles(spec.rho_kg_m3), 1, true).unwrap();
+    let case = Case::new(Preset::Smoke.spec()).unwrap();
+    let bed = obtain_bed(&case, &mut opts(1)).unwrap();
+    let sys = build_system(&case, bed.to_particles(case.spec().rho_kg_m3), 1, true).unwrap();
     assert!(!sys.walls()[hopper::geometry::WALL_FLOOR].enabled);
-    let g = hopper::geometry::Geometry::from_spec(&spec);
-    let d = spec.d_mean_mm * 1e-3;
+    let g = case.geometry();
+    let d = case.d_mean_m();
     let on_floor: Vec<usize> = (0..sys.p.len())
         .filter(|&i| {
             !sys.p.is_fixed(i) && sys.p.pos[i].y < 0.6 * d && sys.p.pos[i].x.abs() < 0.4 * g.d0
@@ -139,8 +136,9 @@ fn the_discharge_starts_with_the_floor_open() {
 #[test]
 fn the_bed_is_cut_at_its_fill_height() {
     for preset in [Preset::Smoke, Preset::Quick] {
-        let spec = preset.spec();
-        let bed = obtain_bed(&spec, &mut opts(2)).unwrap();
+        let case = Case::new(preset.spec()).unwrap();
+        let spec = case.spec();
+        let bed = obtain_bed(&case, &mut opts(2)).unwrap();
         let d = spec.d_mean_mm / 10.0;
         eprintln!(
             "{}: {} beads, top {:.3} cm (fill {}), φ {:.4}",
@@ -173,9 +171,10 @@ fn beds_are_written_atomically_and_bad_ones_are_settled_again() {
     let spec =
         CaseSpec::from_file_and_sets(Some(Preset::Smoke), None, &[("seed".into(), "31".into())])
             .unwrap();
-    let bed = hopper::bed::make_bed(&spec, 2, &mut |_, _| {}).unwrap();
+    let case = Case::new(spec).unwrap();
+    let bed = hopper::bed::make_bed(&case, 2, &mut |_, _| {}).unwrap();
     let dir = tempfile::tempdir().unwrap();
-    let path = dir.path().join(format!("bed-{}.json", spec.bed_key()));
+    let path = dir.path().join(format!("bed-{}.json", case.bed_key()));
     std::thread::scope(|s| {
         for _ in 0..8 {
             s.spawn(|| bed.save(&path).unwrap());
@@ -197,7 +196,7 @@ fn beds_are_written_atomically_and_bad_ones_are_settled_again() {
         progress: None,
         cancel: None,
     };
-    let again = obtain_bed(&spec, &mut o).unwrap();
+    let again = obtain_bed(&case, &mut o).unwrap();
     assert_eq!(again, bed, "settling is deterministic");
     assert_eq!(Bed::load(&path).unwrap(), bed, "the bad file was replaced");
 }
