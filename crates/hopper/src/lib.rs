@@ -12,6 +12,7 @@ pub mod case;
 mod error;
 pub mod geometry;
 pub mod measure;
+mod overrides;
 pub mod run;
 pub mod spec;
 pub mod system;
