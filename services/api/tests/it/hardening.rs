@@ -238,23 +238,10 @@ async fn the_ranking_is_complete_only_once_every_done_case_has_objectives() {
         !partial.complete,
         "every case is done but none has objectives"
     );
-    assert!(s
-        .sched
-        .store
-        .get_job(&job)
-        .await
-        .unwrap()
-        .ranking_json
-        .is_none());
+    let stored_ranking = || async { s.sched.store.get_job(&job).await.unwrap().ranking_json };
+    assert!(stored_ranking().await.is_none());
     scheduler::jobs::refresh_job(&s.sched, &job).await.unwrap();
-    let stored = s
-        .sched
-        .store
-        .get_job(&job)
-        .await
-        .unwrap()
-        .ranking_json
-        .unwrap();
+    let stored = stored_ranking().await.unwrap();
     let ranking: Value = serde_json::from_str(&stored).unwrap();
     assert_eq!(ranking["complete"], true);
     assert!(
