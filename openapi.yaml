@@ -742,6 +742,15 @@ components:
             r_max_cm: {type: [number, "null"], exclusiveMinimum: 0, description: must exceed r_min_cm}
             field_tolerance: {type: number, exclusiveMinimum: 0, default: 0.05}
         max_attempts: {type: [integer, "null"], minimum: 1, maximum: 20, default: 3}
+        warm_start:
+          type: [boolean, "null"]
+          default: true
+          description: >-
+            Start every case from the flowing state of the grid's centre (its middle value on
+            each friction axis) instead of the bed at rest; each case then warms up until its
+            own mass flow is steady (at least 0.15 s, 0.1 s for smoke, at most warmup_s). The
+            case spec's warm_start key (source friction, discharge_s, min_warmup_s) records it
+            and is part of the case id. Ignored when overrides give a warm_start.
     CaseState:
       type: string
       enum: [queued, running, done, failed, cancelled]

@@ -129,6 +129,11 @@ pub fn plan(req: &JobRequest, max_cases: usize) -> Result<JobPlan> {
         }
     }
     req.grid = Some(grid.clone());
+    let warm = req.warm_start.unwrap_or(true)
+        && !req.overrides.contains_key("warm_start")
+        && !grid.contains_key("warm_start");
+    req.warm_start = Some(warm);
+    let centre = grid_centre(&grid, &base_spec);
 
     let axes: Vec<(&String, &Vec<Value>)> = grid.iter().collect();
     let mut cases = Vec::with_capacity(n);
@@ -160,6 +165,11 @@ pub fn plan(req: &JobRequest, max_cases: usize) -> Result<JobPlan> {
                 Invalid::new(format!("grid.{field}"), reason)
             }
         })?;
+        let spec = if warm {
+            warm_started(spec, centre)?
+        } else {
+            spec
+        };
         let id = case_id(&spec);
         if !seen.insert(id.clone()) {
             return Err(Invalid::new(
@@ -218,6 +228,47 @@ pub fn plan(req: &JobRequest, max_cases: usize) -> Result<JobPlan> {
         measured_mass_flow_g_s: mdot,
         max_attempts,
     })
+}
+
+/// The friction a grid's warm start discharges with (issue 18): on each friction axis of the
+/// grid its middle value (of the sorted values; the lower of the two middle ones for an even
+/// count), off the grid the base spec's. The one source of every case of the grid that
+/// differs from another only in friction.
+pub fn grid_centre(
+    grid: &std::collections::BTreeMap<String, Vec<Value>>,
+    base: &CaseSpec,
+) -> (f64, f64, f64) {
+    let mid = |key: &str, fallback: f64| -> f64 {
+        let mut v: Vec<f64> = grid
+            .get(key)
+            .map(|vals| vals.iter().filter_map(Value::as_f64).collect())
+            .unwrap_or_default();
+        if v.is_empty() {
+            return fallback;
+        }
+        v.sort_by(f64::total_cmp);
+        v[(v.len() - 1) / 2]
+    };
+    (
+        mid("mu_g", base.mu_g),
+        mid("mu_p", base.mu_p),
+        mid("mu_w", base.mu_w),
+    )
+}
+
+/// `spec` warm-started from the grid's `centre` ([`hopper::WarmStart::from_centre`]),
+/// validated again (the floor must fit the spec's warm-up and mass-flow bins).
+fn warm_started(mut spec: CaseSpec, centre: (f64, f64, f64)) -> Result<CaseSpec> {
+    spec.warm_start = Some(hopper::WarmStart::from_centre(&spec, centre));
+    hopper::Case::new(spec)
+        .map(hopper::Case::into_spec)
+        .map_err(|e| {
+            let Invalid { field, reason } = hopper_invalid("", e);
+            Invalid::new(
+                "warm_start",
+                format!("{field}: {reason} (give \"warm_start\": false for cold starts)"),
+            )
+        })
 }
 
 /// The spec every case of a request starts from (system, then overrides, then the seed),

@@ -140,6 +140,11 @@ pub struct JobRequest {
         deserialize_with = "integer::option"
     )]
     pub max_attempts: Option<u32>,
+    /// Start every case from the flowing state of the grid's centre instead of the bed at rest
+    /// (issue 18; [`hopper::WarmStart`]). Default true; ignored when `overrides` gives a
+    /// `warm_start` of its own.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub warm_start: Option<bool>,
 }
 
 /// The paper's 27-case grid.

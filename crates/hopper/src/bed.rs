@@ -51,47 +51,16 @@ pub struct Bed {
 }
 
 impl Bed {
-    /// Writes the bed to `path` atomically: into a temporary file of its own in the same
-    /// directory, then renamed over `path`. Workers that settle the same bed at once each
-    /// write their own file, and a reader sees a whole bed or none.
+    /// Writes the bed to `path` atomically ([`crate::cache::save_json`]): a reader sees a
+    /// whole bed or none.
     pub fn save(&self, path: &Path) -> Result<()> {
-        let text = serde_json::to_string(self).map_err(|e| Error::Bed {
-            path: path.display().to_string(),
-            reason: e.to_string(),
-        })?;
-        let dir = path
-            .parent()
-            .filter(|d| !d.as_os_str().is_empty())
-            .unwrap_or(Path::new("."));
-        let mut tmp = tempfile::Builder::new()
-            .prefix(".bed-")
-            .suffix(".tmp")
-            .tempfile_in(dir)
-            .map_err(|e| Error::io(format!("creating a temporary file in {}", dir.display()), e))?;
-        std::io::Write::write_all(&mut tmp, text.as_bytes())
-            .map_err(|e| Error::io(format!("writing {}", tmp.path().display()), e))?;
-        tmp.persist(path)
-            .map_err(|e| Error::io(format!("renaming to {}", path.display()), e.error))?;
-        Ok(())
+        crate::cache::save_json(self, path)
     }
 
     pub fn load(path: &Path) -> Result<Self> {
-        let text = std::fs::read_to_string(path).map_err(|e| {
-            if e.kind() == std::io::ErrorKind::InvalidData {
-                Error::Bed {
-                    path: path.display().to_string(),
-                    reason: "not UTF-8 text".into(),
-                }
-            } else {
-                Error::io(format!("reading {}", path.display()), e)
-            }
-        })?;
-        let bed: Bed = serde_json::from_str(&text).map_err(|e| Error::Bed {
-            path: path.display().to_string(),
-            reason: e.to_string(),
-        })?;
+        let bed: Bed = crate::cache::load_json(path)?;
         if bed.format != BED_FORMAT {
-            return Err(Error::Bed {
+            return Err(Error::StateFile {
                 path: path.display().to_string(),
                 reason: format!("format {} (expected {BED_FORMAT})", bed.format),
             });

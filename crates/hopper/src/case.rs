@@ -159,6 +159,14 @@ impl CaseSpec {
             MAX_SIMULATED_S,
             "the simulated time warmup_s + measure_s (s)",
         )?;
+        if let Some(w) = &self.warm_start {
+            over(
+                "warm_start.discharge_s",
+                w.discharge_s,
+                MAX_SIMULATED_S,
+                "the source discharge's time (s)",
+            )?;
+        }
         if let Some(dt) = self.dt_s {
             if dt < MIN_DT_S {
                 return Err(Error::invalid(
@@ -290,6 +298,45 @@ impl CaseSpec {
         }
         pos("warmup_s", self.warmup_s)?;
         pos("measure_s", self.measure_s)?;
+        if let Some(m) = &self.measure_targets {
+            pos("measure_targets.mass_flow_rel_se", m.mass_flow_rel_se)?;
+            pos("measure_targets.field_rel_se", m.field_rel_se)?;
+            pos("measure_targets.min_measure_s", m.min_measure_s)?;
+            if m.min_measure_s > self.measure_s {
+                return Err(Error::invalid(
+                    "measure_targets.min_measure_s",
+                    format!(
+                        "the shortest measurement ({} s) exceeds the longest, measure_s ({} s)",
+                        m.min_measure_s, self.measure_s
+                    ),
+                ));
+            }
+        }
+        if let Some(w) = &self.warm_start {
+            nonneg("warm_start.mu_g", w.mu_g)?;
+            nonneg("warm_start.mu_p", w.mu_p)?;
+            nonneg("warm_start.mu_w", w.mu_w)?;
+            pos("warm_start.discharge_s", w.discharge_s)?;
+            pos("warm_start.min_warmup_s", w.min_warmup_s)?;
+            if w.min_warmup_s > self.warmup_s {
+                return Err(Error::invalid(
+                    "warm_start.min_warmup_s",
+                    format!(
+                        "the shortest warm-up ({} s) exceeds the longest, warmup_s ({} s)",
+                        w.min_warmup_s, self.warmup_s
+                    ),
+                ));
+            }
+            if w.min_warmup_s < 2.0 * self.massflow_bin_s {
+                return Err(Error::invalid(
+                    "warm_start.min_warmup_s",
+                    format!(
+                        "must cover at least 2 mass-flow bins ({} s) for the steadiness test",
+                        2.0 * self.massflow_bin_s
+                    ),
+                ));
+            }
+        }
         pos("sample_interval_s", self.sample_interval_s)?;
         pos("massflow_bin_s", self.massflow_bin_s)?;
         self.check_budget()?;

@@ -18,8 +18,9 @@ pub enum Error {
         #[source]
         source: std::io::Error,
     },
-    #[error("bed file {path}: {reason}")]
-    Bed { path: String, reason: String },
+    /// A bed or flowing-state file that cannot be read as one.
+    #[error("state file {path}: {reason}")]
+    StateFile { path: String, reason: String },
     /// Stopped on request (`RunOptions::cancel`) at simulated time `sim_time_s`.
     #[error("cancelled at t = {sim_time_s:.3} s")]
     Cancelled { sim_time_s: f64 },

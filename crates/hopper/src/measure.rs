@@ -358,6 +358,30 @@ impl PolarSampler {
     }
 }
 
+/// The field's precision over `r_cm` (the preset's resolved range): the RMS over the bins
+/// there of SE(v_r) relative to the centreline speed at the bin's radius (the largest |v_r|
+/// over θ at that r), so that the slow bins by the sidewalls weigh by what they add to a
+/// profile's misfit, not by their own small speed. None: no bin there has a finite SE.
+pub fn field_rel_se(bins: &[ProfileBin], r_cm: (f64, f64)) -> Option<f64> {
+    let inside = |b: &&ProfileBin| b.r_cm >= r_cm.0 && b.r_cm <= r_cm.1;
+    let mut v0: Vec<(f64, f64)> = Vec::new();
+    for b in bins.iter().filter(inside) {
+        match v0.iter_mut().find(|(r, _)| *r == b.r_cm) {
+            Some((_, v)) => *v = v.max(b.vr_cm_s.abs()),
+            None => v0.push((b.r_cm, b.vr_cm_s.abs())),
+        }
+    }
+    let (mut sum, mut n) = (0.0, 0usize);
+    for b in bins.iter().filter(inside) {
+        let centre = v0.iter().find(|(r, _)| *r == b.r_cm).map_or(0.0, |p| p.1);
+        if b.vr_se_cm_s.is_finite() && centre > 0.0 {
+            sum += (b.vr_se_cm_s / centre).powi(2);
+            n += 1;
+        }
+    }
+    (n > 0).then(|| (sum / n as f64).sqrt())
+}
+
 fn round6(v: f64) -> f64 {
     (v * 1e6).round() / 1e6
 }

@@ -8,6 +8,10 @@ use crate::case::Case;
 use crate::error::{Error, Result};
 use crate::spec::{parse_value, CaseSpec, Preset};
 
+/// Keys a spec may have that a preset's spec leaves out of its JSON (absent by default, so
+/// that the ids of the specs written before them stay the same).
+const OPTIONAL_KEYS: [&str; 2] = ["warm_start", "measure_targets"];
+
 impl CaseSpec {
     /// Builds a spec from a preset and overrides (a JSON object, e.g. parsed from TOML or
     /// `--set` pairs). Unknown keys and wrong types are errors that name the key, and so is a
@@ -28,7 +32,7 @@ impl CaseSpec {
             _ => return Err(Error::invalid("preset", "cannot serialise preset")),
         };
         for (k, v) in overrides {
-            if !base.contains_key(k) {
+            if !base.contains_key(k) && !OPTIONAL_KEYS.contains(&k.as_str()) {
                 return Err(Error::invalid_owned(k.clone(), "unknown parameter".into()));
             }
             base.insert(k.clone(), v.clone());

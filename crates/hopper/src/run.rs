@@ -10,6 +10,7 @@ use serde::{Deserialize, Serialize};
 use crate::bed::{make_bed, Bed};
 use crate::case::{Case, Steps};
 use crate::error::{Error, FailureKind, Result};
+use crate::flow::FlowState;
 use crate::geometry::Geometry;
 use crate::measure::{
     profile_csv, steady_stats, CartesianMaps, CartesianSampler, Layer, MassFlowMeter, PolarSampler,
@@ -153,7 +154,15 @@ pub struct RunResult {
     pub resolved_r_cm: (f64, f64),
     /// ṁ(t) from the opening of the orifice: (t_s, g/s).
     pub mass_flow_series: Vec<(f64, f64)>,
+    /// The warm-up (s): the spec's, or the one a warm start's data decided.
     pub warmup_s: f64,
+    /// How a warm-started case began; absent for a cold start.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub warm_start: Option<WarmStartReport>,
+    /// How long the case measured and the precision it reached (lever 2); absent in the
+    /// results of versions before it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub measurement: Option<Measurement>,
     /// Glass-wall layers (the camera's view) and the bulk between them.
     pub profile: Vec<ProfileBin>,
     pub profile_bulk: Vec<ProfileBin>,
@@ -189,40 +198,33 @@ impl RunResult {
     }
 }
 
-/// Loads the bed for `case` from `bed_dir` or makes (and files) it.
+/// Loads the bed for `case` from `bed_dir` or makes (and files) it; two workers that need the
+/// same bed at once settle it once ([`crate::cache::get_or_make`]).
 pub fn obtain_bed(case: &Case, opts: &mut RunOptions<'_>) -> Result<Bed> {
     let key = case.bed_key();
-    let path = opts
-        .bed_dir
-        .as_ref()
-        .map(|d| d.join(format!("bed-{key}.json")));
-    if let Some(p) = &path {
-        if p.exists() {
-            // A file that does not parse (cut short by a crash, from an older format) is
-            // settled again and replaced, not a failure of the case.
-            match Bed::load(p) {
-                Ok(bed) if bed.key == key => return Ok(bed),
-                Ok(_) | Err(Error::Bed { .. }) => {}
-                Err(e) => return Err(e),
+    let threads = opts.threads;
+    let progress = &mut opts.progress;
+    let mut make = || {
+        let mut cb = |t: f64, _ratio: f64| {
+            if let Some(f) = progress.as_mut() {
+                f(&Progress {
+                    phase: Phase::Filling,
+                    sim_time_s: t,
+                    fraction: 0.2 * (t / 0.5).min(0.99),
+                });
             }
-        }
-    }
-    let mut cb = |t: f64, _ratio: f64| {
-        if let Some(f) = opts.progress.as_mut() {
-            f(&Progress {
-                phase: Phase::Filling,
-                sim_time_s: t,
-                fraction: 0.2 * (t / 0.5).min(0.99),
-            });
-        }
+        };
+        make_bed(case, threads, &mut cb)
     };
-    let bed = make_bed(case, opts.threads, &mut cb)?;
-    if let (Some(p), Some(dir)) = (&path, &opts.bed_dir) {
-        std::fs::create_dir_all(dir)
-            .map_err(|e| Error::io(format!("creating {}", dir.display()), e))?;
-        bed.save(p)?;
-    }
-    Ok(bed)
+    let Some(dir) = &opts.bed_dir else {
+        return make();
+    };
+    crate::cache::get_or_make(
+        &dir.join(format!("bed-{key}.json")),
+        |p| crate::cache::remake_unreadable(Bed::load(p), |b| b.key == key),
+        make,
+        |b, p| b.save(p),
+    )
 }
 
 /// Runs one case to its result: the spec is validated here ([`Case::new`]), as it arrives
@@ -231,17 +233,99 @@ pub fn run_case(spec: &CaseSpec, opts: RunOptions<'_>) -> Result<RunResult> {
     run(&Case::new(spec.clone())?, opts)
 }
 
+/// How long a case measured and the standard errors it reached: of ṁ relative to ṁ, and of
+/// the wall-layer field over the resolved range ([`crate::measure::field_rel_se`]).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Measurement {
+    pub measured_s: f64,
+    /// Complete batches of the field's standard errors (of 10).
+    pub batches: usize,
+    /// The targets of the spec were reached before `measure_s`.
+    pub stopped_early: bool,
+    pub mass_flow_rel_se: Option<f64>,
+    pub field_rel_se: Option<f64>,
+    pub targets: Option<crate::spec::MeasureTargets>,
+}
+
+/// How a warm-started case began (issue 18, lever 1): the flowing state it took over and how
+/// its warm-up ended.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct WarmStartReport {
+    /// The flowing state ([`crate::flow::flow_key`], `flow-KEY.json` in the bed directory).
+    pub flow_key: String,
+    /// The source's friction, its discharge time and its ṁ over that discharge's second half.
+    pub source_mu: (f64, f64, f64),
+    pub source_discharge_s: f64,
+    pub source_mass_flow_g_s: f64,
+    /// The warm-up the data decided (s, between the spec's floor and `warmup_s`), and the
+    /// steadiness test where it ended ([`crate::flow::steadiness`]); `steady: false` means the
+    /// warm-up reached its cap without passing.
+    pub warmup_s: f64,
+    pub test: crate::flow::Steadiness,
+    /// The simulated time the case spent before measuring, against the cold warm-up of the
+    /// same spec (`warmup_s`): saved_s = warmup_s − warm-up decided.
+    pub saved_s: f64,
+}
+
+/// Loads the flowing state of a warm-started `case` from `bed_dir` or makes (and files) it:
+/// the source discharge ([`crate::flow::source_spec`]) run cold from the bed for its
+/// `discharge_s`. Made once per grid, under the lock of its file.
+pub fn obtain_flow(case: &Case, bed: &Bed, opts: &mut RunOptions<'_>) -> Result<FlowState> {
+    let key = crate::flow::flow_key(case.spec())?;
+    let source = Case::new(crate::flow::source_spec(case.spec())?)?;
+    let threads = opts.threads;
+    let cancel = opts.cancel;
+    let make = || -> Result<FlowState> {
+        let spec = source.spec();
+        let mut sys = build_system(&source, bed.to_particles(spec.rho_kg_m3), threads, true)?;
+        let steps = source.steps().warmup;
+        let check_every = (steps / 100).max(1);
+        let mut done = 0u64;
+        while done < steps {
+            let n = check_every.min(steps - done);
+            sys.run(n);
+            done += n;
+            check_health(&sys, sys.time(), cancel)?;
+        }
+        // ṁ over the second half of the discharge, g/s.
+        let bins = sys.flux_kg();
+        let half = &bins[bins.len() / 2..];
+        let mdot = if half.is_empty() {
+            0.0
+        } else {
+            half.iter().sum::<f64>() / (half.len() as f64 * spec.massflow_bin_s) * 1e3
+        };
+        FlowState::capture(case, &sys, steps, mdot)
+    };
+    let Some(dir) = &opts.bed_dir else {
+        return make();
+    };
+    crate::cache::get_or_make(
+        &dir.join(format!("flow-{key}.json")),
+        |p| crate::cache::remake_unreadable(FlowState::load(p), |f| f.key == key),
+        make,
+        |f, p| f.save(p),
+    )
+}
+
 /// Runs a validated case to its result.
 pub fn run(case: &Case, mut opts: RunOptions<'_>) -> Result<RunResult> {
     let (spec, d, g) = (case.spec(), case.derived(), case.geometry());
     let bed = obtain_bed(case, &mut opts)?;
-    let mut sys = build_system(case, bed.to_particles(spec.rho_kg_m3), opts.threads, true)?;
+    let flow = match &spec.warm_start {
+        Some(_) => Some(obtain_flow(case, &bed, &mut opts)?),
+        None => None,
+    };
+    let particles = match &flow {
+        Some(f) => f.to_particles(spec.rho_kg_m3),
+        None => bed.to_particles(spec.rho_kg_m3),
+    };
+    let mut sys = build_system(case, particles, opts.threads, true)?;
     let Steps {
-        warmup: warm_steps,
+        warmup: cap_steps,
         measure: meas_steps,
         sample_every,
     } = case.steps();
-    let total = warm_steps + meas_steps;
     let nbatch = FIELD_BATCHES;
     let d_mean = case.d_mean_m();
     let r_max = g.polar(g.half_width(g.height), g.height).0;
@@ -256,40 +340,115 @@ pub fn run(case: &Case, mut opts: RunOptions<'_>) -> Result<RunResult> {
     let mut cart = CartesianSampler::new(g, MAP_CELL_M);
     let (mut surf_max, mut surf_sum, mut surf_n) = (0.0f64, 0.0f64, 0u64);
     let started = Instant::now();
-    // Steps run in blocks that end at each sample of the measurement (and every ~1 % of the
-    // run for progress and checks), so the DEM loops stay inside the thread pool.
-    let check_every = (total / 100).max(1);
+    // Progress and checks about every 1 % of the longest run the spec allows.
+    let planned = cap_steps + meas_steps;
+    let check_every = (planned / 100).max(1);
+    let report = |opts: &mut RunOptions<'_>, step: u64, phase: Phase, t: f64| {
+        if let Some(f) = opts.progress.as_mut() {
+            f(&Progress {
+                phase,
+                sim_time_s: t,
+                fraction: 0.2 + 0.8 * (step as f64 / planned as f64).min(1.0),
+            });
+        }
+    };
+    // The warm-up: the spec's, or (warm start) until ṁ(t) is steady, tested at the end of
+    // each mass-flow bin from the floor on, at most the spec's.
     let mut step = 0u64;
+    let mut warm_report = None;
+    let warm_steps = match (&spec.warm_start, &flow) {
+        (Some(w), Some(f)) => {
+            let per_bin = ((spec.massflow_bin_s / d.dt).round() as u64).max(1);
+            let floor_bins = (w.min_warmup_s / spec.massflow_bin_s).round() as u64;
+            let window = (floor_bins / 2).max(1) as usize;
+            let cap_bins = cap_steps.div_ceil(per_bin).max(floor_bins);
+            let mut bins_done = 0u64;
+            let test = loop {
+                sys.run(per_bin);
+                step += per_bin;
+                bins_done += 1;
+                check_health(&sys, sys.time(), opts.cancel)?;
+                report(&mut opts, step, Phase::Warmup, sys.time());
+                if bins_done < floor_bins {
+                    continue;
+                }
+                let complete = &sys.flux_kg()[..(bins_done as usize).min(sys.flux_kg().len())];
+                let t = crate::flow::steadiness(complete, window);
+                match t {
+                    Some(t) if t.steady || bins_done >= cap_bins => break t,
+                    None if bins_done >= cap_bins => {
+                        break crate::flow::Steadiness {
+                            relative_change: 0.0,
+                            z: f64::NAN,
+                            steady: false,
+                        }
+                    }
+                    _ => {}
+                }
+            };
+            let warmup_s = bins_done as f64 * spec.massflow_bin_s;
+            warm_report = Some(WarmStartReport {
+                flow_key: f.key.clone(),
+                source_mu: (f.mu_g, f.mu_p, f.mu_w),
+                source_discharge_s: f.discharge_s,
+                source_mass_flow_g_s: f.mass_flow_g_s,
+                warmup_s,
+                test,
+                saved_s: spec.warmup_s - warmup_s,
+            });
+            step
+        }
+        _ => {
+            while step < cap_steps {
+                let target = ((step / check_every + 1) * check_every).min(cap_steps);
+                sys.run(target - step);
+                step = target;
+                check_health(&sys, sys.time(), opts.cancel)?;
+                report(&mut opts, step, Phase::Warmup, sys.time());
+            }
+            cap_steps
+        }
+    };
+    let warmup_s = warm_report.as_ref().map_or(spec.warmup_s, |w| w.warmup_s);
+    // The measurement: blocks that end at each sample (and every ~1 % of the run for
+    // progress and checks), so the DEM loops stay inside the thread pool.
+    let total = warm_steps + meas_steps;
+    let mut batches_done = 0usize;
+    let mut stopped_early = false;
     while step < total {
-        let next_sample = if step < warm_steps {
-            warm_steps + sample_every
-        } else {
-            step + sample_every - (step - warm_steps) % sample_every
-        };
+        let next_sample = step + sample_every - (step - warm_steps) % sample_every;
         let next_check = (step / check_every + 1) * check_every;
         let target = next_sample.min(next_check).min(total);
         sys.run(target - step);
         step = target;
         let t = sys.time();
-        if step > warm_steps && (step - warm_steps).is_multiple_of(sample_every) {
+        if (step - warm_steps).is_multiple_of(sample_every) {
             let batch = (((step - warm_steps) as f64 / meas_steps as f64) * nbatch as f64) as usize;
+            // A sample that opens a new batch: the batches before it are complete, and the
+            // measurement may stop here (lever 2) before this sample is taken.
+            if batch > batches_done && batch < nbatch {
+                batches_done = batch;
+                if let Some(m) = &spec.measure_targets {
+                    let measured_s = batch as f64 * spec.measure_s / nbatch as f64;
+                    if measured_s + 1e-9 >= m.min_measure_s {
+                        let p = precision(&sys, spec, warmup_s, &polar);
+                        if p.0.is_some_and(|v| v <= m.mass_flow_rel_se)
+                            && p.1.is_some_and(|v| v <= m.field_rel_se)
+                        {
+                            stopped_early = true;
+                            check_health(&sys, t, opts.cancel)?;
+                            break;
+                        }
+                    }
+                }
+            }
             let surf = sample_frame(&sys, g, d_mean, batch, &mut polar, &mut cart);
             surf_max = surf_max.max(surf);
             surf_sum += surf;
             surf_n += 1;
         }
-        check_health(&sys, t, &opts)?;
-        if let Some(f) = opts.progress.as_mut() {
-            f(&Progress {
-                phase: if step <= warm_steps {
-                    Phase::Warmup
-                } else {
-                    Phase::Measuring
-                },
-                sim_time_s: t,
-                fraction: 0.2 + 0.8 * step as f64 / total as f64,
-            });
-        }
+        check_health(&sys, t, opts.cancel)?;
+        report(&mut opts, step, Phase::Measuring, t);
     }
     let mut meter = MassFlowMeter::new(spec.massflow_bin_s);
     for (k, m) in sys.flux_kg().iter().enumerate() {
@@ -297,10 +456,11 @@ pub fn run(case: &Case, mut opts: RunOptions<'_>) -> Result<RunResult> {
     }
     let wall = started.elapsed().as_secs_f64();
     let t_end = sys.time();
+    let batches = if stopped_early { batches_done } else { nbatch };
     let series = meter.series(t_end);
     let window: Vec<f64> = series
         .iter()
-        .filter(|(t, _)| *t >= spec.warmup_s)
+        .filter(|(t, _)| *t >= warmup_s)
         .map(|(_, m)| *m)
         .collect();
     let stats = steady_stats(&window, spec.massflow_bin_s);
@@ -325,6 +485,15 @@ pub fn run(case: &Case, mut opts: RunOptions<'_>) -> Result<RunResult> {
     let walls_in_layer = 2.0;
     let bulk_layers = ((g.b - 2.0 * d_mean) / d_mean).max(1.0);
     let min_samples = MIN_BIN_SAMPLES;
+    let profile = polar.profile(Layer::Wall, min_samples, walls_in_layer);
+    let measurement = Measurement {
+        measured_s: batches as f64 * spec.measure_s / nbatch as f64,
+        batches,
+        stopped_early,
+        mass_flow_rel_se: (stats.mean > 0.0 && stats.se.is_finite()).then(|| stats.se / stats.mean),
+        field_rel_se: crate::measure::field_rel_se(&profile, spec.preset.resolved_r_cm()),
+        targets: spec.measure_targets.clone(),
+    };
     Ok(RunResult {
         simulator_version: SIMULATOR_VERSION.into(),
         spec: spec.clone(),
@@ -358,11 +527,35 @@ pub fn run(case: &Case, mut opts: RunOptions<'_>) -> Result<RunResult> {
         neighbor_rebuilds: sys.stats.rebuilds,
         resolved_r_cm: spec.preset.resolved_r_cm(),
         mass_flow_series: series,
-        warmup_s: spec.warmup_s,
-        profile: polar.profile(Layer::Wall, min_samples, walls_in_layer),
+        warmup_s,
+        warm_start: warm_report,
+        measurement: Some(measurement),
+        profile,
         profile_bulk: polar.profile(Layer::Bulk, min_samples, bulk_layers),
         maps: cart.maps(walls_in_layer),
     })
+}
+
+/// The relative standard errors of ṁ (its bins since the warm-up, by batch means) and of the
+/// wall-layer field over the preset's resolved range ([`crate::measure::field_rel_se`]), as
+/// they stand now.
+fn precision(
+    sys: &System,
+    spec: &CaseSpec,
+    warmup_s: f64,
+    polar: &PolarSampler,
+) -> (Option<f64>, Option<f64>) {
+    let bin = spec.massflow_bin_s;
+    let first = (warmup_s / bin).round() as usize;
+    let last = ((sys.time() / bin + 1e-6).floor() as usize).min(sys.flux_kg().len());
+    let mdot = sys.flux_kg().get(first..last).unwrap_or(&[]);
+    let stats = steady_stats(mdot, bin);
+    let mass = (stats.mean > 0.0 && stats.se.is_finite()).then(|| stats.se / stats.mean);
+    let field = crate::measure::field_rel_se(
+        &polar.profile(Layer::Wall, MIN_BIN_SAMPLES, 2.0),
+        spec.preset.resolved_r_cm(),
+    );
+    (mass, field)
 }
 
 /// One frame of the measurement: every mobile bead inside the hopper into the polar bins of
@@ -427,11 +620,12 @@ fn sample_frame(
 
 /// Ends a run that was cancelled or went wrong physically (non-finite state, an overlap past
 /// [`MAX_OVERLAP_OVER_D`]) at simulated time `t`.
-fn check_health(sys: &System, t: f64, opts: &RunOptions<'_>) -> Result<()> {
-    if opts
-        .cancel
-        .is_some_and(|c| c.load(std::sync::atomic::Ordering::Relaxed))
-    {
+fn check_health(
+    sys: &System,
+    t: f64,
+    cancel: Option<&std::sync::atomic::AtomicBool>,
+) -> Result<()> {
+    if cancel.is_some_and(|c| c.load(std::sync::atomic::Ordering::Relaxed)) {
         return Err(Error::Cancelled { sim_time_s: t });
     }
     if sys.stats.non_finite {

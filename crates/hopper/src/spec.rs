@@ -85,6 +85,8 @@ impl Preset {
             front_back_walls: true,
             grit: None,
             grit_d_mm: None,
+            warm_start: None,
+            measure_targets: None,
         };
         match self {
             Preset::Smoke => CaseSpec {
@@ -210,6 +212,76 @@ pub struct CaseSpec {
     pub grit: Option<u32>,
     /// Grit particle diameter, overriding the FEPA P-grade size of `grit`.
     pub grit_d_mm: Option<f64>,
+    /// Start from a flowing state instead of the bed at rest ([`WarmStart`]); absent: the
+    /// cold start every case had before (and a cold spec's JSON, so its case id, unchanged).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub warm_start: Option<WarmStart>,
+    /// Stop measuring once the standard errors reach these targets ([`MeasureTargets`]);
+    /// absent: measure the whole `measure_s`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub measure_targets: Option<MeasureTargets>,
+}
+
+/// Measure as long as needed (issue 18, lever 2): the measurement, in its ten batches of
+/// `measure_s / 10`, stops at the end of the first batch (after `min_measure_s`) where both the
+/// relative standard error of ṁ (batch means of its bins) and the field's
+/// ([`crate::measure::field_rel_se`]: the RMS over the preset's resolved bins of SE(v_r) over
+/// the centreline speed at the bin's radius) are at or below their targets; at most
+/// `measure_s`. The SEs come from the run's own trajectory, so where it stops is a function of
+/// the spec (and of nothing else: not the thread count).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MeasureTargets {
+    pub mass_flow_rel_se: f64,
+    pub field_rel_se: f64,
+    pub min_measure_s: f64,
+}
+
+/// A warm start (issue 18, lever 1): the case does not open the orifice under a bed at rest
+/// but takes over a discharge already flowing — the same spec with the friction
+/// `(mu_g, mu_p, mu_w)` (a grid's centre), run cold for `discharge_s` from the opening — and
+/// switches to its own friction. Its warm-up then lasts until its own ṁ(t) is steady by the
+/// test of [`crate::flow::steady`], at least `min_warmup_s` and at most the spec's
+/// `warmup_s`. The flowing state is a function of this spec alone (the source's friction and
+/// time are part of it, so of the case id): a case gives the same numbers whichever case of
+/// its grid ran first, and whether the state was made now or read from its file.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct WarmStart {
+    pub mu_g: f64,
+    pub mu_p: f64,
+    pub mu_w: f64,
+    /// How long the source discharge ran from the opening of the orifice, s.
+    pub discharge_s: f64,
+    /// Shortest warm-up after the switch to the case's own friction, s.
+    pub min_warmup_s: f64,
+}
+
+impl WarmStart {
+    /// The warm start of `spec` from the friction `(mu_g, mu_p, mu_w)`: the source runs as
+    /// long as the spec's cold warm-up (`warmup_s`, the time a discharge from rest takes to
+    /// become steady), and the case warms up for at least [`WarmStart::default_min_warmup_s`].
+    pub fn from_centre(spec: &CaseSpec, mu: (f64, f64, f64)) -> Self {
+        WarmStart {
+            mu_g: mu.0,
+            mu_p: mu.1,
+            mu_w: mu.2,
+            discharge_s: spec.warmup_s,
+            min_warmup_s: Self::default_min_warmup_s(spec),
+        }
+    }
+
+    /// The floor of the data-decided warm-up: 0.15 s (0.1 s for the smoke preset's shorter
+    /// runs), the time a bead near the orifice takes to cross the field's first centimetres
+    /// at the exit speed; never above the cold warm-up.
+    pub fn default_min_warmup_s(spec: &CaseSpec) -> f64 {
+        let floor: f64 = if spec.preset == Preset::Smoke {
+            0.1
+        } else {
+            0.15
+        };
+        floor.min(spec.warmup_s)
+    }
 }
 
 /// Mean particle diameter (mm) of FEPA P-grade sandpaper, by grit number.

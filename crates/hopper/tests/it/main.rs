@@ -4,3 +4,4 @@
 
 mod hopper;
 mod recycling;
+mod warm;

@@ -47,6 +47,10 @@ pub struct CalibrateArgs {
     /// No progress bar.
     #[arg(long)]
     pub quiet: bool,
+    /// Start every case from the bed at rest, not from the grid centre's flowing state (the
+    /// job option `"warm_start": false`).
+    #[arg(long)]
+    pub cold: bool,
     #[command(flatten)]
     pub service: ServiceArgs,
 }
@@ -100,6 +104,9 @@ fn build_request(args: &CalibrateArgs) -> anyhow::Result<calib::JobRequest> {
     }
     if args.seed.is_some() {
         req.seed = args.seed;
+    }
+    if args.cold {
+        req.warm_start = Some(false);
     }
     Ok(req)
 }

@@ -372,6 +372,9 @@ fn child_request(
     };
     overrides.remove("preset");
     overrides.remove("seed");
+    // The parent's warm start came from the parent's grid centre; the recalibration grid
+    // warm-starts (or not, as the parent did) from its own.
+    overrides.remove("warm_start");
     overrides.extend(extra);
     let mut grid = grid;
     if grid.is_empty() {
@@ -392,5 +395,6 @@ fn child_request(
         seed: Some(best.seed),
         ranking: parent.ranking.clone(),
         max_attempts: parent.max_attempts,
+        warm_start: parent.warm_start,
     })
 }
