@@ -751,6 +751,16 @@ components:
             own mass flow is steady (at least 0.15 s, 0.1 s for smoke, at most warmup_s). The
             case spec's warm_start key (source friction, discharge_s, min_warmup_s) records it
             and is part of the case id. Ignored when overrides give a warm_start.
+        adaptive:
+          type: [boolean, "null"]
+          default: true
+          description: >-
+            Measure each case until the relative standard error of its mass flow is at most
+            0.5 % and that of its front-layer field over the preset's resolved range at most
+            0.8 % (checked at the end of each tenth of measure_s, from half of it on), at most
+            measure_s. The case spec's measure_targets key (mass_flow_rel_se, field_rel_se,
+            min_measure_s) records it; a result's measurement object reports the time measured
+            and the standard errors reached. Ignored when overrides give measure_targets.
     CaseState:
       type: string
       enum: [queued, running, done, failed, cancelled]

@@ -133,6 +133,10 @@ pub fn plan(req: &JobRequest, max_cases: usize) -> Result<JobPlan> {
         && !req.overrides.contains_key("warm_start")
         && !grid.contains_key("warm_start");
     req.warm_start = Some(warm);
+    let adaptive = req.adaptive.unwrap_or(true)
+        && !req.overrides.contains_key("measure_targets")
+        && !grid.contains_key("measure_targets");
+    req.adaptive = Some(adaptive);
     let centre = grid_centre(&grid, &base_spec);
 
     let axes: Vec<(&String, &Vec<Value>)> = grid.iter().collect();
@@ -165,8 +169,8 @@ pub fn plan(req: &JobRequest, max_cases: usize) -> Result<JobPlan> {
                 Invalid::new(format!("grid.{field}"), reason)
             }
         })?;
-        let spec = if warm {
-            warm_started(spec, centre)?
+        let spec = if warm || adaptive {
+            with_start_and_targets(spec, warm.then_some(centre), adaptive)?
         } else {
             spec
         };
@@ -256,17 +260,33 @@ pub fn grid_centre(
     )
 }
 
-/// `spec` warm-started from the grid's `centre` ([`hopper::WarmStart::from_centre`]),
-/// validated again (the floor must fit the spec's warm-up and mass-flow bins).
-fn warm_started(mut spec: CaseSpec, centre: (f64, f64, f64)) -> Result<CaseSpec> {
-    spec.warm_start = Some(hopper::WarmStart::from_centre(&spec, centre));
+/// `spec` warm-started from the grid's `centre` ([`hopper::WarmStart::from_centre`]) and
+/// with the default measurement targets ([`hopper::MeasureTargets::default_for`]), validated
+/// again (the warm-up's floor must fit the spec's warm-up and mass-flow bins); an error names
+/// the job option to turn off.
+fn with_start_and_targets(
+    mut spec: CaseSpec,
+    centre: Option<(f64, f64, f64)>,
+    adaptive: bool,
+) -> Result<CaseSpec> {
+    if let Some(c) = centre {
+        spec.warm_start = Some(hopper::WarmStart::from_centre(&spec, c));
+    }
+    if adaptive {
+        spec.measure_targets = Some(hopper::MeasureTargets::default_for(&spec));
+    }
     hopper::Case::new(spec)
         .map(hopper::Case::into_spec)
         .map_err(|e| {
             let Invalid { field, reason } = hopper_invalid("", e);
+            let option = if field.starts_with("measure_targets") {
+                "adaptive"
+            } else {
+                "warm_start"
+            };
             Invalid::new(
-                "warm_start",
-                format!("{field}: {reason} (give \"warm_start\": false for cold starts)"),
+                option,
+                format!("{field}: {reason} (give \"{option}\": false to turn it off)"),
             )
         })
 }

@@ -145,6 +145,11 @@ pub struct JobRequest {
     /// `warm_start` of its own.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub warm_start: Option<bool>,
+    /// Measure each case only as long as its standard errors need (issue 18;
+    /// [`hopper::MeasureTargets::default_for`]), at most `measure_s`. Default true; ignored
+    /// when `overrides` give `measure_targets` of their own.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub adaptive: Option<bool>,
 }
 
 /// The paper's 27-case grid.

@@ -141,3 +141,64 @@ fn evaluate_measured_against_itself() {
     assert!(o.vr_rmse_cm_s.expect("rmse") < 1e-9, "{o:?}");
     assert!(o.n_bins.expect("bins") > 0);
 }
+
+/// Issue 18: a job warm-starts every case from its grid's centre (the middle value of each
+/// friction axis, the base spec's off the grid) and measures to the default targets, unless
+/// told not to; the spec records both, so a cold or full-length case keeps its own id.
+#[test]
+fn cases_warm_start_from_the_grid_centre_and_measure_to_targets_by_default() {
+    let p = plan(&JobRequest::default(), 1000).expect("plan");
+    assert_eq!(p.request.warm_start, Some(true));
+    assert_eq!(p.request.adaptive, Some(true));
+    for c in &p.cases {
+        let w = c.spec.warm_start.as_ref().expect("warm start");
+        assert_eq!((w.mu_g, w.mu_p, w.mu_w), (0.15, 0.5, 0.5));
+        assert_eq!(w.discharge_s, c.spec.warmup_s);
+        assert_eq!(w.min_warmup_s, 0.15);
+        let m = c.spec.measure_targets.as_ref().expect("targets");
+        assert_eq!(m, &hopper::MeasureTargets::default_for(&c.spec));
+    }
+    // Two axes, one value each off the grid: the middle of [0.2, 0.4, 0.3, 0.1] is 0.2.
+    let r = req(serde_json::json!({"preset": "smoke",
+        "grid": {"mu_p": [0.2, 0.4, 0.3, 0.1], "seed": [1, 2]}}));
+    let p = plan(&r, 1000).expect("plan");
+    let w = p.cases[0].spec.warm_start.as_ref().expect("warm start");
+    assert_eq!((w.mu_g, w.mu_p, w.mu_w), (0.15, 0.2, 0.4));
+    assert_eq!(w.min_warmup_s, 0.1);
+    // Turned off: the cold, full-length specs of before, with their ids.
+    let off = req(serde_json::json!({"warm_start": false, "adaptive": false}));
+    let p_off = plan(&off, 1000).expect("plan");
+    let before = plan(&JobRequest::default(), 1000).expect("plan");
+    for (a, b) in p_off.cases.iter().zip(&before.cases) {
+        assert!(a.spec.warm_start.is_none() && a.spec.measure_targets.is_none());
+        assert_ne!(a.id, b.id);
+        let mut cold = b.spec.clone();
+        cold.warm_start = None;
+        cold.measure_targets = None;
+        assert_eq!(a.id, case_id(&cold));
+    }
+    // A warm start in the overrides is the job's own.
+    let own = req(
+        serde_json::json!({"overrides": {"warm_start": {"mu_g": 0.1, "mu_p": 0.4,
+        "mu_w": 0.4, "discharge_s": 0.3, "min_warmup_s": 0.2}}}),
+    );
+    let p = plan(&own, 1000).expect("plan");
+    assert_eq!(p.request.warm_start, Some(false));
+    assert_eq!(
+        p.cases[5].spec.warm_start.as_ref().map(|w| w.mu_p),
+        Some(0.4)
+    );
+}
+
+/// A preset whose warm-up is shorter than the warm start's floor cannot warm-start: the error
+/// names the job option that turns it off.
+#[test]
+fn a_warm_start_that_does_not_fit_names_the_option() {
+    let r = req(
+        serde_json::json!({"preset": "smoke", "overrides": {"massflow_bin_s": 0.06},
+        "grid": {"mu_p": [0.4]}}),
+    );
+    let e = plan(&r, 1000).expect_err("the floor covers fewer than 2 bins");
+    assert_eq!(e.field, "warm_start");
+    assert!(e.reason.contains("\"warm_start\": false"), "{}", e.reason);
+}

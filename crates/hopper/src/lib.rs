@@ -22,7 +22,7 @@ pub mod system;
 pub use case::Case;
 pub use error::{Error, FailureKind, Result};
 pub use run::{run, run_case, Phase, Progress, RunOptions, RunResult};
-pub use spec::{CaseSpec, Preset, WarmStart, SIMULATOR_VERSION};
+pub use spec::{CaseSpec, MeasureTargets, Preset, WarmStart, SIMULATOR_VERSION};
 
 /// SHA-256 of `s`, in hex: case ids and bed keys.
 pub fn hash_hex(s: &str) -> String {

@@ -237,6 +237,20 @@ pub struct MeasureTargets {
     pub min_measure_s: f64,
 }
 
+impl MeasureTargets {
+    /// The targets a calibration job sets unless told otherwise: SE(ṁ) at 0.5 % of ṁ (a tenth
+    /// of the ranking's 5 % ṁ tolerance) and the field's at 0.8 % (the full 1 s of `quick`
+    /// reaches 0.4–0.6 %, and the field's spread over the paper's grid is 2–10 %), after at
+    /// least half of `measure_s`.
+    pub fn default_for(spec: &CaseSpec) -> Self {
+        MeasureTargets {
+            mass_flow_rel_se: 0.005,
+            field_rel_se: 0.008,
+            min_measure_s: 0.5 * spec.measure_s,
+        }
+    }
+}
+
 /// A warm start (issue 18, lever 1): the case does not open the orifice under a bed at rest
 /// but takes over a discharge already flowing — the same spec with the friction
 /// `(mu_g, mu_p, mu_w)` (a grid's centre), run cold for `discharge_s` from the opening — and

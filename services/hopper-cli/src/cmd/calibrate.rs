@@ -51,6 +51,10 @@ pub struct CalibrateArgs {
     /// job option `"warm_start": false`).
     #[arg(long)]
     pub cold: bool,
+    /// Measure every case for the whole `measure_s`, not only until its standard errors reach
+    /// the default targets (the job option `"adaptive": false`).
+    #[arg(long)]
+    pub full: bool,
     #[command(flatten)]
     pub service: ServiceArgs,
 }
@@ -107,6 +111,9 @@ fn build_request(args: &CalibrateArgs) -> anyhow::Result<calib::JobRequest> {
     }
     if args.cold {
         req.warm_start = Some(false);
+    }
+    if args.full {
+        req.adaptive = Some(false);
     }
     Ok(req)
 }

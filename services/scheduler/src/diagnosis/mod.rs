@@ -375,6 +375,7 @@ fn child_request(
     // The parent's warm start came from the parent's grid centre; the recalibration grid
     // warm-starts (or not, as the parent did) from its own.
     overrides.remove("warm_start");
+    overrides.remove("measure_targets");
     overrides.extend(extra);
     let mut grid = grid;
     if grid.is_empty() {
@@ -396,5 +397,6 @@ fn child_request(
         ranking: parent.ranking.clone(),
         max_attempts: parent.max_attempts,
         warm_start: parent.warm_start,
+        adaptive: parent.adaptive,
     })
 }
