@@ -185,6 +185,7 @@ pub fn plan(req: &JobRequest, max_cases: usize) -> Result<JobPlan> {
         }
         cases.push(CasePlan { id, spec, params });
     }
+    cold_where_a_source_serves_few(&mut cases);
 
     // Measured data.
     let m = req.measured.clone();
@@ -258,6 +259,28 @@ pub fn grid_centre(
         mid("mu_p", base.mu_p),
         mid("mu_w", base.mu_w),
     )
+}
+
+/// Fewest cases a source discharge must serve for a warm start to pay: it costs its
+/// `discharge_s` (the cold warm-up) once and saves `warmup_s − min_warmup_s` per case (0.35 s
+/// of 0.5 s for `quick`), so one or two cases gain nothing or lose.
+pub const MIN_CASES_PER_SOURCE: usize = 3;
+
+/// Cases whose flowing state would serve fewer than [`MIN_CASES_PER_SOURCE`] cases of the
+/// job (a grid over the seed, a one-case job) start cold instead; their specs say so, and
+/// their ids are those of cold cases.
+fn cold_where_a_source_serves_few(cases: &mut [CasePlan]) {
+    let key = |c: &CasePlan| hopper::flow::flow_key(&c.spec).ok();
+    let mut count = std::collections::HashMap::<String, usize>::new();
+    for k in cases.iter().filter_map(key) {
+        *count.entry(k).or_default() += 1;
+    }
+    for c in cases.iter_mut() {
+        if key(c).is_some_and(|k| count[&k] < MIN_CASES_PER_SOURCE) {
+            c.spec.warm_start = None;
+            c.id = case_id(&c.spec);
+        }
+    }
 }
 
 /// `spec` warm-started from the grid's `centre` ([`hopper::WarmStart::from_centre`]) and

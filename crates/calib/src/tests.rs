@@ -158,13 +158,26 @@ fn cases_warm_start_from_the_grid_centre_and_measure_to_targets_by_default() {
         let m = c.spec.measure_targets.as_ref().expect("targets");
         assert_eq!(m, &hopper::MeasureTargets::default_for(&c.spec));
     }
-    // Two axes, one value each off the grid: the middle of [0.2, 0.4, 0.3, 0.1] is 0.2.
+    // Two axes, one value each off the grid: the middle of [0.2, 0.4, 0.3, 0.1] is 0.2; each
+    // seed has its own source, serving four cases.
     let r = req(serde_json::json!({"preset": "smoke",
         "grid": {"mu_p": [0.2, 0.4, 0.3, 0.1], "seed": [1, 2]}}));
     let p = plan(&r, 1000).expect("plan");
     let w = p.cases[0].spec.warm_start.as_ref().expect("warm start");
     assert_eq!((w.mu_g, w.mu_p, w.mu_w), (0.15, 0.2, 0.4));
     assert_eq!(w.min_warmup_s, 0.1);
+    let keys: std::collections::HashSet<_> = p
+        .cases
+        .iter()
+        .map(|c| hopper::flow::flow_key(&c.spec).expect("key"))
+        .collect();
+    assert_eq!(keys.len(), 2);
+    // A source that would serve two cases only (two seeds × one friction each): cold starts.
+    let r = req(serde_json::json!({"preset": "smoke",
+        "grid": {"mu_p": [0.4, 0.5], "seed": [1, 2, 3]}}));
+    let p = plan(&r, 1000).expect("plan");
+    assert!(p.cases.iter().all(|c| c.spec.warm_start.is_none()));
+    assert!(p.cases.iter().all(|c| c.id == case_id(&c.spec)));
     // Turned off: the cold, full-length specs of before, with their ids.
     let off = req(serde_json::json!({"warm_start": false, "adaptive": false}));
     let p_off = plan(&off, 1000).expect("plan");
