@@ -121,8 +121,8 @@ fn warm_start_of(spec: &CaseSpec) -> Result<&crate::spec::WarmStart> {
 }
 
 /// The source discharge of a warm-started spec: the same spec with the warm start's friction,
-/// started cold. Its warm-up is the discharge's time (what the source runs), its measurement
-/// the spec's (unused: the source is not measured).
+/// started cold. Its warm-up is the discharge's time (what the source runs); its measurement
+/// (the spec's length, no targets) is unused: the source is not measured.
 pub fn source_spec(spec: &CaseSpec) -> Result<CaseSpec> {
     let w = warm_start_of(spec)?;
     let mut s = spec.clone();
@@ -131,6 +131,7 @@ pub fn source_spec(spec: &CaseSpec) -> Result<CaseSpec> {
     s.mu_w = w.mu_w;
     s.warmup_s = w.discharge_s;
     s.warm_start = None;
+    s.measure_targets = None;
     Ok(s)
 }
 
@@ -163,6 +164,18 @@ pub struct Steadiness {
     pub steady: bool,
 }
 
+impl Steadiness {
+    /// No answer (fewer complete bins than two windows): not steady. `z` is the largest
+    /// double, not infinity, so that the result stays valid JSON.
+    pub fn unknown() -> Self {
+        Steadiness {
+            relative_change: 0.0,
+            z: f64::MAX,
+            steady: false,
+        }
+    }
+}
+
 /// Largest |Δ|/SE between the two windows of [`steadiness`] that counts as steady.
 pub const STEADY_Z: f64 = 2.0;
 
@@ -186,12 +199,14 @@ pub fn steadiness(bins: &[f64], window: usize) -> Option<Steadiness> {
     let ((ma, va), (mb, vb)) = (stats(a), stats(b));
     let se = (va + vb).sqrt();
     let diff = (mb - ma).abs();
+    // Without scatter, any difference is a drift (the largest double, not infinity: the
+    // result stays valid JSON).
     let z = if se > 0.0 {
         diff / se
     } else if diff == 0.0 {
         0.0
     } else {
-        f64::INFINITY
+        f64::MAX
     };
     Some(Steadiness {
         relative_change: if ma > 0.0 { mb / ma - 1.0 } else { 0.0 },
@@ -221,6 +236,7 @@ mod tests {
         let mut c = warm(0.4);
         c.measure_s = 0.5;
         c.mu_g = 0.05;
+        c.measure_targets = Some(crate::spec::MeasureTargets::default_for(&c));
         assert_eq!(flow_key(&a).expect("key"), flow_key(&c).expect("key"));
         let mut d = warm(0.4);
         if let Some(w) = d.warm_start.as_mut() {

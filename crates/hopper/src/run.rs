@@ -343,60 +343,15 @@ pub fn run(case: &Case, mut opts: RunOptions<'_>) -> Result<RunResult> {
     // Progress and checks about every 1 % of the longest run the spec allows.
     let planned = cap_steps + meas_steps;
     let check_every = (planned / 100).max(1);
-    let report = |opts: &mut RunOptions<'_>, step: u64, phase: Phase, t: f64| {
-        if let Some(f) = opts.progress.as_mut() {
-            f(&Progress {
-                phase,
-                sim_time_s: t,
-                fraction: 0.2 + 0.8 * (step as f64 / planned as f64).min(1.0),
-            });
-        }
-    };
-    // The warm-up: the spec's, or (warm start) until ṁ(t) is steady, tested at the end of
-    // each mass-flow bin from the floor on, at most the spec's.
+    let report = Reporter { planned };
+    // The warm-up: the spec's, or (warm start) until ṁ(t) is steady.
     let mut step = 0u64;
     let mut warm_report = None;
-    let warm_steps = match (&spec.warm_start, &flow) {
+    match (&spec.warm_start, &flow) {
         (Some(w), Some(f)) => {
-            let per_bin = ((spec.massflow_bin_s / d.dt).round() as u64).max(1);
-            let floor_bins = (w.min_warmup_s / spec.massflow_bin_s).round() as u64;
-            let window = (floor_bins / 2).max(1) as usize;
-            let cap_bins = cap_steps.div_ceil(per_bin).max(floor_bins);
-            let mut bins_done = 0u64;
-            let test = loop {
-                sys.run(per_bin);
-                step += per_bin;
-                bins_done += 1;
-                check_health(&sys, sys.time(), opts.cancel)?;
-                report(&mut opts, step, Phase::Warmup, sys.time());
-                if bins_done < floor_bins {
-                    continue;
-                }
-                let complete = &sys.flux_kg()[..(bins_done as usize).min(sys.flux_kg().len())];
-                let t = crate::flow::steadiness(complete, window);
-                match t {
-                    Some(t) if t.steady || bins_done >= cap_bins => break t,
-                    None if bins_done >= cap_bins => {
-                        break crate::flow::Steadiness {
-                            relative_change: 0.0,
-                            z: f64::NAN,
-                            steady: false,
-                        }
-                    }
-                    _ => {}
-                }
-            };
-            let warmup_s = bins_done as f64 * spec.massflow_bin_s;
-            warm_report = Some(WarmStartReport {
-                flow_key: f.key.clone(),
-                source_mu: (f.mu_g, f.mu_p, f.mu_w),
-                source_discharge_s: f.discharge_s,
-                source_mass_flow_g_s: f.mass_flow_g_s,
-                warmup_s,
-                test,
-                saved_s: spec.warmup_s - warmup_s,
-            });
-            step
+            let (steps, r) = warm_up(&mut sys, case, w, f, &mut opts, &report)?;
+            step = steps;
+            warm_report = Some(r);
         }
         _ => {
             while step < cap_steps {
@@ -404,11 +359,11 @@ pub fn run(case: &Case, mut opts: RunOptions<'_>) -> Result<RunResult> {
                 sys.run(target - step);
                 step = target;
                 check_health(&sys, sys.time(), opts.cancel)?;
-                report(&mut opts, step, Phase::Warmup, sys.time());
+                report.at(&mut opts, step, Phase::Warmup, sys.time());
             }
-            cap_steps
         }
-    };
+    }
+    let warm_steps = step;
     let warmup_s = warm_report.as_ref().map_or(spec.warmup_s, |w| w.warmup_s);
     // The measurement: blocks that end at each sample (and every ~1 % of the run for
     // progress and checks), so the DEM loops stay inside the thread pool.
@@ -448,7 +403,7 @@ pub fn run(case: &Case, mut opts: RunOptions<'_>) -> Result<RunResult> {
             surf_n += 1;
         }
         check_health(&sys, t, opts.cancel)?;
-        report(&mut opts, step, Phase::Measuring, t);
+        report.at(&mut opts, step, Phase::Measuring, t);
     }
     let mut meter = MassFlowMeter::new(spec.massflow_bin_s);
     for (k, m) in sys.flux_kg().iter().enumerate() {
@@ -534,6 +489,76 @@ pub fn run(case: &Case, mut opts: RunOptions<'_>) -> Result<RunResult> {
         profile_bulk: polar.profile(Layer::Bulk, min_samples, bulk_layers),
         maps: cart.maps(walls_in_layer),
     })
+}
+
+/// Progress of a run as a fraction of the longest run its spec allows (`planned` steps; the
+/// filling counts as the first 20 %).
+struct Reporter {
+    planned: u64,
+}
+
+impl Reporter {
+    fn at(&self, opts: &mut RunOptions<'_>, step: u64, phase: Phase, t: f64) {
+        if let Some(f) = opts.progress.as_mut() {
+            f(&Progress {
+                phase,
+                sim_time_s: t,
+                fraction: 0.2 + 0.8 * (step as f64 / self.planned as f64).min(1.0),
+            });
+        }
+    }
+}
+
+/// The warm-up of a warm-started case (lever 1): whole mass-flow bins until ṁ(t) is steady by
+/// [`crate::flow::steadiness`] over two windows of half the floor, tested at the end of each
+/// bin from the floor (`min_warmup_s`) on, at most the spec's `warmup_s`. Returns the steps it
+/// took and its report.
+fn warm_up(
+    sys: &mut System,
+    case: &Case,
+    w: &crate::spec::WarmStart,
+    flow: &FlowState,
+    opts: &mut RunOptions<'_>,
+    report: &Reporter,
+) -> Result<(u64, WarmStartReport)> {
+    let (spec, d) = (case.spec(), case.derived());
+    let per_bin = ((spec.massflow_bin_s / d.dt).round() as u64).max(1);
+    // At least 2 bins (validated), so two windows of at least one bin fit in the floor.
+    let floor_bins = ((w.min_warmup_s / spec.massflow_bin_s).round() as u64).max(2);
+    let window = (floor_bins / 2) as usize;
+    let cap_bins = case.steps().warmup.div_ceil(per_bin).max(floor_bins);
+    let (mut step, mut bins) = (0u64, 0u64);
+    let test = loop {
+        sys.run(per_bin);
+        step += per_bin;
+        bins += 1;
+        check_health(sys, sys.time(), opts.cancel)?;
+        report.at(opts, step, Phase::Warmup, sys.time());
+        if bins < floor_bins {
+            continue;
+        }
+        let flux = sys.flux_kg();
+        let complete = &flux[..(bins as usize).min(flux.len())];
+        match crate::flow::steadiness(complete, window) {
+            Some(t) if t.steady || bins >= cap_bins => break t,
+            // Fewer complete bins than two windows (no flux yet in the last ones): not steady.
+            None if bins >= cap_bins => break crate::flow::Steadiness::unknown(),
+            _ => {}
+        }
+    };
+    let warmup_s = bins as f64 * spec.massflow_bin_s;
+    Ok((
+        step,
+        WarmStartReport {
+            flow_key: flow.key.clone(),
+            source_mu: (flow.mu_g, flow.mu_p, flow.mu_w),
+            source_discharge_s: flow.discharge_s,
+            source_mass_flow_g_s: flow.mass_flow_g_s,
+            warmup_s,
+            test,
+            saved_s: spec.warmup_s - warmup_s,
+        },
+    ))
 }
 
 /// The relative standard errors of ṁ (its bins since the warm-up, by batch means) and of the
