@@ -697,10 +697,10 @@ components:
     JobRequest:
       type: object
       additionalProperties: false
-      description: Every field is optional; the empty job is the paper's 27 cases at the quick preset on the bundled data.
+      description: Every field is optional; the empty job is the paper's 27 cases at the standard preset on the bundled data.
       properties:
         name: {type: [string, "null"]}
-        preset: {type: [string, "null"], enum: [smoke, quick, standard, paper, null], default: quick}
+        preset: {type: [string, "null"], enum: [smoke, quick, standard, paper, null], default: standard}
         system:
           type: object
           additionalProperties: false

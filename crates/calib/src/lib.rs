@@ -19,8 +19,10 @@ use serde::Serialize;
 
 /// The bundled dataset id, the default measured data.
 pub const DEFAULT_DATASET: &str = "gs15-d25-smooth";
-/// The preset a job runs at unless it says otherwise.
-pub const DEFAULT_PRESET: &str = "quick";
+/// The preset a job runs at unless it says otherwise: `standard`, the hopper that resolves the
+/// field the paper compares (r up to 9 cm), since warm starts and adaptive measuring brought
+/// its 27 cases within an hour on two cores (issue 18).
+pub const DEFAULT_PRESET: &str = "standard";
 /// Default cap on the cases of one job (the API may configure another).
 pub const DEFAULT_MAX_CASES: usize = 1000;
 pub const DEFAULT_MAX_ATTEMPTS: u32 = 3;

@@ -14,7 +14,7 @@ fn default_job_is_the_papers_27_cases() {
     let p = plan(&JobRequest::default(), 1000).expect("plan");
     assert_eq!(p.cases.len(), 27);
     assert_eq!(p.measured_mass_flow_g_s, 229.0);
-    assert_eq!(p.preset, Preset::Quick);
+    assert_eq!(p.preset, Preset::Standard);
     assert_eq!(p.cases[0].params["mu_g"], 0.10);
     assert_eq!(p.cases[26].params["mu_w"], 0.6);
     let ids: std::collections::HashSet<_> = p.cases.iter().map(|c| c.id.clone()).collect();
