@@ -255,6 +255,29 @@ paths:
         "403": {$ref: "#/components/responses/Error"}
         "421": {$ref: "#/components/responses/Error"}
         "503": {$ref: "#/components/responses/Error"}
+  /v1/jobs/{id}/posterior:
+    parameters:
+      - {name: id, in: path, required: true, schema: {type: string}}
+    get:
+      summary: The posterior over the job's parameters, through Gaussian-process surrogates of its objectives
+      description: >
+        Surrogates of the relative ṁ error and of ln χ²/dof over the box the grid spans (each
+        case's own SEs as observation noise); a uniform prior on the box; the measured ṁ with
+        relative SD refine.mass_flow_rel_sd (default half the tolerance) and the field's χ²
+        scaled by the Birge ratio; sampled by an affine-invariant ensemble. Works for any job
+        with three or more cases with results (partial while it runs).
+      responses:
+        "200":
+          description: Posterior
+          content:
+            application/json:
+              schema: {$ref: "#/components/schemas/Posterior"}
+        "404": {$ref: "#/components/responses/Error"}
+        "409": {$ref: "#/components/responses/Error"}
+        "401": {$ref: "#/components/responses/Error"}
+        "403": {$ref: "#/components/responses/Error"}
+        "421": {$ref: "#/components/responses/Error"}
+        "503": {$ref: "#/components/responses/Error"}
   /v1/jobs/{id}/diagnosis:
     parameters:
       - {name: id, in: path, required: true, schema: {type: string}}
@@ -761,6 +784,88 @@ components:
             measure_s. The case spec's measure_targets key (mass_flow_rel_se, field_rel_se,
             min_measure_s) records it; a result's measurement object reports the time measured
             and the standard errors reached. Ignored when overrides give measure_targets.
+        refine:
+          description: >-
+            After the grid, propose and run new cases between its points (every axis of two or
+            more numbers whose parameter takes a fraction spans the box; other axes are held at
+            the best case's value), in rounds of `batch` cases, until `budget` cases or
+            convergence. The rule follows the paper's two stages: while no case meets the ṁ
+            tolerance, the probability of meeting it; then the expected improvement of
+            ln χ²/dof times that probability, a batch by the kriging believer. Refined cases
+            are ordinary cases, ranked with the grid's and marked `refined` with their `round`.
+          oneOf:
+            - type: "null"
+            - type: object
+              additionalProperties: false
+              properties:
+                budget: {type: integer, minimum: 0, maximum: 200, default: 0, description: most cases refinement adds}
+                batch: {type: [integer, "null"], minimum: 1, maximum: 64, description: cases per round (default the server's free workers)}
+                min_improvement: {type: number, exclusiveMinimum: 0, default: 0.01, description: converged when the best expected improvement of ln χ²/dof falls below this}
+                min_distance: {type: number, minimum: 0, maximum: 0.5, default: 0.05, description: no new case closer than this to another, in box widths}
+                mass_flow_rel_sd: {type: [number, "null"], exclusiveMinimum: 0, exclusiveMaximum: 1, description: relative SD of the measured ṁ in the posterior (default half the ranking tolerance)}
+    Posterior:
+      type: object
+      required: [parameters, posterior, cases, convergence, surrogates]
+      properties:
+        parameters: {type: array, items: {type: string}, description: the axes of the box, in order}
+        held: {type: array, items: {type: string}, description: grid axes not refined (discrete or single-valued)}
+        posterior:
+          type: object
+          properties:
+            marginals:
+              type: array
+              items:
+                type: object
+                properties:
+                  name: {type: string}
+                  mean: {type: number}
+                  sd: {type: number}
+                  median: {type: number}
+                  ci68: {type: array, items: {type: number}, minItems: 2, maxItems: 2}
+                  ci95: {type: array, items: {type: number}, minItems: 2, maxItems: 2}
+                  prior: {type: array, items: {type: number}, minItems: 2, maxItems: 2}
+            correlation: {type: array, items: {type: array, items: {type: number}}}
+            directions:
+              type: array
+              description: principal directions on the unit box, least pinned first
+              items:
+                type: object
+                properties:
+                  vector: {type: array, items: {type: number}}
+                  label: {type: string}
+                  sd_ratio: {type: number, description: posterior SD along it over the prior's}
+                  verdict: {type: string, enum: [pinned, weakly pinned, not pinned]}
+            map: {type: array, items: {type: number}}
+            log_density_95: {type: number}
+            acceptance: {type: number}
+            n_samples: {type: integer}
+            samples: {type: array, items: {type: array, items: {type: number}}}
+            likelihood: {type: object}
+        cases:
+          type: array
+          items:
+            type: object
+            properties:
+              case_id: {type: string}
+              params: {type: object}
+              refined: {type: boolean}
+              round: {type: integer}
+              within_tolerance: {type: [boolean, "null"]}
+              chi2_per_dof: {type: [number, "null"]}
+              inside_95: {type: boolean}
+        grid_cases_inside_95: {type: integer}
+        refined_cases: {type: integer}
+        best: {oneOf: [{type: "null"}, {$ref: "#/components/schemas/RankEntry"}]}
+        surrogates: {type: object}
+        convergence:
+          type: array
+          items:
+            type: object
+            properties:
+              cases: {type: integer}
+              best_chi2_per_dof: {type: [number, "null"]}
+              best_mass_flow_rel_err: {type: number}
+        method: {type: string}
     CaseState:
       type: string
       enum: [queued, running, done, failed, cancelled]
@@ -897,6 +1002,8 @@ components:
         mu_p: {type: number}
         mu_w: {type: number}
         params: {type: object}
+        refined: {type: boolean, description: added by refinement}
+        round: {type: integer, description: 0 for the grid, k for the k-th refinement round}
         mass_flow_g_s: {type: [number, "null"]}
         mass_flow_rel_err: {type: [number, "null"]}
         within_tolerance: {type: [boolean, "null"]}
@@ -1071,3 +1178,11 @@ components:
         entries:
           type: array
           items: {$ref: "#/components/schemas/RankEntry"}
+        refinement:
+          type: object
+          description: how refinement ended (jobs that asked for it)
+          properties:
+            rounds: {type: integer}
+            cases: {type: integer}
+            budget: {type: integer}
+            reason: {type: string}

@@ -7,11 +7,15 @@
 mod objectives;
 mod plan;
 mod ranking;
+mod refine;
+mod refine_options;
 mod request;
 
 pub use objectives::*;
 pub use plan::*;
 pub use ranking::*;
+pub use refine::*;
+pub use refine_options::*;
 pub use request::*;
 pub use wire::json::{integer, object};
 

@@ -35,6 +35,10 @@ pub struct Objectives {
     /// RMSE over the mean measured v_r of the compared bins.
     pub vr_rel_rmse: Option<f64>,
     pub chi2_per_dof: Option<f64>,
+    /// The standard error of `chi2_per_dof` from the model's own noise
+    /// (`profile::compare::Comparison::chi2_per_dof_se`); absent in objectives stored before it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub chi2_per_dof_se: Option<f64>,
     /// |Δṁ/ṁ| / tolerance + relative RMSE / field tolerance.
     pub score: Option<f64>,
     /// Why the field was not compared (no common bins, …).
@@ -194,6 +198,7 @@ pub fn evaluate(
             o.vr_rmse_cm_s = Some(c.vr_rmse_cm_s);
             o.vr_rel_rmse = rel_rmse;
             o.chi2_per_dof = c.chi2_per_dof;
+            o.chi2_per_dof_se = c.chi2_per_dof_se;
             o.score =
                 rel_rmse.map(|f| rel.abs() / opts.mass_flow_tolerance + f / opts.field_tolerance);
         }

@@ -137,6 +137,22 @@ pub fn plan(req: &JobRequest, max_cases: usize) -> Result<JobPlan> {
         && !req.overrides.contains_key("measure_targets")
         && !grid.contains_key("measure_targets");
     req.adaptive = Some(adaptive);
+    if let Some(r) = &req.refine {
+        crate::validate_refine(r)?;
+        if r.budget > 0 {
+            crate::refine_box(&grid, preset, &base)?;
+            if n + r.budget as usize > max_cases {
+                return Err(Invalid::new(
+                    "refine.budget",
+                    format!(
+                        "the grid's {n} cases and a budget of {} exceed the limit of {max_cases} \
+                         cases",
+                        r.budget
+                    ),
+                ));
+            }
+        }
+    }
     let centre = grid_centre(&grid, &base_spec);
 
     let axes: Vec<(&String, &Vec<Value>)> = grid.iter().collect();
@@ -154,36 +170,17 @@ pub fn plan(req: &JobRequest, max_cases: usize) -> Result<JobPlan> {
         for (a, (k, vals)) in axes.iter().enumerate() {
             params.insert((*k).clone(), vals[picks[a]].clone());
         }
-        let mut over = base.clone();
-        for (k, v) in &params {
-            over.insert(k.clone(), v.clone());
-        }
-        let spec = CaseSpec::from_overrides(preset, &over).map_err(|e| {
-            let Invalid { field, reason } = hopper_invalid("", e);
-            if params.contains_key(&field) {
-                Invalid::new(
-                    format!("grid.{field}"),
-                    format!("{reason} (value {})", params[&field]),
-                )
-            } else {
-                Invalid::new(format!("grid.{field}"), reason)
-            }
-        })?;
-        let spec = if warm || adaptive {
-            with_start_and_targets(spec, warm.then_some(centre), adaptive)?
-        } else {
-            spec
-        };
-        let id = case_id(&spec);
-        if !seen.insert(id.clone()) {
+        let case = case_at(preset, &base, params, warm.then_some(centre), adaptive)?;
+        if !seen.insert(case.id.clone()) {
             return Err(Invalid::new(
                 "grid",
                 format!(
-                    "two grid points give the same case ({params:?}); remove the duplicate value"
+                    "two grid points give the same case ({:?}); remove the duplicate value",
+                    case.params
                 ),
             ));
         }
-        cases.push(CasePlan { id, spec, params });
+        cases.push(case);
     }
     cold_where_a_source_serves_few(&mut cases);
 
@@ -232,6 +229,44 @@ pub fn plan(req: &JobRequest, max_cases: usize) -> Result<JobPlan> {
         measured_csv: csv,
         measured_mass_flow_g_s: mdot,
         max_attempts,
+    })
+}
+
+/// The case at grid point `params` (any parameters, by their paper names) over the job's base
+/// overrides: its spec, warm-started from `centre` when one is given and with the default
+/// measurement targets when `adaptive`, and its id. The grid and refinement make their cases
+/// here, so a refined case is an ordinary one.
+pub(crate) fn case_at(
+    preset: Preset,
+    base: &Map<String, Value>,
+    params: Map<String, Value>,
+    centre: Option<(f64, f64, f64)>,
+    adaptive: bool,
+) -> Result<CasePlan> {
+    let mut over = base.clone();
+    for (k, v) in &params {
+        over.insert(k.clone(), v.clone());
+    }
+    let spec = CaseSpec::from_overrides(preset, &over).map_err(|e| {
+        let Invalid { field, reason } = hopper_invalid("", e);
+        if params.contains_key(&field) {
+            Invalid::new(
+                format!("grid.{field}"),
+                format!("{reason} (value {})", params[&field]),
+            )
+        } else {
+            Invalid::new(format!("grid.{field}"), reason)
+        }
+    })?;
+    let spec = if centre.is_some() || adaptive {
+        with_start_and_targets(spec, centre, adaptive)?
+    } else {
+        spec
+    };
+    Ok(CasePlan {
+        id: case_id(&spec),
+        spec,
+        params,
     })
 }
 
@@ -324,7 +359,11 @@ pub fn base_spec(req: &JobRequest) -> Result<CaseSpec> {
     Ok(base_of(req, preset, req.seed.unwrap_or(1))?.1)
 }
 
-fn base_of(req: &JobRequest, preset: Preset, seed: u64) -> Result<(Map<String, Value>, CaseSpec)> {
+pub(crate) fn base_of(
+    req: &JobRequest,
+    preset: Preset,
+    seed: u64,
+) -> Result<(Map<String, Value>, CaseSpec)> {
     // Base overrides: system, then explicit overrides, then the seed.
     let mut base = match serde_json::to_value(&req.system) {
         Ok(Value::Object(m)) => m,

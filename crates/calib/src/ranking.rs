@@ -19,6 +19,11 @@ pub struct RankInput {
     pub mu_p: f64,
     pub mu_w: f64,
     pub mass_flow_g_s: Option<f64>,
+    #[serde(default)]
+    pub mass_flow_se_g_s: Option<f64>,
+    /// 0 for a grid case, k for one added by the k-th refinement round (issue 19).
+    #[serde(default)]
+    pub round: u32,
     pub a0: Option<f64>,
     pub a1: Option<f64>,
     pub b0: Option<f64>,
@@ -41,6 +46,11 @@ pub struct RankEntry {
     pub mu_p: f64,
     pub mu_w: f64,
     pub params: Map<String, Value>,
+    /// Added by refinement (issue 19), in round `round`; grid cases are round 0.
+    #[serde(default)]
+    pub refined: bool,
+    #[serde(default)]
+    pub round: u32,
     pub mass_flow_g_s: Option<f64>,
     pub mass_flow_rel_err: Option<f64>,
     pub within_tolerance: Option<bool>,
@@ -81,6 +91,9 @@ pub struct Ranking {
     /// The r range (cm) whose bins were compared.
     pub r_range_cm: (f64, f64),
     pub entries: Vec<RankEntry>,
+    /// How refinement ended, for a job that asked for it (issue 19).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub refinement: Option<crate::RefinementEnd>,
 }
 
 fn metric_value(o: &Objectives, m: Metric) -> Option<f64> {
@@ -138,6 +151,8 @@ pub fn rank(
                 mu_p: i.mu_p,
                 mu_w: i.mu_w,
                 params: i.params,
+                refined: i.round > 0,
+                round: i.round,
                 mass_flow_g_s: i.mass_flow_g_s,
                 mass_flow_rel_err: o.as_ref().map(|o| o.mass_flow_rel_err),
                 within_tolerance: o.as_ref().map(|o| o.within_tolerance),
@@ -175,5 +190,6 @@ pub fn rank(
         measured_mass_flow_g_s,
         r_range_cm: r_range(preset, opts),
         entries,
+        refinement: None,
     }
 }

@@ -150,6 +150,10 @@ pub struct JobRequest {
     /// when `overrides` give `measure_targets` of their own.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub adaptive: Option<bool>,
+    /// After the grid, propose and run new cases between its points (issue 19;
+    /// [`crate::refine`]). Absent or a budget of 0: the grid only.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub refine: Option<crate::RefineOptions>,
 }
 
 /// The paper's 27-case grid.

@@ -70,6 +70,34 @@ fn bad_inputs_name_the_field() {
             serde_json::json!({"grid": {"mu_g": [0.1, 0.2, 0.3], "mu_p": [0.1, 0.2, 0.3], "mu_w": [0.1, 0.2, 0.3, 0.4]}}),
             "grid",
         ),
+        (
+            serde_json::json!({"refine": {"budget": 201}}),
+            "refine.budget",
+        ),
+        (
+            serde_json::json!({"refine": {"budget": 4}}),
+            "refine.budget",
+        ),
+        (
+            serde_json::json!({"refine": {"budget": 1, "batch": 65}}),
+            "refine.batch",
+        ),
+        (
+            serde_json::json!({"refine": {"budget": 1, "min_improvement": 0}}),
+            "refine.min_improvement",
+        ),
+        (
+            serde_json::json!({"refine": {"budget": 1, "min_distance": 0.9}}),
+            "refine.min_distance",
+        ),
+        (
+            serde_json::json!({"refine": {"budget": 1, "mass_flow_rel_sd": 1.5}}),
+            "refine.mass_flow_rel_sd",
+        ),
+        (
+            serde_json::json!({"grid": {"seed": [1, 2]}, "refine": {"budget": 1}}),
+            "refine",
+        ),
     ];
     for (v, field) in cases {
         let e = plan(&req(v.clone()), 30).expect_err(&v.to_string());
@@ -214,4 +242,135 @@ fn a_warm_start_that_does_not_fit_names_the_option() {
     let e = plan(&r, 1000).expect_err("the floor covers fewer than 2 bins");
     assert_eq!(e.field, "warm_start");
     assert!(e.reason.contains("\"warm_start\": false"), "{}", e.reason);
+}
+
+/// A smoke job's cases with made-up results: ṁ falls with μg and μp (the measured rate met
+/// on μg + μp = 0.63, between grid points), the field's χ²/dof is least at μw = 0.55.
+fn refine_inputs(p: &JobPlan) -> Vec<RankInput> {
+    p.cases
+        .iter()
+        .enumerate()
+        .map(|(i, c)| {
+            let (g, pp, w) = (c.spec.mu_g, c.spec.mu_p, c.spec.mu_w);
+            let rel = 0.63 - (g + pp);
+            let chi2 = 1.5 + 40.0 * (w - 0.55).powi(2) + 10.0 * rel * rel;
+            RankInput {
+                case_id: c.id.clone(),
+                ord: i as i64,
+                params: c.params.clone(),
+                state: wire::CaseState::Done,
+                mu_g: g,
+                mu_p: pp,
+                mu_w: w,
+                mass_flow_g_s: Some(229.0 * (1.0 + rel)),
+                mass_flow_se_g_s: Some(1.0),
+                objectives: Some(Objectives {
+                    mass_flow_g_s: 229.0 * (1.0 + rel),
+                    measured_mass_flow_g_s: 229.0,
+                    mass_flow_rel_err: rel,
+                    within_tolerance: rel.abs() <= 0.05,
+                    chi2_per_dof: Some(chi2),
+                    chi2_per_dof_se: Some(0.02 * chi2),
+                    n_bins: Some(80),
+                    vr_rmse_cm_s: Some(chi2),
+                    ..Default::default()
+                }),
+                ..Default::default()
+            }
+        })
+        .collect()
+}
+
+fn refine_request(budget: u32) -> JobRequest {
+    req(serde_json::json!({"preset": "smoke",
+        "grid": {"mu_g": [0.10, 0.15, 0.20], "mu_p": [0.4, 0.5, 0.6], "mu_w": [0.4, 0.5, 0.6]},
+        "refine": {"budget": budget, "batch": 2}}))
+}
+
+/// A finished grid gets a round of ordinary cases between its points: in the box, ids as a
+/// plan makes them, params rounded, warm-started from the grid's own source, none the job
+/// already holds; the same round twice is the same cases.
+#[test]
+fn a_finished_grid_gets_a_round_of_ordinary_cases() {
+    let r = refine_request(3);
+    let p = plan(&r, 1000).expect("plan");
+    let stored = p.request.clone();
+    let inputs = refine_inputs(&p);
+    let next = next_round(&stored, &inputs, 229.0, 2, 1000).expect("round");
+    let Next::Run { round, cases, .. } = next.clone() else {
+        panic!("expected a round, got {next:?}");
+    };
+    assert_eq!(round, 1);
+    assert_eq!(cases.len(), 2);
+    let source = p.cases[13].spec.warm_start.clone();
+    assert!(source.is_some(), "the grid is warm-started");
+    for c in &cases {
+        assert!(!inputs.iter().any(|i| i.case_id == c.id));
+        assert_eq!(c.id, case_id(&c.spec));
+        for (k, lo, hi) in [("mu_g", 0.1, 0.2), ("mu_p", 0.4, 0.6), ("mu_w", 0.4, 0.6)] {
+            let v = c.params[k].as_f64().expect("number");
+            assert!((lo..=hi).contains(&v), "{k} = {v}");
+            assert_eq!((v * 1e4).round() / 1e4, v, "{k} = {v} is rounded");
+        }
+        assert_eq!(c.spec.warm_start, source);
+        assert!(c.spec.measure_targets.is_some());
+    }
+    let Next::Run { cases: again, .. } =
+        next_round(&stored, &inputs, 229.0, 2, 1000).expect("again")
+    else {
+        panic!("expected the same round");
+    };
+    assert_eq!(
+        again.iter().map(|c| &c.id).collect::<Vec<_>>(),
+        cases.iter().map(|c| &c.id).collect::<Vec<_>>()
+    );
+}
+
+/// Refinement stops when its budget is spent, and a job without it never starts.
+#[test]
+fn refinement_ends_at_its_budget() {
+    let r = refine_request(2);
+    let p = plan(&r, 1000).expect("plan");
+    let mut inputs = refine_inputs(&p);
+    for (i, extra) in inputs.clone().iter().take(2).enumerate() {
+        let mut e = extra.clone();
+        e.case_id = format!("refined-{i}");
+        e.round = 1;
+        inputs.push(e);
+    }
+    match next_round(&p.request, &inputs, 229.0, 2, 1000).expect("next") {
+        Next::Stop(Some(end)) => {
+            assert_eq!(end.cases, 2);
+            assert!(end.reason.contains("budget"), "{}", end.reason);
+        }
+        other => panic!("expected the end, got {other:?}"),
+    }
+    let plain = plan(&JobRequest::default(), 1000).expect("plan");
+    assert!(matches!(
+        next_round(&plain.request, &[], 229.0, 2, 1000),
+        Ok(Next::Stop(None))
+    ));
+}
+
+/// The posterior of the made-up grid: μw is pinned near 0.55 by the field; ṁ pins μg + μp,
+/// not μg − μp, so the least pinned direction is that trade-off.
+#[test]
+fn the_posterior_of_a_grid_reports_intervals_and_the_trade_off() {
+    let r = refine_request(0);
+    let p = plan(&r, 1000).expect("plan");
+    let inputs = refine_inputs(&p);
+    let post = posterior_of(&p.request, &inputs, 229.0).expect("posterior");
+    assert_eq!(post.parameters, ["mu_g", "mu_p", "mu_w"]);
+    let w = &post.posterior.marginals[2];
+    assert!(w.ci95.0 < 0.55 && 0.55 < w.ci95.1, "{w:?}");
+    assert!(w.ci95.1 - w.ci95.0 < 0.1, "{w:?}");
+    let weakest = &post.posterior.directions[0];
+    assert!(weakest.vector[0] * weakest.vector[1] < 0.0, "{weakest:?}");
+    assert_eq!(post.convergence.len(), 27);
+    assert!(post.cases.iter().any(|c| c.inside_95));
+    assert!(
+        post.posterior.correlation[0][1] < -0.3,
+        "{:?}",
+        post.posterior.correlation
+    );
 }

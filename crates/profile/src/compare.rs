@@ -208,6 +208,11 @@ pub struct Comparison {
     pub dof: Option<usize>,
     /// `chi2 / dof`.
     pub chi2_per_dof: Option<f64>,
+    /// The standard error of `chi2_per_dof` from the model's own noise: a bin's d = δ + ε
+    /// with ε ~ N(0, se_model²) has Var(d²) = 4δ²se_model² + 2se_model⁴, δ taken as d.
+    /// What weighs a case's field misfit in a surrogate of it (issue 19).
+    #[serde(default)]
+    pub chi2_per_dof_se: Option<f64>,
     /// Mean |relative error| of v_r.
     pub mean_abs_rel_err: Option<f64>,
     /// Largest |relative error| of v_r.
@@ -350,6 +355,14 @@ pub fn compare(
     let pulls: Vec<f64> = bins.iter().filter_map(|b| b.pull).collect();
     let chi2 = (!pulls.is_empty()).then(|| pulls.iter().map(|p| p * p).sum::<f64>());
     let dof = chi2.map(|_| pulls.len());
+    let chi2_var: f64 = pairs
+        .iter()
+        .filter_map(|(a, b, ..)| {
+            let (sa, sb) = (a.vr_se_cm_s?, b.vr_se_cm_s?);
+            let (d, s2, m2) = (b.vr_cm_s - a.vr_cm_s, sa * sa + sb * sb, sb * sb);
+            Some((4.0 * d * d * m2 + 2.0 * m2 * m2) / (s2 * s2))
+        })
+        .sum();
     let rels: Vec<f64> = bins
         .iter()
         .filter_map(|b| b.rel_err.map(f64::abs))
@@ -383,6 +396,7 @@ pub fn compare(
         chi2,
         dof,
         chi2_per_dof: chi2.zip(dof).map(|(c, d)| c / d as f64),
+        chi2_per_dof_se: dof.map(|d| chi2_var.sqrt() / d as f64),
         mean_abs_rel_err: (!rels.is_empty()).then(|| rels.iter().sum::<f64>() / rels.len() as f64),
         max_abs_rel_err: rels.iter().copied().reduce(f64::max),
         vtheta_rmse_cm_s: (!vtheta.is_empty())

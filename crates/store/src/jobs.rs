@@ -20,39 +20,36 @@ impl Store {
         .execute(&mut *tx)
         .await?;
         for (ord, c) in job.cases.iter().enumerate() {
-            sqlx::query(
-                "INSERT INTO cases (id, spec_json, state, max_attempts, created_at) VALUES (?, ?, 'queued', ?, ?) \
-                 ON CONFLICT (id) DO NOTHING",
-            )
-            .bind(&c.case_id)
-            .bind(&c.spec_json)
-            .bind(job.max_attempts)
-            .bind(t)
-            .execute(&mut *tx)
-            .await?;
-            // A case that failed for a reason that may pass (an expired lease, an I/O error)
-            // gets a fresh set of attempts from a new job; a physical failure stays failed.
-            sqlx::query(
-                "UPDATE cases SET state = 'queued', attempts = 0, leases_lost = 0, leases_released = 0, finished_at = NULL, \
-                 max_attempts = ? WHERE id = ? AND state = 'failed' AND error_kind IN ('lease_expired', 'io')",
-            )
-            .bind(job.max_attempts)
-            .bind(&c.case_id)
-            .execute(&mut *tx)
-            .await?;
-            sqlx::query(
-                "INSERT INTO job_cases (job_id, case_id, ord, params_json) VALUES (?, ?, ?, ?) \
-                 ON CONFLICT (job_id, case_id) DO NOTHING",
-            )
-            .bind(&job.id)
-            .bind(&c.case_id)
-            .bind(ord as i64)
-            .bind(&c.params_json)
-            .execute(&mut *tx)
-            .await?;
+            insert_job_case(&mut tx, &job.id, ord as i64, 0, job.max_attempts, t, c).await?;
         }
         tx.commit().await?;
         Ok(())
+    }
+
+    /// Adds refinement round `round`'s cases to a job, after its last (issue 19). A case the
+    /// job already holds is left as it is, so the same round added twice (two refreshes of a
+    /// finished grid) adds it once.
+    pub async fn add_job_cases(
+        &self,
+        job_id: &str,
+        round: i64,
+        max_attempts: i64,
+        cases: &[NewJobCase],
+    ) -> Result<usize> {
+        let t = now();
+        let mut tx = self.write().await?;
+        let (next,): (i64,) =
+            sqlx::query_as("SELECT COALESCE(MAX(ord) + 1, 0) FROM job_cases WHERE job_id = ?")
+                .bind(job_id)
+                .fetch_one(&mut *tx)
+                .await?;
+        let mut added = 0;
+        for (i, c) in cases.iter().enumerate() {
+            added += insert_job_case(&mut tx, job_id, next + i as i64, round, max_attempts, t, c)
+                .await?;
+        }
+        tx.commit().await?;
+        Ok(added)
     }
 
     pub async fn get_job(&self, id: &str) -> Result<JobRow> {
@@ -317,4 +314,49 @@ impl Store {
             .fetch_one(&self.pool)
             .await?)
     }
+}
+
+/// One case of a job: the case itself unless stored already, fresh attempts for one that
+/// failed for a reason that may pass, and the link. Returns the links added (0 or 1).
+async fn insert_job_case(
+    tx: &mut sqlx::Transaction<'_, sqlx::Sqlite>,
+    job_id: &str,
+    ord: i64,
+    round: i64,
+    max_attempts: i64,
+    t: f64,
+    c: &NewJobCase,
+) -> Result<usize> {
+    sqlx::query(
+        "INSERT INTO cases (id, spec_json, state, max_attempts, created_at) VALUES (?, ?, 'queued', ?, ?) \
+         ON CONFLICT (id) DO NOTHING",
+    )
+    .bind(&c.case_id)
+    .bind(&c.spec_json)
+    .bind(max_attempts)
+    .bind(t)
+    .execute(&mut **tx)
+    .await?;
+    // A case that failed for a reason that may pass (an expired lease, an I/O error) gets a
+    // fresh set of attempts from a new job; a physical failure stays failed.
+    sqlx::query(
+        "UPDATE cases SET state = 'queued', attempts = 0, leases_lost = 0, leases_released = 0, finished_at = NULL, \
+         max_attempts = ? WHERE id = ? AND state = 'failed' AND error_kind IN ('lease_expired', 'io')",
+    )
+    .bind(max_attempts)
+    .bind(&c.case_id)
+    .execute(&mut **tx)
+    .await?;
+    let done = sqlx::query(
+        "INSERT INTO job_cases (job_id, case_id, ord, params_json, round) VALUES (?, ?, ?, ?, ?) \
+         ON CONFLICT (job_id, case_id) DO NOTHING",
+    )
+    .bind(job_id)
+    .bind(&c.case_id)
+    .bind(ord)
+    .bind(&c.params_json)
+    .bind(round)
+    .execute(&mut **tx)
+    .await?;
+    Ok(done.rows_affected() as usize)
 }

@@ -91,7 +91,7 @@ const JOB_CASE_SELECT: &str = "SELECT jc.job_id, jc.case_id, jc.ord, jc.params_j
     c.attempts, c.max_attempts, c.progress, c.phase, c.worker, c.error_kind, c.error, c.started_at, c.finished_at, \
     c.completions, c.mass_flow_g_s, c.mass_flow_se_g_s, c.wall_time_s, c.a0, c.a1, c.b0, c.b1, c.fit_error, \
     jc.mass_flow_rel_err, jc.within_tolerance, jc.vr_rmse_cm_s, jc.vr_rel_rmse, jc.chi2_per_dof, jc.n_bins, \
-    jc.r_min_cm, jc.r_max_cm, jc.score, jc.objectives_json \
+    jc.r_min_cm, jc.r_max_cm, jc.score, jc.objectives_json, jc.round \
     FROM job_cases jc JOIN cases c ON c.id = jc.case_id JOIN jobs j ON j.id = jc.job_id";
 
 /// A case can be leased when at least one of its jobs is not cancelled.

@@ -108,6 +108,8 @@ pub struct JobCaseRow {
     pub r_max_cm: Option<f64>,
     pub score: Option<f64>,
     pub objectives_json: Option<String>,
+    /// 0 for a grid case, k for one added by the k-th refinement round.
+    pub round: i64,
 }
 
 /// A case as stored, whatever job it belongs to.

@@ -50,6 +50,8 @@ pub struct Config {
     pub loopback_hosts_only: bool,
     /// Header and body read timeouts and the connection cap of the server loop.
     pub limits: serve::Limits,
+    /// Cases per refinement round when a job does not say (the local workers).
+    pub refine_batch: usize,
 }
 
 impl Config {
@@ -59,6 +61,7 @@ impl Config {
             lease_secs: self.lease_secs,
             max_cases: self.max_cases,
             max_open_cases: self.max_open_cases,
+            refine_batch: self.refine_batch,
         }
     }
 }
@@ -76,6 +79,7 @@ impl Default for Config {
             insecure_no_auth: false,
             loopback_hosts_only: false,
             limits: serve::Limits::default(),
+            refine_batch: scheduler::DEFAULT_REFINE_BATCH,
         }
     }
 }

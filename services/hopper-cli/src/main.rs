@@ -38,6 +38,9 @@ enum Command {
     Status(cmd::status::StatusArgs),
     /// Show a job's ranking.
     Ranking(cmd::ranking::RankingArgs),
+    /// The posterior over a job's parameters: intervals, correlations, what the data do not
+    /// pin, the cases inside the 95 % region.
+    Posterior(cmd::posterior::PosteriorArgs),
     /// Close the loop on a finished job: find the missing effect behind the best case's
     /// residual, add it, recalibrate, report the error before and after.
     Diagnose(cmd::diagnose::DiagnoseArgs),
@@ -62,6 +65,7 @@ fn main() -> std::process::ExitCode {
         Command::Submit(args) => cmd::submit::run(args),
         Command::Status(args) => cmd::status::run(args),
         Command::Ranking(args) => cmd::ranking::run(args),
+        Command::Posterior(args) => cmd::posterior::run(args),
         Command::Diagnose(args) => cmd::diagnose::run(args),
         Command::Report(args) => cmd::report::run(args),
     };

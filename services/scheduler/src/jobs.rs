@@ -238,13 +238,83 @@ pub async fn refresh_job(state: &Scheduler, job_id: &str) -> Result<()> {
     // again for every job without a ranking, so a job is never left with a partial one.
     let rows = state.store.job_cases(job_id).await?;
     if job.ranking_json.is_none() && ranking_complete(&job, &rows) {
-        let ranking = rank_rows(&job, &req, &rows, true);
+        let mut ranking = rank_rows(&job, &req, &rows, true);
+        if req.refine.as_ref().is_some_and(|r| r.budget > 0) {
+            match refine_round(state, &job, &req, &rows).await? {
+                Some(end) => ranking.refinement = Some(end),
+                // A round was added: the job runs on, ranked when it ends.
+                None => return Ok(()),
+            }
+        }
         let text = serde_json::to_string(&ranking)?;
         if state.store.set_ranking(job_id, &text).await? {
             tracing::info!(job = %job_id, "job finished, ranking stored");
         }
     }
     Ok(())
+}
+
+/// Refinement of a job whose every case has finished (issue 19): adds the next round's cases
+/// and answers `None`, or answers how refinement ended. The round is a function of the stored
+/// cases, so two refreshes that both see the finished grid add the same cases, once.
+async fn refine_round(
+    state: &Scheduler,
+    job: &JobRow,
+    req: &JobRequest,
+    rows: &[JobCaseRow],
+) -> Result<Option<calib::RefinementEnd>> {
+    let inputs: Vec<RankInput> = rows.iter().map(rank_input).collect();
+    let (request, mdot) = (req.clone(), job.measured_mass_flow_g_s);
+    let (workers, max_cases) = (state.settings.refine_batch, state.settings.max_cases);
+    let next =
+        off_async(move || calib::next_round(&request, &inputs, mdot, workers, max_cases)).await?;
+    match next {
+        Ok(calib::Next::Run {
+            round,
+            cases,
+            proposal,
+        }) => {
+            let new: Vec<NewJobCase> = cases
+                .iter()
+                .map(|c| NewJobCase {
+                    case_id: c.id.clone(),
+                    spec_json: serde_json::to_string(&c.spec).unwrap_or_default(),
+                    params_json: Value::Object(c.params.clone()).to_string(),
+                })
+                .collect();
+            let max_attempts = i64::from(req.max_attempts.unwrap_or(calib::DEFAULT_MAX_ATTEMPTS));
+            let added = state
+                .store
+                .add_job_cases(&job.id, i64::from(round), max_attempts, &new)
+                .await?;
+            tracing::info!(
+                job = %job.id, round, added, stage = ?proposal.stage,
+                acquisition = proposal.best_acquisition, "refinement round"
+            );
+            state.wake.notify_waiters();
+            Ok(None)
+        }
+        Ok(calib::Next::Stop(end)) => Ok(end),
+        // A surrogate that cannot be fitted ends refinement; the grid's ranking stands.
+        Err(e) => Ok(Some(calib::RefinementEnd {
+            rounds: rows.iter().map(|r| r.round as u32).max().unwrap_or(0),
+            cases: rows.iter().filter(|r| r.round > 0).count(),
+            budget: req.refine.as_ref().map_or(0, |r| r.budget),
+            reason: format!("refinement stopped: {e}"),
+        })),
+    }
+}
+
+/// The posterior over a job's parameters from its cases so far (issue 19).
+pub async fn posterior(state: &Scheduler, job_id: &str) -> Result<calib::PosteriorReport> {
+    let job = state.store.get_job(job_id).await?;
+    let req = request_of(&job)?;
+    let rows = state.store.job_cases(job_id).await?;
+    let inputs: Vec<RankInput> = rows.iter().map(rank_input).collect();
+    let mdot = job.measured_mass_flow_g_s;
+    off_async(move || calib::posterior_of(&req, &inputs, mdot))
+        .await?
+        .map_err(|e| Error::NotReady(e.to_string()))
 }
 
 /// One done case's objectives against the measured data (CPU: the model's field re-binned onto
@@ -385,6 +455,8 @@ fn rank_input(r: &JobCaseRow) -> RankInput {
         mu_p,
         mu_w,
         mass_flow_g_s: r.mass_flow_g_s,
+        mass_flow_se_g_s: r.mass_flow_se_g_s,
+        round: u32::try_from(r.round).unwrap_or(0),
         a0: r.a0,
         a1: r.a1,
         b0: r.b0,

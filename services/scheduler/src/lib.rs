@@ -30,6 +30,9 @@ pub use launcher::Launcher;
 pub use local::{worker_environment, LocalLauncher, WORKER_ENV};
 pub use slurm::{SlurmConfig, SlurmError};
 
+/// The default refinement batch: the two cores of the machine the project is built on.
+pub const DEFAULT_REFINE_BATCH: usize = 2;
+
 /// The limits the scheduler keeps.
 #[derive(Clone, Copy, Debug)]
 pub struct Settings {
@@ -40,6 +43,9 @@ pub struct Settings {
     /// Most cases queued or running over all jobs: a job that would take the queue past it
     /// is refused ([`Error::QueueFull`]) until the queue drains.
     pub max_open_cases: usize,
+    /// Cases per refinement round when a job does not say (issue 19): the workers that will
+    /// be free when a round is proposed, since every case of the job has then finished.
+    pub refine_batch: usize,
 }
 
 impl Default for Settings {
@@ -48,6 +54,7 @@ impl Default for Settings {
             lease_secs: 30.0,
             max_cases: calib::DEFAULT_MAX_CASES,
             max_open_cases: 10 * calib::DEFAULT_MAX_CASES,
+            refine_batch: DEFAULT_REFINE_BATCH,
         }
     }
 }

@@ -133,6 +133,17 @@ pub(super) struct RankingQuery {
     limit: Option<usize>,
 }
 
+/// The posterior over the job's parameters from its cases so far, through the surrogates
+/// (issue 19): marginals with 68 % and 95 % intervals, correlations, the directions the data
+/// do not pin, the cases inside the 95 % region, and the best objective's convergence.
+/// 409 `not_ready` while fewer than three cases have results.
+pub(super) async fn posterior(
+    State(s): State<SharedState>,
+    Path(id): Path<String>,
+) -> Result<Json<calib::PosteriorReport>, ApiError> {
+    Ok(Json(jobs::posterior(&s.sched, &id).await?))
+}
+
 pub(super) async fn ranking(
     State(s): State<SharedState>,
     Path(id): Path<String>,

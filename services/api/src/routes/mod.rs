@@ -89,6 +89,7 @@ fn table() -> Vec<Route> {
         route!(User post "/v1/jobs/{id}/cancel" => job::cancel_job),
         route!(User get "/v1/jobs/{id}/cases" => job::job_cases),
         route!(User get "/v1/jobs/{id}/ranking" => job::ranking),
+        route!(User get "/v1/jobs/{id}/posterior" => job::posterior),
         route!(User post "/v1/jobs/{id}/diagnosis" => job::start_diagnosis),
         route!(User get "/v1/jobs/{id}/diagnosis" => job::get_diagnosis),
         route!(User get "/v1/cases/{id}" => case::get_case),

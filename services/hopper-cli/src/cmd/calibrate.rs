@@ -55,6 +55,10 @@ pub struct CalibrateArgs {
     /// the default targets (the job option `"adaptive": false`).
     #[arg(long)]
     pub full: bool,
+    /// After the grid, refine: propose and run up to N new cases between its points, then
+    /// print the posterior (the job option `"refine": {"budget": N}`).
+    #[arg(long, value_name = "N")]
+    pub refine: Option<u32>,
     #[command(flatten)]
     pub service: ServiceArgs,
 }
@@ -115,6 +119,11 @@ fn build_request(args: &CalibrateArgs) -> anyhow::Result<calib::JobRequest> {
     if args.full {
         req.adaptive = Some(false);
     }
+    if let Some(n) = args.refine {
+        let mut r = req.refine.take().unwrap_or_default();
+        r.budget = n;
+        req.refine = Some(r);
+    }
     Ok(req)
 }
 
@@ -158,13 +167,34 @@ pub fn run(args: CalibrateArgs) -> anyhow::Result<std::process::ExitCode> {
         };
         bar.finish_and_clear();
         let ranking = scheduler::ranking_of(sched, &id).await?;
+        let refined = req.refine.as_ref().is_some_and(|r| r.budget > 0);
+        let posterior = if refined {
+            match scheduler::jobs::posterior(sched, &id).await {
+                Ok(p) => Some(serde_json::to_value(&p)?),
+                Err(e) => {
+                    eprintln!("no posterior: {e}");
+                    None
+                }
+            }
+        } else {
+            None
+        };
         server.shutdown().await;
         if args.json {
-            let doc = serde_json::json!({"job_id": id, "state": view.state, "counts": view.counts, "ranking": ranking});
+            let doc = serde_json::json!({"job_id": id, "state": view.state, "counts": view.counts, "ranking": ranking, "posterior": posterior});
             println!("{}", serde_json::to_string(&doc)?);
         } else {
             println!("job {id}: {}", view.state);
             print!("{}", super::ranking::table(&ranking));
+            if let Some(end) = &ranking.refinement {
+                println!(
+                    "refinement: {} case(s) in {} round(s) of a budget of {}; {}",
+                    end.cases, end.rounds, end.budget, end.reason
+                );
+            }
+            if let Some(p) = &posterior {
+                print!("{}", super::posterior::text(p));
+            }
         }
         let mut ok = view.state == wire::JobState::Done && view.counts.failed == 0;
         if let Some(pct) = args.max_flow_error {

@@ -4,6 +4,7 @@ pub mod calibrate;
 pub mod compare;
 pub mod diagnose;
 pub mod fit;
+pub mod posterior;
 pub mod ranking;
 pub mod report;
 pub mod serve;

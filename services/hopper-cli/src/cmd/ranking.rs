@@ -32,8 +32,23 @@ fn num(v: Option<f64>, prec: usize) -> String {
     }
 }
 
+/// A friction coefficient as typed: two decimals for a grid value, up to four for a refined
+/// one (0.1346).
+fn mu(x: f64) -> String {
+    let s = format!("{x:.4}");
+    let t = s.trim_end_matches('0');
+    if t.len() < s.len() - 2 {
+        format!("{x:.2}")
+    } else {
+        t.to_string()
+    }
+}
+
 fn flags(e: &calib::RankEntry) -> String {
     let mut f = Vec::new();
+    if e.refined {
+        f.push(format!("refined, round {}", e.round));
+    }
     if e.steady == Some(false) {
         f.push("unsteady".to_string());
     }
@@ -62,7 +77,7 @@ pub fn table(r: &calib::Ranking) -> String {
         if r.complete { "" } else { " (partial)" }
     );
     s.push_str(&format!(
-        "{:>4} {:>5} {:>5} {:>5} {:>9} {:>7} {:>4} {:>8} {:>7} {:>7} {:>8} {:>9} {:>9}  {}\n",
+        "{:>4} {:>6} {:>6} {:>6} {:>9} {:>7} {:>4} {:>8} {:>7} {:>7} {:>8} {:>9} {:>9}  {}\n",
         "rank",
         "mu_g",
         "mu_p",
@@ -80,11 +95,11 @@ pub fn table(r: &calib::Ranking) -> String {
     ));
     for e in &r.entries {
         s.push_str(&format!(
-            "{:>4} {:>5.2} {:>5.2} {:>5.2} {:>9} {:>7} {:>4} {:>8} {:>7} {:>7} {:>8} {:>9} {:>9}  {}{}\n",
+            "{:>4} {:>6} {:>6} {:>6} {:>9} {:>7} {:>4} {:>8} {:>7} {:>7} {:>8} {:>9} {:>9}  {}{}\n",
             e.rank.map_or("-".into(), |r| r.to_string()),
-            e.mu_g,
-            e.mu_p,
-            e.mu_w,
+            mu(e.mu_g),
+            mu(e.mu_p),
+            mu(e.mu_w),
             num(e.mass_flow_g_s, 1),
             num(e.mass_flow_rel_err.map(|x| 100.0 * x), 1),
             match e.within_tolerance {

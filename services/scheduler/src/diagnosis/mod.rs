@@ -398,5 +398,7 @@ fn child_request(
         max_attempts: parent.max_attempts,
         warm_start: parent.warm_start,
         adaptive: parent.adaptive,
+        // A recalibration grid is the diagnosis's own; it is not refined.
+        refine: None,
     })
 }
