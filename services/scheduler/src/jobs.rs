@@ -199,6 +199,14 @@ pub async fn submit(state: &Scheduler, req: &JobRequest) -> Result<Submitted> {
 /// Computes the objectives of the job's finished cases that lack them and, when the last case
 /// has finished, stores the ranking.
 pub async fn refresh_job(state: &Scheduler, job_id: &str) -> Result<()> {
+    // A refinement round whose cases are all stored already (a job resubmitted, cases shared
+    // with another job) finishes at once: refresh again until a round waits on workers.
+    while refresh_once(state, job_id).await? {}
+    Ok(())
+}
+
+/// One refresh; true when it added a refinement round.
+async fn refresh_once(state: &Scheduler, job_id: &str) -> Result<bool> {
     let job = state.store.get_job(job_id).await?;
     let req = request_of(&job)?;
     let preset = preset_of(&req);
@@ -243,7 +251,7 @@ pub async fn refresh_job(state: &Scheduler, job_id: &str) -> Result<()> {
             match refine_round(state, &job, &req, &rows).await? {
                 Some(end) => ranking.refinement = Some(end),
                 // A round was added: the job runs on, ranked when it ends.
-                None => return Ok(()),
+                None => return Ok(true),
             }
         }
         let text = serde_json::to_string(&ranking)?;
@@ -251,7 +259,7 @@ pub async fn refresh_job(state: &Scheduler, job_id: &str) -> Result<()> {
             tracing::info!(job = %job_id, "job finished, ranking stored");
         }
     }
-    Ok(())
+    Ok(false)
 }
 
 /// Refinement of a job whose every case has finished (issue 19): adds the next round's cases

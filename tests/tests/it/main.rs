@@ -9,5 +9,6 @@ mod concurrency;
 mod dashboard;
 mod diagnose;
 mod foreign;
+mod refine;
 mod service;
 mod slurm;
