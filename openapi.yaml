@@ -393,8 +393,10 @@ paths:
           vr-theta.svg (v_r against θ at several r, measured and best case; fig 23),
           vr-x2.svg (v_r against (θ/θw)² with the eq 4.1 fits; fig 24a),
           vr0-r.svg (v_r0 against 1/r, eq 4.2; figs 9b, 24b), f-r.svg (F against r, eq 4.3;
-          figs 9c, 24c), residual.svg (measured − best case v_r over (r, θ)).
-        schema: {type: string, enum: [mass-flow.svg, vr-theta.svg, vr-x2.svg, vr0-r.svg, f-r.svg, residual.svg]}
+          figs 9c, 24c), residual.svg (measured − best case v_r over (r, θ)), posterior.svg (the
+          posterior's corner plot with the grid and refined cases), surrogate.svg (the
+          surrogates over each pair of axes), convergence.svg (best objective against cases run).
+        schema: {type: string, enum: [mass-flow.svg, vr-theta.svg, vr-x2.svg, vr0-r.svg, f-r.svg, residual.svg, posterior.svg, surrogate.svg, convergence.svg]}
       - {name: case, in: query, description: draw this case of the job instead of the best-ranked one, schema: {type: string}}
     get:
       summary: A job figure drawn on the server from the stored results

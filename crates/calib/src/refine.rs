@@ -272,8 +272,85 @@ pub struct PosteriorReport {
     pub best: Option<RankEntry>,
     pub surrogates: Surrogates,
     pub convergence: Vec<ConvergencePoint>,
+    /// The surrogates' means over each pair of axes, the others at the MAP.
+    pub maps: Vec<PairMap>,
     /// The prior of ṁ's error and the field's weight (see [`surrogate::Likelihood`]).
     pub method: String,
+}
+
+/// The surrogates over one pair of axes (`x`, `y`: indices into `parameters`), the other
+/// axes at the posterior's MAP, on a `PAIR_MAP_N` × `PAIR_MAP_N` grid of cell centres.
+#[derive(Clone, Debug, Serialize)]
+pub struct PairMap {
+    pub x: usize,
+    pub y: usize,
+    pub xs: Vec<f64>,
+    pub ys: Vec<f64>,
+    /// χ²/dof from the field surrogate's mean, `[iy][ix]`; absent without a field surrogate.
+    pub chi2_per_dof: Option<Vec<Vec<f64>>>,
+    /// P(|ṁ error| ≤ tolerance) from the ṁ surrogate, `[iy][ix]`.
+    pub p_within_tolerance: Vec<Vec<f64>>,
+}
+
+/// Cells per side of a [`PairMap`].
+pub const PAIR_MAP_N: usize = 24;
+
+fn pair_maps(
+    domain: &surrogate::Domain,
+    mass: &Gp,
+    field: Option<&Gp>,
+    at: &[f64],
+    tol: f64,
+) -> Vec<PairMap> {
+    let d = domain.dim();
+    let centres = |i: usize| -> Vec<f64> {
+        (0..PAIR_MAP_N)
+            .map(|k| {
+                domain.lo[i] + (k as f64 + 0.5) / PAIR_MAP_N as f64 * (domain.hi[i] - domain.lo[i])
+            })
+            .collect()
+    };
+    let mut out = Vec::new();
+    for x in 0..d {
+        for y in (x + 1)..d {
+            let (xs, ys) = (centres(x), centres(y));
+            let point = |vx: f64, vy: f64| {
+                let mut p = at.to_vec();
+                p[x] = vx;
+                p[y] = vy;
+                p
+            };
+            let p_within = ys
+                .iter()
+                .map(|vy| {
+                    xs.iter()
+                        .map(|vx| {
+                            let (m, v) = mass.predict(&point(*vx, *vy));
+                            surrogate::p_within(m, v, tol)
+                        })
+                        .collect()
+                })
+                .collect();
+            let chi2 = field.map(|f| {
+                ys.iter()
+                    .map(|vy| {
+                        xs.iter()
+                            .map(|vx| f.predict(&point(*vx, *vy)).0.exp())
+                            .collect()
+                    })
+                    .collect()
+            });
+            out.push(PairMap {
+                x,
+                y,
+                xs,
+                ys,
+                chi2_per_dof: chi2,
+                p_within_tolerance: p_within,
+            });
+        }
+    }
+    out
 }
 
 #[derive(Clone, Debug, Serialize)]
@@ -388,6 +465,7 @@ pub fn posterior_of(
             field_observations: obs.field.len(),
         },
         convergence,
+        maps: pair_maps(&bx.domain, &mass, field.as_ref(), &post.map, tol),
         method: format!(
             "uniform prior on the box; ṁ measured with relative SD {rel_sd} (plus the ṁ \
              surrogate's variance); field χ² = N·(χ²/dof) from the surrogate of ln χ²/dof, \

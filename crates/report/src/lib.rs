@@ -20,8 +20,8 @@ pub use case::{cartesian_map, mass_flow_time, MapQuantity};
 pub use error::{Error, Result};
 pub use html::{escape, report_html, utc_time, CaseFitRow, JobSummary, Report};
 pub use job::{
-    f_r, mass_flow_grid, residual_map, vr0_inverse_r, vr_theta, vr_x2, FlowPoint, JobInputs,
-    Measured, Model,
+    convergence, corner, f_r, mass_flow_grid, residual_map, surrogate_maps, vr0_inverse_r,
+    vr_theta, vr_x2, FlowPoint, JobInputs, Measured, Model,
 };
 pub use plot::{FigureMeta, Mark, SeriesMeta, COLORBAR_STEPS, METADATA_ID};
 pub use registry::{job_figure, CaseFigure, FigureInfo, CASE_FIGURES, JOB_FIGURES};

@@ -3,7 +3,10 @@
 
 use crate::case::MapQuantity;
 use crate::error::{Error, Result};
-use crate::job::{f_r, mass_flow_grid, residual_map, vr0_inverse_r, vr_theta, vr_x2, JobInputs};
+use crate::job::{
+    convergence, corner, f_r, mass_flow_grid, residual_map, surrogate_maps, vr0_inverse_r,
+    vr_theta, vr_x2, JobInputs,
+};
 
 /// A figure by key (the last path segment of its route, without `.svg`) and title.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -13,7 +16,7 @@ pub struct FigureInfo {
 }
 
 /// The job figures, in the order the dashboard and the report show them.
-pub const JOB_FIGURES: [FigureInfo; 6] = [
+pub const JOB_FIGURES: [FigureInfo; 9] = [
     FigureInfo {
         key: "mass-flow",
         title: "ṁ against μw per (μg, μp), measured ṁ and tolerance band (paper figure 22)",
@@ -37,6 +40,18 @@ pub const JOB_FIGURES: [FigureInfo; 6] = [
     FigureInfo {
         key: "residual",
         title: "Residual map, measured − best case v_r over (r, θ)",
+    },
+    FigureInfo {
+        key: "posterior",
+        title: "Posterior of the parameters (corner plot) with the grid and refined cases",
+    },
+    FigureInfo {
+        key: "surrogate",
+        title: "Surrogates of χ²/dof and of P(ṁ within tolerance) over each pair of axes",
+    },
+    FigureInfo {
+        key: "convergence",
+        title: "Best objective against the number of cases run",
     },
 ];
 
@@ -111,6 +126,17 @@ pub fn job_figure(key: &str, inputs: &JobInputs) -> Result<String> {
         "vr0-r" => vr0_inverse_r(&inputs.measured, model),
         "f-r" => f_r(&inputs.measured, model),
         "residual" => residual_map(&inputs.measured, model, inputs.r_range_cm),
+        "posterior" | "surrogate" | "convergence" => {
+            let (post, why) = match &inputs.posterior {
+                Ok(p) => (Some(p.as_ref()), ""),
+                Err(e) => (None, e.as_str()),
+            };
+            match key {
+                "posterior" => corner(post, why),
+                "surrogate" => surrogate_maps(post, why),
+                _ => convergence(post, why),
+            }
+        }
         other => Err(Error::UnknownFigure(other.into())),
     }
 }

@@ -68,6 +68,10 @@ pub async fn job_inputs(state: &Scheduler, job_id: &str, case: Option<&str>) -> 
         }
     }
     let measured = jobs::measured(state, &job, &req).await?;
+    let posterior = jobs::posterior(state, job_id).await.map_err(|e| match e {
+        Error::NotReady(why) => why,
+        other => other.to_string(),
+    });
     let (m_dot, tolerance, r_range_cm) = (
         job.measured_mass_flow_g_s,
         req.ranking.mass_flow_tolerance,
@@ -103,6 +107,7 @@ pub async fn job_inputs(state: &Scheduler, job_id: &str, case: Option<&str>) -> 
             measured: Measured::new(std::sync::Arc::unwrap_or_clone(measured)),
             model,
             r_range_cm,
+            posterior,
         })
     })
     .await?

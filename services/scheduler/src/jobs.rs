@@ -313,16 +313,43 @@ async fn refine_round(
     }
 }
 
-/// The posterior over a job's parameters from its cases so far (issue 19).
-pub async fn posterior(state: &Scheduler, job_id: &str) -> Result<calib::PosteriorReport> {
+/// The posterior over a job's parameters from its cases so far (issue 19), kept per job
+/// until another of its cases finishes (it is a function of the finished cases).
+pub async fn posterior(
+    state: &Scheduler,
+    job_id: &str,
+) -> Result<std::sync::Arc<calib::PosteriorReport>> {
     let job = state.store.get_job(job_id).await?;
     let req = request_of(&job)?;
     let rows = state.store.job_cases(job_id).await?;
+    let finished = rows
+        .iter()
+        .filter(|r| r.state == CaseState::Done && r.objectives_json.is_some())
+        .count();
+    if let Some((n, p)) = state
+        .posteriors
+        .lock()
+        .ok()
+        .and_then(|m| m.get(job_id).cloned())
+    {
+        if n == finished {
+            return Ok(p);
+        }
+    }
     let inputs: Vec<RankInput> = rows.iter().map(rank_input).collect();
     let mdot = job.measured_mass_flow_g_s;
-    off_async(move || calib::posterior_of(&req, &inputs, mdot))
-        .await?
-        .map_err(|e| Error::NotReady(e.to_string()))
+    let p = std::sync::Arc::new(
+        off_async(move || calib::posterior_of(&req, &inputs, mdot))
+            .await?
+            .map_err(|e| Error::NotReady(e.to_string()))?,
+    );
+    if let Ok(mut m) = state.posteriors.lock() {
+        if m.len() >= MEASURED_CACHE {
+            m.clear();
+        }
+        m.insert(job_id.to_string(), (finished, p.clone()));
+    }
+    Ok(p)
 }
 
 /// One done case's objectives against the measured data (CPU: the model's field re-binned onto

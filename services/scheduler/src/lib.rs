@@ -74,6 +74,10 @@ pub struct Scheduler {
     /// Each job's measured field, parsed once ([`jobs::measured`]): a stored job never
     /// changes its measured data.
     measured: Mutex<HashMap<String, Arc<profile::Profile>>>,
+    /// Each job's posterior with the finished cases it was drawn from ([`jobs::posterior`]):
+    /// the dashboard's three posterior figures and the report share one MCMC run until
+    /// another case finishes.
+    posteriors: Mutex<HashMap<String, (usize, Arc<calib::PosteriorReport>)>>,
 }
 
 impl Scheduler {
@@ -85,6 +89,7 @@ impl Scheduler {
             slurm_contacts: Default::default(),
             jobs_created: AtomicU64::new(0),
             measured: Default::default(),
+            posteriors: Default::default(),
         }
     }
 

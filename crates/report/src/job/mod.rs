@@ -7,6 +7,7 @@ use profile::{FieldFit, FitOptions, Profile};
 
 mod constants;
 mod mass_flow;
+mod posterior;
 mod radii;
 mod residual;
 mod vr_theta;
@@ -14,6 +15,7 @@ mod vr_x2;
 
 pub use constants::{f_r, vr0_inverse_r};
 pub use mass_flow::mass_flow_grid;
+pub use posterior::{convergence, corner, surrogate_maps};
 pub use residual::residual_map;
 pub use vr_theta::vr_theta;
 pub use vr_x2::vr_x2;
@@ -72,4 +74,6 @@ pub struct JobInputs {
     pub model: Option<Model>,
     /// The r range the ranking compares, cm.
     pub r_range_cm: (f64, f64),
+    /// The posterior over the job's parameters (issue 19), or why there is none.
+    pub posterior: Result<std::sync::Arc<calib::PosteriorReport>, String>,
 }

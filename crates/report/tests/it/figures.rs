@@ -191,6 +191,7 @@ fn without_a_finished_case_the_figures_say_so() {
                 measured: m,
                 model: None,
                 r_range_cm: (3.9, 5.6),
+                posterior: Err("fewer than 3 cases".into()),
             }
         ),
         Err(report::Error::UnknownFigure(_))
@@ -208,6 +209,7 @@ fn html_report_inlines_every_figure_and_the_tables() {
         measured: m,
         model: Some(x),
         r_range_cm: (3.9, 5.6),
+        posterior: Ok(std::sync::Arc::new(posterior_fixture())),
     };
     let figures: Vec<(String, String)> = report::JOB_FIGURES
         .iter()
@@ -253,4 +255,98 @@ fn html_report_inlines_every_figure_and_the_tables() {
     assert!(html.contains("<td>221.0</td>"), "a0 of the case");
     assert!(html.contains("<td>214.0</td>"), "a0 of the measurement");
     assert!(!html.contains("<script"), "a report runs no code");
+}
+
+/// A posterior of made-up results on the paper's grid (ṁ met on μg + μp = 0.63, the field
+/// best at μw = 0.55) with two refined cases, through `calib::posterior_of`.
+fn posterior_fixture() -> calib::PosteriorReport {
+    let r: calib::JobRequest =
+        serde_json::from_value(serde_json::json!({"preset": "smoke"})).expect("request");
+    let p = calib::plan(&r, 1000).expect("plan");
+    let mut inputs: Vec<calib::RankInput> = p
+        .cases
+        .iter()
+        .enumerate()
+        .map(|(i, c)| {
+            let (g, pp, w) = (c.spec.mu_g, c.spec.mu_p, c.spec.mu_w);
+            let rel = 0.63 - (g + pp);
+            let chi2 = 1.5 + 40.0 * (w - 0.55).powi(2) + 10.0 * rel * rel;
+            calib::RankInput {
+                case_id: c.id.clone(),
+                ord: i as i64,
+                params: c.params.clone(),
+                state: wire::CaseState::Done,
+                mu_g: g,
+                mu_p: pp,
+                mu_w: w,
+                mass_flow_g_s: Some(229.0 * (1.0 + rel)),
+                mass_flow_se_g_s: Some(1.0),
+                objectives: Some(calib::Objectives {
+                    mass_flow_rel_err: rel,
+                    within_tolerance: rel.abs() <= 0.05,
+                    chi2_per_dof: Some(chi2),
+                    n_bins: Some(80),
+                    ..Default::default()
+                }),
+                ..Default::default()
+            }
+        })
+        .collect();
+    for k in 0..2 {
+        let mut e = inputs[13 + k].clone();
+        e.case_id = format!("refined-{k}");
+        e.round = 1;
+        e.params.insert(
+            "mu_w".into(),
+            serde_json::Value::from(0.55 - 0.02 * k as f64),
+        );
+        inputs.push(e);
+    }
+    calib::posterior_of(&p.request, &inputs, 229.0).expect("posterior")
+}
+
+/// The three posterior figures hold what their metadata says: the corner plot's marginals,
+/// samples and cases in each of the three pair panels, the surrogate maps' cells (one colour
+/// bar) and dots, the convergence lines over every case.
+#[test]
+fn the_posterior_figures_draw_what_they_declare() {
+    let post = posterior_fixture();
+    let svg = report::corner(Some(&post), "").unwrap();
+    let meta = check(&svg).unwrap();
+    assert_eq!(series(&meta, Mark::Line).len(), 3, "three marginals");
+    let cases = meta
+        .series
+        .iter()
+        .find(|s| s.label == "grid cases")
+        .unwrap();
+    assert_eq!(cases.n, 3 * 27, "27 grid cases in three pair panels");
+    let refined = meta
+        .series
+        .iter()
+        .find(|s| s.label == "refined cases")
+        .unwrap();
+    assert_eq!(refined.n, 3 * 2);
+    let svg = report::surrogate_maps(Some(&post), "").unwrap();
+    let meta = check(&svg).unwrap();
+    let cells = series(&meta, Mark::Cells);
+    assert_eq!(cells[0].n, 3 * calib::PAIR_MAP_N * calib::PAIR_MAP_N);
+    let svg = report::convergence(Some(&post), "").unwrap();
+    let meta = check(&svg).unwrap();
+    assert_eq!(series(&meta, Mark::Line).len(), 2);
+    let in_tolerance = post
+        .convergence
+        .iter()
+        .filter(|c| c.best_chi2_per_dof.is_some())
+        .count();
+    assert!(in_tolerance > 0 && in_tolerance < 29);
+    assert_eq!(
+        meta.series[0].n, in_tolerance,
+        "χ²/dof from the first case in tolerance"
+    );
+    assert_eq!(meta.series[1].n, 29, "|Δṁ| over every case");
+    let svg = report::corner(None, "fewer than 3 cases").unwrap();
+    assert_eq!(
+        check(&svg).unwrap().note.as_deref(),
+        Some("fewer than 3 cases")
+    );
 }

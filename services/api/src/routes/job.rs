@@ -141,7 +141,9 @@ pub(super) async fn posterior(
     State(s): State<SharedState>,
     Path(id): Path<String>,
 ) -> Result<Json<calib::PosteriorReport>, ApiError> {
-    Ok(Json(jobs::posterior(&s.sched, &id).await?))
+    Ok(Json(std::sync::Arc::unwrap_or_clone(
+        jobs::posterior(&s.sched, &id).await?,
+    )))
 }
 
 pub(super) async fn ranking(

@@ -170,7 +170,7 @@ pub fn run(args: CalibrateArgs) -> anyhow::Result<std::process::ExitCode> {
         let refined = req.refine.as_ref().is_some_and(|r| r.budget > 0);
         let posterior = if refined {
             match scheduler::jobs::posterior(sched, &id).await {
-                Ok(p) => Some(serde_json::to_value(&p)?),
+                Ok(p) => Some(serde_json::to_value(p.as_ref())?),
                 Err(e) => {
                     eprintln!("no posterior: {e}");
                     None
