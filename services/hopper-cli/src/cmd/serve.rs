@@ -199,15 +199,22 @@ impl ServiceArgs {
             // An empty variable (compose's `${X:-}`) means no token.
             user_token: self.user_token.clone().filter(|t| !t.is_empty()),
             worker_token: self.worker_token.clone().filter(|t| !t.is_empty()),
+            // A refinement round is proposed when every case has finished: the local
+            // workers are then all free.
+            refine_batch: self.local_workers(),
             ..Default::default()
         }
     }
 
-    pub fn launcher(&self, db: &Path) -> anyhow::Result<api::Launcher> {
+    /// The local workers `launcher` starts: `--workers`, else cores / threads.
+    pub fn local_workers(&self) -> usize {
         let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+        self.workers.unwrap_or((cores / self.threads.max(1)).max(1))
+    }
+
+    pub fn launcher(&self, db: &Path) -> anyhow::Result<api::Launcher> {
         let threads = self.threads.max(1);
-        let workers = self.workers.unwrap_or((cores / threads).max(1));
-        api::Launcher::current_exe(workers, threads, self.bed_dir(db))
+        api::Launcher::current_exe(self.local_workers(), threads, self.bed_dir(db))
             .context("locating this executable")
     }
 
