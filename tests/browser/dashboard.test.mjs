@@ -102,7 +102,12 @@ async function main() {
     await page.waitForFunction(() => document.querySelectorAll("#ranking tbody tr[data-case]").length === 2);
     const firstRank = await page.textContent("#ranking tbody tr[data-case] td");
     if (firstRank.trim() !== "1") fail(`the ranking's first row has rank ${firstRank}`);
-    await page.waitForFunction(() => document.querySelectorAll("#job-figures figure[data-loaded='1']").length === 6, null, { timeout: 60000 });
+    await page.waitForFunction(() => {
+      const all = document.querySelectorAll("#job-figures figure").length;
+      return all >= 9 && document.querySelectorAll("#job-figures figure[data-loaded='1']").length === all;
+    }, null, { timeout: 60000 });
+    // Two cases are too few for the posterior: the panel says why (the API's 409 reason).
+    await page.waitForFunction(() => /3 at least/.test(document.querySelector("#posterior").textContent), null, { timeout: 30000 });
     // The last redraw may still be landing: wait for figures that show finished cases.
     await page.waitForFunction(() => {
       const m = document.querySelector("#job-figures figure[data-figure='mass-flow'] metadata");

@@ -164,6 +164,7 @@ function jobsView() {
 function rankingRows(entries) {
   return entries.map((e) => {
     const notes = [];
+    if (e.refined === true) notes.push(`refined, round ${e.round}`);
     if (e.steady === false) notes.push("unsteady ṁ");
     if (e.reentry_blocked === true) notes.push("re-entry blocked");
     for (const k of ["field_error", "fit_error", "error"]) if (e[k]) notes.push(e[k]);
@@ -215,11 +216,38 @@ function jobView(id) {
     <table id="cases"><thead><tr><th>#</th><th class="l">grid point</th><th class="l">state</th><th class="l">progress</th><th class="l">phase</th>
       <th>attempts</th><th>ṁ (g/s)</th><th>a0</th><th>a1</th><th>b0</th><th>b1</th><th>wall (s)</th></tr></thead><tbody></tbody></table>
     <div class="pager"><button id="cases-prev">‹ previous</button><button id="cases-next">next ›</button><span id="cases-range"></span></div>
+    <h2>Parameters beyond the grid</h2>
+    <p class="muted">The posterior through Gaussian-process surrogates of ṁ and the field (uniform prior on the grid's box);
+      its corner plot and the surrogates are among the figures below.</p>
+    <div id="posterior"><p class="muted">Needs three cases with results.</p></div>
     <h2>Figures</h2>
     <p class="muted">Drawn on the server from the stored results; redrawn as cases finish.</p>
     ${figureGrid(JOB_FIGURES, "job-figures")}
     <h2>Diagnosis: what the best case still gets wrong</h2>
     <div id="diagnosis"><p class="muted">Available when the job is done.</p></div>`;
+
+  // The posterior panel: per parameter its mean and credible intervals, the directions the
+  // data do not pin, the cases inside the 95 % region; 409 until three cases have results.
+  const loadPosterior = async () => {
+    const el = $("#posterior");
+    const r = await fetch(`/v1/jobs/${encodeURIComponent(id)}/posterior`, { headers: authHeaders() });
+    if (r.status === 409) {
+      const b = await r.json();
+      el.innerHTML = `<p class="muted">${esc(b.reason || "not yet")}</p>`;
+      return;
+    }
+    if (!r.ok) throw new Error(`posterior: HTTP ${r.status}`);
+    const p = await r.json();
+    const m = p.posterior.marginals.map((x) => `<tr data-param="${esc(x.name)}"><td class="l">${esc(x.name)}</td>
+      <td>${num(x.mean, 4)}</td><td>${num(x.sd, 4)}</td><td>[${num(x.ci68[0], 4)}, ${num(x.ci68[1], 4)}]</td>
+      <td>[${num(x.ci95[0], 4)}, ${num(x.ci95[1], 4)}]</td><td>[${num(x.prior[0], 3)}, ${num(x.prior[1], 3)}]</td></tr>`).join("");
+    const d = p.posterior.directions.map((x) => `<li>${esc(x.label)}: ${esc(x.verdict)} (posterior SD ${num(x.sd_ratio, 2)} of the prior's)</li>`).join("");
+    const inside = p.cases.filter((c) => c.inside_95).map((c) => `${params(c.params)}${c.refined ? " (refined)" : ""}`);
+    el.innerHTML = `<table id="posterior-table"><thead><tr><th class="l">parameter</th><th>mean</th><th>SD</th><th>68 %</th><th>95 %</th><th>box</th></tr></thead>
+      <tbody>${m}</tbody></table>
+      <p>Directions, least pinned first:</p><ul id="posterior-directions">${d}</ul>
+      <p id="posterior-inside">${inside.length} case(s) inside the 95 % region (${esc(p.grid_cases_inside_95)} of the grid, ${esc(p.refined_cases)} refined case(s) in the job): ${inside.join("; ")}</p>`;
+  };
 
   // The closing-the-loop panel: start a diagnosis, follow it, show the answer, the candidate
   // table and the residual map before and after adding the effect.
@@ -321,6 +349,7 @@ function jobView(id) {
     if (nFinished !== seenFinished) {
       seenFinished = nFinished;
       await loadRanking();
+      await loadPosterior();
       await loadFigures($("#job-figures"), (k) => `/v1/jobs/${encodeURIComponent(id)}/figures/${k}.svg?v=${nFinished}`);
     }
     const stop = finished(j.state) && last !== null && finished(last);
