@@ -867,6 +867,18 @@ components:
               cases: {type: integer}
               best_chi2_per_dof: {type: [number, "null"]}
               best_mass_flow_rel_err: {type: number}
+        maps:
+          type: array
+          description: the surrogates over each pair of axes (x, y index parameters), the others at the MAP
+          items:
+            type: object
+            properties:
+              x: {type: integer}
+              y: {type: integer}
+              xs: {type: array, items: {type: number}}
+              ys: {type: array, items: {type: number}}
+              chi2_per_dof: {type: [array, "null"], items: {type: array, items: {type: number}}}
+              p_within_tolerance: {type: array, items: {type: array, items: {type: number}}}
         method: {type: string}
     CaseState:
       type: string
