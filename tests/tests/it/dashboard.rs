@@ -145,6 +145,21 @@ async fn dashboard_pages_figures_and_report() {
                     .count();
                 assert_eq!(count(&meta, Mark::Cells), expected);
             }
+            // The box is μg × μw (μp has one value): one pair panel, two marginals.
+            "posterior" => {
+                assert_eq!(meta.note, None, "{meta:?}");
+                assert_eq!(count(&meta, Mark::Line), 2 * 48, "two 24-bin marginals");
+                let grid = meta.series.iter().find(|s| s.label == "grid cases");
+                assert_eq!(grid.map(|s| s.n), Some(6), "{meta:?}");
+            }
+            "surrogate" => assert_eq!(
+                count(&meta, Mark::Cells),
+                calib::PAIR_MAP_N * calib::PAIR_MAP_N
+            ),
+            "convergence" => {
+                let dm = meta.series.iter().find(|s| s.label == "smallest ṁ error");
+                assert_eq!(dm.map(|s| s.n), Some(6), "{meta:?}");
+            }
             _ => unreachable!(),
         }
     }
