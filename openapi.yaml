@@ -236,6 +236,35 @@ paths:
         "403": {$ref: "#/components/responses/Error"}
         "421": {$ref: "#/components/responses/Error"}
         "503": {$ref: "#/components/responses/Error"}
+  /v1/jobs/{id}/cases.csv:
+    parameters:
+      - {name: id, in: path, required: true, schema: {type: string}}
+    get:
+      summary: Every case of the job as one CSV table for pandas (issue 20), in grid order
+      description: |
+        One row per case (any state), a header line, empty cells for nulls. The columns:
+        case_id, ord, round, refined, rank, state, attempts, max_attempts, wall_time_s; then
+        every parameter of the case spec (the job's grid axes first, nested keys joined by
+        "."); then mass_flow_g_s, mass_flow_se_g_s, a0_cm2_s, a0_se_cm2_s, a1_cm_s,
+        a1_se_cm_s, b0, b0_se, b1_per_cm, b1_se_per_cm, r2_eq42, r2_eq43, fit_error (the
+        paper's eqs 4.2–4.3, fitted over the preset's resolved r range), the job's objectives
+        (mass_flow_rel_err, within_tolerance, vr_rmse_cm_s, vr_rel_rmse, chi2_per_dof,
+        chi2_per_dof_se, n_bins, r_min_cm, r_max_cm, score, steady, reentry_blocked,
+        field_error), error_kind, error, started_at_s, finished_at_s (Unix time). Integers
+        have no decimal point, floats always have one or an exponent, booleans are
+        true/false. `hopper export cases JOB --parquet FILE` writes the same table as Parquet.
+      responses:
+        "200":
+          description: CSV (served as an attachment named JOB-cases.csv)
+          content:
+            text/csv:
+              schema: {type: string}
+        "404": {$ref: "#/components/responses/Error"}
+        "400": {$ref: "#/components/responses/Error"}
+        "401": {$ref: "#/components/responses/Error"}
+        "403": {$ref: "#/components/responses/Error"}
+        "421": {$ref: "#/components/responses/Error"}
+        "503": {$ref: "#/components/responses/Error"}
   /v1/jobs/{id}/ranking:
     parameters:
       - {name: id, in: path, required: true, schema: {type: string}}

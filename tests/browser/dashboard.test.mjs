@@ -4,7 +4,7 @@
 // the figures, check each figure's drawn points against its metadata, open the best case's
 // page, and save screenshots under target/ci-artifacts/. Any failure — Chromium not starting
 // included — exits non-zero with the reason.
-import { mkdirSync, mkdtempSync } from "node:fs";
+import { mkdirSync, mkdtempSync, readFileSync } from "node:fs";
 import { tmpdir } from "node:os";
 import { join } from "node:path";
 import { chromium } from "playwright-core";
@@ -122,6 +122,13 @@ async function main() {
     if (!flow || flow.points < 2) fail("figure 22 has no case on it");
     if (!(figs.find((f) => f.key === "vr-theta").points > 0)) fail("figure 23 has no points");
     await page.screenshot({ path: join(ARTIFACTS, "dashboard-job.png"), fullPage: true });
+
+    // The cases table (issue 20): the button downloads the job's cases.csv, a row per case.
+    const [download] = await Promise.all([page.waitForEvent("download"), page.click("#cases-download")]);
+    const table = readFileSync(await download.path(), "utf8").trim().split("\n");
+    if (!table[0].startsWith("case_id,ord,round,refined,rank,state,")) fail(`cases.csv header: ${table[0]}`);
+    if (table.length !== 3) fail(`cases.csv has ${table.length - 1} rows, not 2`);
+    log(`cases.csv: ${table.length - 1} rows, ${table[0].split(",").length} columns (${download.suggestedFilename()})`);
 
     // The best case's page: its maps and ṁ(t).
     const best = await page.getAttribute("#ranking tbody tr[data-case]", "data-case");

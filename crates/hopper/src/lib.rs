@@ -16,6 +16,7 @@ pub mod geometry;
 pub mod measure;
 mod overrides;
 pub mod run;
+pub mod snapshot;
 pub mod spec;
 pub mod system;
 

@@ -63,6 +63,8 @@ pub struct RunOptions<'a> {
     /// Set from another thread to stop the run at its next check (about every 1 % of it);
     /// the run then ends with [`Error::Cancelled`].
     pub cancel: Option<&'a std::sync::atomic::AtomicBool>,
+    /// Frames of every bead during the discharge (issue 20), handed over between steps.
+    pub snapshots: Option<crate::snapshot::Snapshots<'a>>,
 }
 
 impl Default for RunOptions<'_> {
@@ -72,6 +74,7 @@ impl Default for RunOptions<'_> {
             bed_dir: None,
             progress: None,
             cancel: None,
+            snapshots: None,
         }
     }
 }
@@ -347,6 +350,7 @@ pub fn run(case: &Case, mut opts: RunOptions<'_>) -> Result<RunResult> {
     // The warm-up: the spec's, or (warm start) until ṁ(t) is steady.
     let mut step = 0u64;
     let mut warm_report = None;
+    snapshot_at(&sys, case, 0, &mut opts)?;
     match (&spec.warm_start, &flow) {
         (Some(w), Some(f)) => {
             let (steps, r) = warm_up(&mut sys, case, w, f, &mut opts, &report)?;
@@ -356,7 +360,7 @@ pub fn run(case: &Case, mut opts: RunOptions<'_>) -> Result<RunResult> {
         _ => {
             while step < cap_steps {
                 let target = ((step / check_every + 1) * check_every).min(cap_steps);
-                sys.run(target - step);
+                advance(&mut sys, case, step, target - step, &mut opts)?;
                 step = target;
                 check_health(&sys, sys.time(), opts.cancel)?;
                 report.at(&mut opts, step, Phase::Warmup, sys.time());
@@ -374,7 +378,7 @@ pub fn run(case: &Case, mut opts: RunOptions<'_>) -> Result<RunResult> {
         let next_sample = step + sample_every - (step - warm_steps) % sample_every;
         let next_check = (step / check_every + 1) * check_every;
         let target = next_sample.min(next_check).min(total);
-        sys.run(target - step);
+        advance(&mut sys, case, step, target - step, &mut opts)?;
         step = target;
         let t = sys.time();
         if (step - warm_steps).is_multiple_of(sample_every) {
@@ -404,6 +408,11 @@ pub fn run(case: &Case, mut opts: RunOptions<'_>) -> Result<RunResult> {
         }
         check_health(&sys, t, opts.cancel)?;
         report.at(&mut opts, step, Phase::Measuring, t);
+    }
+    if let Some(every) = snapshot_every(case, &opts) {
+        if !step.is_multiple_of(every) {
+            snapshot_at(&sys, case, step, &mut opts)?;
+        }
     }
     let mut meter = MassFlowMeter::new(spec.massflow_bin_s);
     for (k, m) in sys.flux_kg().iter().enumerate() {
@@ -529,7 +538,7 @@ fn warm_up(
     let cap_bins = case.steps().warmup.div_ceil(per_bin).max(floor_bins);
     let (mut step, mut bins) = (0u64, 0u64);
     let test = loop {
-        sys.run(per_bin);
+        advance(sys, case, step, per_bin, opts)?;
         step += per_bin;
         bins += 1;
         check_health(sys, sys.time(), opts.cancel)?;
@@ -559,6 +568,50 @@ fn warm_up(
             saved_s: spec.warmup_s - warmup_s,
         },
     ))
+}
+
+/// The snapshot interval in steps (at least one), when the run takes snapshots.
+fn snapshot_every(case: &Case, opts: &RunOptions<'_>) -> Option<u64> {
+    let dt = case.derived().dt;
+    opts.snapshots
+        .as_ref()
+        .map(|s| ((s.every_s / dt).round() as u64).max(1))
+}
+
+/// Hands the frame of `sys` (at `step` steps since the discharge began) to the sink.
+fn snapshot_at(sys: &System, case: &Case, step: u64, opts: &mut RunOptions<'_>) -> Result<()> {
+    if let Some(s) = opts.snapshots.as_mut() {
+        let frame = crate::snapshot::Frame::of(sys, case.geometry(), case.d_mean_m(), step);
+        (s.sink)(&frame)
+            .map_err(|e| Error::io(format!("writing the snapshot at step {step}"), e))?;
+    }
+    Ok(())
+}
+
+/// `sys.run(n)` from step `from`, stopping at each multiple of the snapshot interval to hand
+/// a frame over. Splitting a `System::run` call changes no arithmetic (see its doc), so the
+/// run's numbers are the same with snapshots as without.
+fn advance(
+    sys: &mut System,
+    case: &Case,
+    from: u64,
+    n: u64,
+    opts: &mut RunOptions<'_>,
+) -> Result<()> {
+    let Some(every) = snapshot_every(case, opts) else {
+        sys.run(n);
+        return Ok(());
+    };
+    let (mut at, end) = (from, from + n);
+    while at < end {
+        let to = ((at / every + 1) * every).min(end);
+        sys.run(to - at);
+        at = to;
+        if at.is_multiple_of(every) {
+            snapshot_at(sys, case, at, opts)?;
+        }
+    }
+    Ok(())
 }
 
 /// The relative standard errors of ṁ (its bins since the warm-up, by batch means) and of the

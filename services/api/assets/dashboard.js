@@ -206,7 +206,7 @@ function jobView(id) {
     <p>${bar(0, "job-progress-bar", true)}</p>
     <p id="job-progress-text"></p>
     <p class="error" id="job-error"></p>
-    <p><button id="report-download">Download the HTML report</button> <button id="job-cancel">Cancel the job</button></p>
+    <p><button id="report-download">Download the HTML report</button> <button id="cases-download">Download the cases table (CSV)</button> <button id="job-cancel">Cancel the job</button></p>
     <h2>Ranking</h2>
     <p class="muted" id="ranking-procedure"></p>
     <table id="ranking"><thead><tr><th>rank</th><th class="l">grid point</th><th>ṁ (g/s)</th><th>Δṁ (%)</th>
@@ -325,6 +325,14 @@ function jobView(id) {
     const a = document.createElement("a");
     a.href = URL.createObjectURL(blob);
     a.download = `hopper-report-${id}.html`;
+    a.click();
+  };
+  // Every case with its parameters, ṁ, a0…b1 with SEs and objectives, for pandas (issue 20).
+  $("#cases-download").onclick = async () => {
+    const blob = await (await api(`/v1/jobs/${encodeURIComponent(id)}/cases.csv`)).blob();
+    const a = document.createElement("a");
+    a.href = URL.createObjectURL(blob);
+    a.download = `${id}-cases.csv`;
     a.click();
   };
   $("#job-cancel").onclick = async () => {

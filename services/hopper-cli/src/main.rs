@@ -46,6 +46,8 @@ enum Command {
     Diagnose(cmd::diagnose::DiagnoseArgs),
     /// Write a job's self-contained HTML report (figures, ranking, a0…b1 per case).
     Report(cmd::report::ReportArgs),
+    /// Export for other tools: a job's cases as CSV/Parquet (`export cases`).
+    Export(cmd::export::ExportArgs),
 }
 
 fn main() -> std::process::ExitCode {
@@ -68,6 +70,7 @@ fn main() -> std::process::ExitCode {
         Command::Posterior(args) => cmd::posterior::run(args),
         Command::Diagnose(args) => cmd::diagnose::run(args),
         Command::Report(args) => cmd::report::run(args),
+        Command::Export(args) => cmd::export::run(args),
     };
     match result {
         Ok(code) => code,

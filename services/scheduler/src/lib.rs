@@ -1,7 +1,8 @@
 //! The calibration service's orchestration, free of HTTP: a job's grid stored as cases, the
 //! objectives and the ranking as results arrive ([`jobs`]), the diagnosis state machine
 //! ([`diagnosis`]), what the figures are drawn from ([`figures`]), the housekeeping loop that
-//! expires leases and advances jobs and diagnoses ([`housekeeping`]), and the worker
+//! expires leases and advances jobs and diagnoses ([`housekeeping`]), a job's cases as one
+//! table for pandas ([`table`]), and the worker
 //! launchers: local processes ([`local`]) or Slurm job arrays ([`slurm`]).
 //!
 //! Every decision is a row in the store, so a restarted scheduler picks up where it stopped;
@@ -18,6 +19,7 @@ pub mod jobs;
 mod launcher;
 pub mod local;
 pub mod slurm;
+pub mod table;
 pub mod views;
 
 use std::collections::{HashMap, HashSet};

@@ -414,6 +414,7 @@ fn execute(
         bed_dir: args.bed_dir.clone(),
         progress: Some(&mut cb),
         cancel: Some(stop),
+        snapshots: None,
     };
     let result = match hopper::run_case(spec, opts) {
         Ok(r) => r,

@@ -56,6 +56,7 @@ fn measured(hidden: &[(&str, Value)], noise_seed: u64) -> (String, f64) {
             bed_dir: Some(bed_dir()),
             progress: None,
             cancel: None,
+            snapshots: None,
         },
     )
     .unwrap();

@@ -1,5 +1,5 @@
-//! What tests and `bench` read of a system between steps: energies, the deepest contact,
-//! pair counts, memory.
+//! What tests, `bench` and snapshots read of a system between steps: energies, the deepest
+//! contact, pair and per-particle contact counts, memory.
 
 use super::*;
 
@@ -87,6 +87,35 @@ impl System {
             }
         }
         best
+    }
+
+    /// Per particle, the contacts it has now: overlapping particles (through the periodic
+    /// boundaries too) and enabled walls, as [`System::deepest_contact`] finds them. For
+    /// snapshots (a coordination number to colour by); it reads, never changes, the state.
+    pub fn contact_counts(&self) -> Vec<u32> {
+        let periods = self.periods();
+        let mut n = vec![0u32; self.p.len()];
+        for i in 0..self.p.len() {
+            for k in self.nl.offsets[i] as usize..self.nl.offsets[i + 1] as usize {
+                let j = self.nl.j[k] as usize;
+                let mut d = self.p.pos[i] - self.p.pos[j];
+                min_image(&mut d, &periods);
+                if d.norm() < self.p.radius[i] + self.p.radius[j] {
+                    n[i] += 1;
+                    n[j] += 1;
+                }
+            }
+            if self.p.inv_mass[i] > 0.0 {
+                for wall in self.walls.iter().filter(|w| w.enabled) {
+                    if let Some((dist, _)) = wall.separation(&self.p.pos[i]) {
+                        if dist < self.p.radius[i] {
+                            n[i] += 1;
+                        }
+                    }
+                }
+            }
+        }
+        n
     }
 
     /// Number of entries in the neighbour list and of those in contact.

@@ -29,6 +29,7 @@ fn run(s: &CaseSpec, threads: usize) -> RunResult {
             bed_dir: Some(bed_dir()),
             progress: None,
             cancel: None,
+            snapshots: None,
         },
     )
     .unwrap()
@@ -152,6 +153,7 @@ fn smoke_fill_is_small_and_the_bed_round_trips() {
         bed_dir: Some(bed_dir()),
         progress: None,
         cancel: None,
+        snapshots: None,
     };
     let bed = hopper::run::obtain_bed(&case, &mut o).unwrap();
     assert_eq!(bed.key, s.bed_key());
@@ -342,6 +344,7 @@ fn a_cancelled_run_stops_early() {
             bed_dir: Some(bed_dir()),
             progress: None,
             cancel: Some(&flag),
+            snapshots: None,
         },
     )
     .unwrap_err();

@@ -23,6 +23,7 @@ fn opts(threads: usize) -> RunOptions<'static> {
         bed_dir: Some(bed_dir()),
         progress: None,
         cancel: None,
+        snapshots: None,
     }
 }
 
@@ -195,6 +196,7 @@ fn beds_are_written_atomically_and_bad_ones_are_settled_again() {
         bed_dir: Some(dir.path().to_path_buf()),
         progress: None,
         cancel: None,
+        snapshots: None,
     };
     let again = obtain_bed(&case, &mut o).unwrap();
     assert_eq!(again, bed, "settling is deterministic");

@@ -22,6 +22,7 @@ fn run_in(s: &CaseSpec, threads: usize, bed_dir: Option<PathBuf>) -> RunResult {
             bed_dir,
             progress: None,
             cancel: None,
+            snapshots: None,
         },
     )
     .unwrap()

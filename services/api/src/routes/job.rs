@@ -98,6 +98,31 @@ pub(super) async fn delete_job(
     Ok(StatusCode::NO_CONTENT)
 }
 
+/// `GET /v1/jobs/{id}/cases.csv`: every case of the job as one CSV table for pandas (issue
+/// 20; the columns are `export::JOB_CASE_COLUMNS` and the case parameters), whatever the
+/// cases' states. Not paged: a job holds at most `Settings::max_cases` grid cases and the
+/// refinement's budget.
+pub(super) async fn cases_csv(
+    State(s): State<SharedState>,
+    Path(id): Path<String>,
+) -> Result<Response, ApiError> {
+    let table = scheduler::table::cases_table(&s.sched, &id).await?;
+    let csv = table
+        .to_csv()
+        .map_err(|e| ApiError::from(scheduler::Error::Internal(e.to_string())))?;
+    Ok((
+        [
+            (header::CONTENT_TYPE, "text/csv; charset=utf-8".to_string()),
+            (
+                header::CONTENT_DISPOSITION,
+                format!("attachment; filename=\"{id}-cases.csv\""),
+            ),
+        ],
+        csv,
+    )
+        .into_response())
+}
+
 pub(super) async fn job_cases(
     State(s): State<SharedState>,
     Path(id): Path<String>,

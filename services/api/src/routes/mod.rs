@@ -88,6 +88,7 @@ fn table() -> Vec<Route> {
         route!(User delete "/v1/jobs/{id}" => job::delete_job),
         route!(User post "/v1/jobs/{id}/cancel" => job::cancel_job),
         route!(User get "/v1/jobs/{id}/cases" => job::job_cases),
+        route!(User get "/v1/jobs/{id}/cases.csv" => job::cases_csv),
         route!(User get "/v1/jobs/{id}/ranking" => job::ranking),
         route!(User get "/v1/jobs/{id}/posterior" => job::posterior),
         route!(User post "/v1/jobs/{id}/diagnosis" => job::start_diagnosis),

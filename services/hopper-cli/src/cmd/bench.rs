@@ -64,6 +64,7 @@ pub fn run(args: BenchArgs) -> anyhow::Result<std::process::ExitCode> {
             bed_dir: Some(args.bed_dir.unwrap_or_else(default_bed_dir)),
             progress: None,
             cancel: None,
+            snapshots: None,
         },
     )?;
     for l in lines {

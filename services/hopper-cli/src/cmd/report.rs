@@ -51,19 +51,10 @@ pub fn run(args: ReportArgs) -> anyhow::Result<std::process::ExitCode> {
 }
 
 fn from_db(db: &std::path::Path, job: &str) -> anyhow::Result<String> {
-    if !db.exists() {
-        anyhow::bail!("no database at {}", db.display());
-    }
-    let rt = tokio::runtime::Runtime::new().context("tokio runtime")?;
-    rt.block_on(async {
-        let store = store::Store::open_read_only(db)
-            .await
-            .with_context(|| format!("opening {} read-only", db.display()))?;
-        let sched = scheduler::Scheduler::new(store, scheduler::Settings::default());
-        let report = scheduler::figures::job_report(&sched, job)
+    super::on_db_read_only(db, async |sched| {
+        let report = scheduler::figures::job_report(sched, job)
             .await
             .map_err(|e| anyhow::anyhow!("job {job}: {e}"))?;
-        sched.store.close().await;
         Ok(report::report_html(&report))
     })
 }

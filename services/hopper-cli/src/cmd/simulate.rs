@@ -1,4 +1,6 @@
-//! `hopper simulate`: one hopper run, written as result.json, profile.csv and massflow.csv.
+//! `hopper simulate`: one hopper run, written as result.json, profile.csv and massflow.csv;
+//! with `--snapshots SECONDS`, every bead every SECONDS of simulated time into
+//! OUT/snapshots/ (VTK for ParaView, a LAMMPS dump for OVITO; `export::snapshot`).
 
 use std::path::PathBuf;
 
@@ -28,6 +30,11 @@ pub struct SimulateArgs {
     /// No progress bar.
     #[arg(long)]
     pub quiet: bool,
+    /// Write a snapshot of every bead every SECONDS of simulated time from the opening of
+    /// the orifice (and one at the end) into OUT/snapshots/: beads_NNNNN.vtu and beads.pvd
+    /// (ParaView), beads.lammpstrj (OVITO), walls.vtp. The run's numbers do not change.
+    #[arg(long, value_name = "SECONDS")]
+    pub snapshots: Option<f64>,
 }
 
 pub fn parse_sets(sets: &[String]) -> anyhow::Result<Vec<(String, String)>> {
@@ -74,8 +81,32 @@ pub fn threads_or_all(t: Option<usize>) -> usize {
 
 pub fn run(args: SimulateArgs) -> anyhow::Result<std::process::ExitCode> {
     let spec = load_spec(args.case.as_ref(), args.preset.as_deref(), &args.sets)?;
+    if let Some(s) = args.snapshots {
+        if !(s > 0.0 && s.is_finite()) {
+            anyhow::bail!("--snapshots: must be a positive number of seconds, got {s}");
+        }
+        if s < spec.sample_interval_s {
+            anyhow::bail!(
+                "--snapshots: {s} s is shorter than the case's sample interval {} s; a frame \
+                 of every bead that often would fill the disk",
+                spec.sample_interval_s
+            );
+        }
+    }
+    let case = hopper::Case::new(spec.clone())?;
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("creating {}", args.out.display()))?;
+    let snap_dir = args.out.join("snapshots");
+    let mut series = args
+        .snapshots
+        .map(|_| export::snapshot::SeriesWriter::create(&snap_dir, &case))
+        .transpose()?;
+    let mut sink = |f: &hopper::snapshot::Frame| -> std::io::Result<()> {
+        match series.as_mut() {
+            Some(w) => w.write(f).map_err(std::io::Error::other),
+            None => Ok(()),
+        }
+    };
     let bar = if args.quiet {
         indicatif::ProgressBar::hidden()
     } else {
@@ -92,16 +123,27 @@ pub fn run(args: SimulateArgs) -> anyhow::Result<std::process::ExitCode> {
         bar.set_position((p.fraction * 1000.0) as u64);
         bar.set_message(format!("{:?} t = {:.3} s", p.phase, p.sim_time_s));
     };
-    let result = hopper::run_case(
-        &spec,
+    let result = hopper::run(
+        &case,
         RunOptions {
             threads: threads_or_all(args.threads),
             bed_dir: Some(args.bed_dir.unwrap_or_else(default_bed_dir)),
             progress: Some(&mut on_progress),
             cancel: None,
+            snapshots: args.snapshots.map(|every_s| hopper::snapshot::Snapshots {
+                every_s,
+                sink: &mut sink,
+            }),
         },
     )?;
     bar.finish_and_clear();
+    if let Some(w) = series.take() {
+        let n = w.finish()?;
+        eprintln!(
+            "{n} snapshots in {} (beads.pvd for ParaView, beads.lammpstrj for OVITO)",
+            snap_dir.display()
+        );
+    }
     let json = serde_json::to_string_pretty(&result)?;
     let write = |name: &str, text: &str| -> anyhow::Result<()> {
         let p = args.out.join(name);

@@ -3,18 +3,9 @@
 //! or database is exit code 2. Results come from a stand-in worker, so no DEM runs here.
 #![allow(clippy::unwrap_used)]
 
-use std::io::BufRead;
-use std::process::{Command, Stdio};
+use std::process::Command;
 
 use testkit::{check, svgs_in};
-
-struct Kill(std::process::Child);
-impl Drop for Kill {
-    fn drop(&mut self) {
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-    }
-}
 
 fn report(args: &[&str], out: &std::path::Path) -> std::process::Output {
     Command::new(env!("CARGO_BIN_EXE_hopper"))
@@ -39,24 +30,7 @@ fn undated(html: &str) -> String {
 fn report_from_the_api_and_from_the_database() {
     let dir = tempfile::tempdir().unwrap();
     let db = dir.path().join("hopper.db");
-    let mut serve = Command::new(env!("CARGO_BIN_EXE_hopper"))
-        .args(["serve", "--bind", "127.0.0.1:0", "--workers", "0", "--db"])
-        .arg(&db)
-        .stdout(Stdio::piped())
-        .stderr(Stdio::null())
-        .spawn()
-        .unwrap();
-    let stdout = serve.stdout.take().unwrap();
-    let _serve = Kill(serve);
-    let mut line = String::new();
-    std::io::BufReader::new(stdout)
-        .read_line(&mut line)
-        .unwrap();
-    let base = line
-        .trim()
-        .strip_prefix("listening on ")
-        .unwrap()
-        .to_string();
+    let (_serve, base) = crate::common::serve(&db, 0);
 
     let job = serde_json::json!({"preset": "quick",
         "grid": {"mu_g": [0.10, 0.15], "mu_p": [0.4], "mu_w": [0.4]},

@@ -17,6 +17,7 @@ fn a_smoke_run_fits_in_memory_as_its_csv_does() {
             bed_dir: Some(beds),
             progress: None,
             cancel: None,
+            snapshots: None,
         },
     )
     .expect("smoke run");
