@@ -138,6 +138,13 @@ async function main() {
       if (!f.ok) fail(`case figure ${f.key}: ${f.why}`);
       log(`case figure ${f.key}: ${f.points} points`);
     }
+    // The case's exports: its profile.csv downloads, and the LAMMPS command names the case.
+    const [prof] = await Promise.all([page.waitForEvent("download"), page.click("#profile-download")]);
+    const head = readFileSync(await prof.path(), "utf8").split("\n")[0];
+    if (!head.startsWith("r_cm,theta_deg,vr_cm_s")) fail(`profile.csv header: ${head}`);
+    const cmds = await page.textContent("#case-export-cmds");
+    if (!cmds.includes(`hopper export lammps --case-id ${best}`)) fail(`export commands: ${cmds}`);
+    log(`case exports: profile.csv (${prof.suggestedFilename()}), the LAMMPS command`);
     await page.screenshot({ path: join(ARTIFACTS, "dashboard-case.png"), fullPage: true });
     await page.goto(`${base}/`);
     await page.waitForSelector(`#jobs tbody tr[data-job='${jobId}'] .badge.done`);

@@ -11,9 +11,11 @@
 //! messages) are declared by the caller.
 //!
 //! With the `vtk` feature, [`snapshot`] writes a run's particle snapshots for ParaView (VTK
-//! XML through `vtkio`) and OVITO (LAMMPS text dumps).
+//! XML through `vtkio`) and OVITO (LAMMPS text dumps). [`lammps`] writes a case as a LAMMPS
+//! deck that reproduces it.
 
 pub mod cases;
+pub mod lammps;
 #[cfg(feature = "vtk")]
 pub mod snapshot;
 

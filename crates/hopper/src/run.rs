@@ -26,15 +26,15 @@ const SLOW_M_S: f64 = 0.3;
 pub const MAX_OVERLAP_OVER_D: f64 = 0.25;
 /// Polar bins of the field: dr = 0.2 cm with edges at 0.05 + k dr cm (bin centres at
 /// 2.15, 2.35, … cm, the reference data's radii), dθ = 2°.
-const POLAR_DR_M: f64 = 0.002;
-const POLAR_R_OFFSET_M: f64 = 0.0005;
-const POLAR_DTHETA_DEG: f64 = 2.0;
+pub const POLAR_DR_M: f64 = 0.002;
+pub const POLAR_R_OFFSET_M: f64 = 0.0005;
+pub const POLAR_DTHETA_DEG: f64 = 2.0;
 /// Cells of the Cartesian maps (figures 6–8): 0.2 cm.
 const MAP_CELL_M: f64 = 0.002;
 /// Batches of the measurement, for the standard errors of the binned field.
-const FIELD_BATCHES: usize = 10;
+pub const FIELD_BATCHES: usize = 10;
 /// A bin needs this many samples to be reported.
-const MIN_BIN_SAMPLES: u64 = 20;
+pub const MIN_BIN_SAMPLES: u64 = 20;
 /// A bead "touches" a glass wall (and counts towards the area fraction there) within this
 /// fraction of a mean diameter of contact.
 const TOUCH_TOLERANCE_OVER_D: f64 = 0.05;

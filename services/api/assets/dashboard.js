@@ -380,7 +380,32 @@ function caseView(id) {
     <p class="error" id="case-error"></p>
     <h2>Maps and ṁ(t)</h2>
     ${figureGrid(CASE_FIGURES, "case-figures")}
-    ${vsMeasured.length ? `<h2>This case against the measurement</h2>${figureGrid(vsMeasured, "case-vs-measured")}` : ""}`;
+    ${vsMeasured.length ? `<h2>This case against the measurement</h2>${figureGrid(vsMeasured, "case-vs-measured")}` : ""}
+    <h2>Exports</h2>
+    <p><button id="profile-download">Download profile.csv</button> <button id="spec-download">Download the case spec (JSON)</button>${job ? ` <button id="job-cases-download">Download the job's cases table (CSV)</button>` : ""}</p>
+    <pre id="case-export-cmds" class="muted"></pre>`;
+  // Exports (issue 20): the field in the project's CSV, the spec (for `hopper simulate
+  // spec.json --snapshots S`), and the command that writes this case as a LAMMPS deck.
+  const save = async (path, name) => {
+    const blob = await (await api(path)).blob();
+    const a = document.createElement("a");
+    a.href = URL.createObjectURL(blob);
+    a.download = name;
+    a.click();
+  };
+  const short = id.slice(0, 12);
+  $("#profile-download").onclick = () => save(`/v1/cases/${encodeURIComponent(id)}/profile`, `profile-${short}.csv`);
+  $("#spec-download").onclick = async () => {
+    const c = await getJson(`/v1/cases/${encodeURIComponent(id)}?view=summary`);
+    const a = document.createElement("a");
+    a.href = URL.createObjectURL(new Blob([JSON.stringify(c.spec, null, 1)], { type: "application/json" }));
+    a.download = `spec-${short}.json`;
+    a.click();
+  };
+  if (job) $("#job-cases-download").onclick = () => save(`/v1/jobs/${encodeURIComponent(job)}/cases.csv`, `${job}-cases.csv`);
+  $("#case-export-cmds").textContent =
+    `hopper export lammps --case-id ${id} --api ${location.origin} --out lammps-${short}/   # a LAMMPS deck of this case\n` +
+    `hopper simulate spec-${short}.json --snapshots 0.05 --out run-${short}/   # particle snapshots (ParaView, OVITO)`;
   let drawn = false;
   poll(2000, async () => {
     const c = await getJson(`/v1/cases/${encodeURIComponent(id)}?view=summary`);

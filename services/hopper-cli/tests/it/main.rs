@@ -7,6 +7,7 @@ mod common;
 mod calibrate_cli;
 mod export_cli;
 mod fit_cli;
+mod lammps_cli;
 mod report_cli;
 mod simulate_cli;
 mod status_cli;
