@@ -10,7 +10,8 @@
 //! contacts with tangential history (`gran/hooke/history`; `pair granular` with `rolling sds`
 //! for the EPSD rolling resistance), the sidewalls as prisms ending at the orifice edge, the
 //! glass walls as z planes (or periodic z without them), y an open axis, our recycling every
-//! 50 steps. A model extension LAMMPS has no counterpart for is refused, naming the key.
+//! 50 steps; grit as a frozen second atom type with the sidewall friction. A model extension
+//! LAMMPS has no counterpart for (cohesion, constant-torque rolling) is refused, naming the key.
 
 use std::fmt::Write as _;
 
@@ -72,12 +73,6 @@ pub fn supported(case: &Case) -> Result<(), DeckError> {
             "constant_torque rolling resistance has no LAMMPS counterpart (use epsd: `rolling sds`)",
         );
     }
-    if s.grit.is_some() || s.grit_d_mm.is_some() {
-        return unsupported(
-            "grit",
-            "rough sidewalls of fixed grit are not exported yet (a frozen group in LAMMPS)",
-        );
-    }
     Ok(())
 }
 
@@ -86,12 +81,15 @@ pub fn supported(case: &Case) -> Result<(), DeckError> {
 pub fn deck(case: &Case, bed: &Bed, label: &str) -> Result<Deck, DeckError> {
     supported(case)?;
     let s = case.spec();
-    if bed.fixed > 0 {
+    let has_grit = s.grit.is_some() || s.grit_d_mm.is_some();
+    if (bed.fixed > 0) != has_grit {
         return Err(DeckError::Bed(format!(
-            "{} fixed beads in a case without grit",
-            bed.fixed
+            "{} fixed beads in a case {} grit",
+            bed.fixed,
+            if has_grit { "with" } else { "without" }
         )));
     }
+    let grit = bed.fixed > 0;
     if bed.key != case.bed_key() {
         return Err(DeckError::Bed(format!(
             "bed {} is not this case's ({})",
@@ -114,7 +112,9 @@ pub fn deck(case: &Case, bed: &Bed, label: &str) -> Result<Deck, DeckError> {
         }
     };
     let skin = s.skin_over_d * s.d_mean_mm * 1e-3;
-    let granular = s.mu_r > 0.0;
+    // Grit needs per-type friction (μw between a bead and a grit bead), which only `pair
+    // granular` has.
+    let granular = s.mu_r > 0.0 || grit;
     let mut v = String::new();
     let mut var = |name: &str, value: f64, what: &str| {
         let _ = writeln!(v, "variable    {name:<8} equal {value:?}    # {what}");
@@ -154,6 +154,9 @@ boundary        f m {boundary_z}
 comm_modify     vel yes
 processors      * 1 1
 read_data       data.hopper
+# The beads (type 1; type 2, if any, is the grit glued on the sidewalls): the walls, gravity
+# and the integration act on them alone.
+group           beads type 1
 ",
         tw_deg = s.theta_w_deg,
         d0_cm = s.d0_cm,
@@ -176,26 +179,44 @@ read_data       data.hopper
         let kroll = 2.25 * kn * s.mu_r * s.mu_r;
         let grollp = 6.0 * s.eta_r * s.mu_r * (0.7 * m * kn).sqrt();
         let grollw = 3.0 * s.eta_r * s.mu_r * (1.4 * m * kn).sqrt();
+        let (roll_p, roll_w) = if s.mu_r > 0.0 {
+            (
+                format!(" rolling sds {kroll:?} {grollp:?} {:?}", s.mu_r),
+                format!(" rolling sds {kroll:?} {grollw:?} {:?}", s.mu_r),
+            )
+        } else {
+            (String::new(), String::new())
+        };
         let law = format!(
             "hooke {kn:?} {gn:?} damping mass_velocity tangential linear_history {kt:?} {gtr:?}"
         );
+        let coeffs = if grit {
+            format!(
+                "# Type 1: the beads; type 2: the grit glued on the sidewalls (frozen below). A bead
+# on a grit bead has the sidewall friction mu_w (grit is the wall's material) and, with the
+# grit frozen, the bead's own mass as m_eff, as ours; grit on grit never interacts.
+pair_coeff      1 1 {law} {mup:?}{roll_p}
+pair_coeff      1 2 {law} {muw:?}{roll_w}
+pair_coeff      2 2 {law} {muw:?}{roll_w}
+",
+                mup = s.mu_p,
+                muw = s.mu_w,
+            )
+        } else {
+            format!("pair_coeff      * * {law} {:?}{roll_p}\n", s.mu_p)
+        };
         (
             format!(
                 "# Contacts: pair granular with our law: hooke kn gamma_n with damping mass_velocity
-# (normal damping gamma_n m_eff v_n), linear_history kt and gamma_t/gamma_n, friction mu_p,
-# and the sds rolling spring-dashpot for our EPSD rolling resistance (mu_r = {mur:?}).
+# (normal damping gamma_n m_eff v_n, as gran/hooke/history's dampflag 1), linear_history kt
+# and gamma_t/gamma_n, the friction, and (mu_r = {mur:?} > 0) the sds rolling spring-dashpot
+# for our EPSD rolling resistance.
 pair_style      granular
-pair_coeff      * * {law} {mup:?} rolling sds {kroll:?} {grollp:?} {mur:?}
-",
+{coeffs}",
                 mur = s.mu_r,
-                mup = s.mu_p,
             ),
-            Box::new(move |mu: f64| {
-                format!(
-                    "granular {law} {mu:?} rolling sds {kroll:?} {grollw:?} {:?}",
-                    s.mu_r
-                )
-            }) as Box<dyn Fn(f64) -> String>,
+            Box::new(move |mu: f64| format!("granular {law} {mu:?}{roll_w}"))
+                as Box<dyn Fn(f64) -> String>,
         )
     } else {
         (
@@ -213,6 +234,17 @@ pair_coeff      * *
         )
     };
     i.push_str(&pair);
+    if grit {
+        i.push_str(
+            "# The grit never moves (it is not integrated, and fix freeze zeroes its force and
+# torque) and has infinite mass in the contacts' m_eff (the pair style asks fix freeze);
+# grit-grit pairs are not even listed.
+group           grit type 2
+fix             frz grit freeze
+neigh_modify    exclude type 2 2
+",
+        );
+    }
     let _ = write!(
         i,
         "neighbor        ${{skin}} bin
@@ -233,8 +265,8 @@ variable        zw0  equal -0.01
 variable        zw1  equal ${{B}}+0.01
 region          wallR prism ${{xr0}} ${{xr1}} 0.0 ${{ytop}} ${{zw0}} ${{zw1}} ${{xy}} 0.0 0.0 side out units box
 region          wallL prism ${{xl0}} ${{xl1}} 0.0 ${{ytop}} ${{zw0}} ${{zw1}} ${{xyl}} 0.0 0.0 side out units box
-fix             wR all wall/gran/region {sw} region wallR
-fix             wL all wall/gran/region {sw} region wallL
+fix             wR beads wall/gran/region {sw} region wallR
+fix             wL beads wall/gran/region {sw} region wallL
 ",
         sw = wall_law(s.mu_w),
     );
@@ -242,7 +274,7 @@ fix             wL all wall/gran/region {sw} region wallL
         let _ = writeln!(
             i,
             "# The front and back glass: planes z = 0 and z = B with the glass friction mu_g.
-fix             glass all wall/gran {} zplane 0.0 ${{B}}",
+fix             glass beads wall/gran {} zplane 0.0 ${{B}}",
             wall_law(s.mu_g)
         );
     } else {
@@ -250,8 +282,8 @@ fix             glass all wall/gran {} zplane 0.0 ${{B}}",
     }
     let _ = write!(
         i,
-        "fix             grav all gravity 9.81 vector 0.0 -1.0 0.0
-fix             integ all nve/sphere
+        "fix             grav beads gravity 9.81 vector 0.0 -1.0 0.0
+fix             integ beads nve/sphere
 
 thermo_style    custom step time atoms ke
 thermo_modify   norm no flush yes lost error
@@ -329,8 +361,8 @@ PERIODIC_Z = {periodic_z}
     })
 }
 
-/// The bed as a LAMMPS data file (atom_style sphere: id type diameter density x y z), ids
-/// 1…N in the bed's id order; the box: the hopper's top width plus four diameters in x, the
+/// The bed as a LAMMPS data file (atom_style sphere: id type diameter density x y z; type 2
+/// the grit), ids 1…N in the bed's id order; the box: the hopper's top width plus four diameters in x, the
 /// recycled column ±1 cm in y (shrink-wrapped while running), the glass gap ±1 mm in z (the
 /// gap exactly when z is periodic).
 fn data_file(case: &Case, bed: &Bed, label: &str) -> String {
@@ -350,7 +382,7 @@ fn data_file(case: &Case, bed: &Bed, label: &str) -> String {
         "{label}: hopper-calib bed {key} ({n} beads, density {rho} kg/m3)
 
 {n} atoms
-1 atom types
+{types} atom types
 
 {xl:?} {xh:?} xlo xhi
 {yl:?} {yh:?} ylo yhi
@@ -361,6 +393,7 @@ Atoms # sphere
 ",
         key = bed.key,
         n = beads.len(),
+        types = if bed.fixed > 0 { 2 } else { 1 },
         rho = s.rho_kg_m3,
         xl = -xhalf,
         xh = xhalf,
@@ -370,8 +403,9 @@ Atoms # sphere
     for (k, b) in beads.iter().enumerate() {
         let _ = writeln!(
             out,
-            "{} 1 {:?} {:?} {:?} {:?} {:?}",
+            "{} {} {:?} {:?} {:?} {:?} {:?}",
             k + 1,
+            if b.fixed { 2 } else { 1 },
             2.0 * b.radius_m,
             s.rho_kg_m3,
             b.x_m,
@@ -476,6 +510,42 @@ mod tests {
     }
 
     #[test]
+    fn grit_is_a_frozen_second_type_with_the_sidewall_friction() {
+        let c = case(&[("grit", "80"), ("mu_w", "0.55")]);
+        let mut b = bed(&c);
+        b.particles[0].fixed = true;
+        b.mobile = 1;
+        b.fixed = 1;
+        let d = deck(&c, &b, "test").expect("deck");
+        assert!(d.input.contains("pair_style      granular"));
+        let coeff = |types: &str| {
+            d.input
+                .lines()
+                .find(|l| l.starts_with(&format!("pair_coeff      {types} ")))
+                .unwrap_or_else(|| panic!("no pair_coeff {types}"))
+                .to_string()
+        };
+        assert!(coeff("1 1").ends_with(&format!(" {:?}", c.spec().mu_p)));
+        assert!(coeff("1 2").ends_with(" 0.55"));
+        assert!(d.input.contains("fix             frz grit freeze"));
+        assert!(d.input.contains("neigh_modify    exclude type 2 2"));
+        assert!(d.data.contains("2 atoms\n2 atom types"));
+        // Bead id 7 is the grit: the second line of Atoms (ids in bed-id order).
+        let atoms: Vec<&str> = d
+            .data
+            .lines()
+            .skip_while(|l| !l.starts_with("Atoms"))
+            .skip(2)
+            .collect();
+        assert!(atoms[0].starts_with("1 1 ") && atoms[1].starts_with("2 2 "));
+        // A grit bed for a case without grit (or the reverse) is not this case's.
+        let plain = case(&[]);
+        let mut wrong = bed(&plain);
+        wrong.fixed = 1;
+        assert!(matches!(deck(&plain, &wrong, "x"), Err(DeckError::Bed(_))));
+    }
+
+    #[test]
     fn what_lammps_lacks_is_refused_by_key_and_a_foreign_bed_too() {
         for (sets, key) in [
             (vec![("surface_energy_j_m2", "0.01")], "surface_energy_j_m2"),
@@ -483,7 +553,6 @@ mod tests {
                 vec![("mu_r", "0.1"), ("rolling_model", "constant_torque")],
                 "rolling_model",
             ),
-            (vec![("grit", "80")], "grit"),
         ] {
             match supported(&case(&sets)) {
                 Err(DeckError::Unsupported { key: k, .. }) => assert_eq!(k, key),

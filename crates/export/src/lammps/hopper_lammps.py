@@ -17,6 +17,8 @@
 # glass wall, ten time batches for the batch-means SE). At the end it writes massflow.csv,
 # profile.csv (the project's CSV format, paper units) and summary.json.
 #
+# Grit (type 2) is never recycled nor sampled, as ours.
+#
 # Pure Python (no numpy), so LAMMPS's PYTHON package and the `lammps` module suffice.
 
 import csv
@@ -40,11 +42,11 @@ def hopper_run(lmpptr):
     def atoms():
         n = L.extract_global("nlocal")
         return n, L.extract_atom("x"), L.extract_atom("v"), L.extract_atom("radius"), \
-            L.extract_atom("rmass")
+            L.extract_atom("rmass"), L.extract_atom("type")
 
     def recycle():
-        n, x, _, r, m = atoms()
-        fallen = [i for i in range(n) if x[i][1] < y_lo]
+        n, x, _, r, m, typ = atoms()
+        fallen = [i for i in range(n) if x[i][1] < y_lo and typ[i] == 1]
         if not fallen:
             return
         rmax = max(r[i] for i in range(n))
@@ -99,8 +101,10 @@ def hopper_run(lmpptr):
     acc = {}
 
     def sample(batch):
-        n, x, v, _, _ = atoms()
+        n, x, v, _, _, typ = atoms()
         for i in range(n):
+            if typ[i] != 1:
+                continue
             px, py, pz = x[i][0], x[i][1], x[i][2]
             if py <= 0.0 or py > HEIGHT + DMEAN:
                 continue

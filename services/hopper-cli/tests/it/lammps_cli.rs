@@ -83,7 +83,13 @@ fn the_smoke_case_in_lammps_matches_hopper_simulate() {
         mine["mass_flow_se_g_s"].as_f64().unwrap(),
     );
     let rel = (m_h - m_l) / m_l;
-    eprintln!(
+    let mut figures = String::new();
+    let mut say = |line: String| {
+        eprintln!("{line}");
+        figures.push_str(&line);
+        figures.push('\n');
+    };
+    say(format!(
         "cross-code (smoke): ṁ hopper {m_h:.2} ± {se_h:.2} g/s, LAMMPS {m_l:.2} ± {se_l:.2} g/s, \
          {:+.2} % ({:.1} combined SE); LAMMPS {lammps_s:.0} s, {} beads recycled ({:.2} extra \
          draws each, {} raised)",
@@ -92,7 +98,7 @@ fn the_smoke_case_in_lammps_matches_hopper_simulate() {
         theirs["recycled"],
         theirs["retries_per_bead"].as_f64().unwrap(),
         theirs["raised"],
-    );
+    ));
     assert!(rel.abs() < 0.05, "ṁ differs by {:.2} %", 100.0 * rel);
     assert_eq!(
         theirs["atoms_end"], mine["particles"],
@@ -129,14 +135,20 @@ fn the_smoke_case_in_lammps_matches_hopper_simulate() {
         .sum::<f64>()
         / bins.len() as f64)
         .sqrt();
-    eprintln!(
+    say(format!(
         "cross-code (smoke): v_r over {} bins at r = {lo}–{hi} cm: relative RMS {:.2} %, \
          χ²/dof {:.2}, RMSE {:.3} cm/s",
         bins.len(),
         100.0 * rel_rms,
         cmp["chi2_per_dof"].as_f64().unwrap(),
         cmp["vr_rmse_cm_s"].as_f64().unwrap(),
-    );
+    ));
+    // .ci/run prints this file after the tests (a passing test's output is captured).
+    std::fs::write(
+        Path::new(env!("CARGO_TARGET_TMPDIR")).join("lammps-cross-code.txt"),
+        &figures,
+    )
+    .unwrap();
     assert!(bins.len() >= 50, "{} common bins", bins.len());
     assert!(rel_rms < 0.05, "v_r relative RMS {:.2} %", 100.0 * rel_rms);
     assert!(cmp["chi2_per_dof"].as_f64().unwrap() < 3.0);
@@ -151,7 +163,6 @@ fn what_lammps_has_no_counterpart_for_is_refused_by_name() {
             vec!["mu_r=0.1", "rolling_model=constant_torque"],
             "rolling_model",
         ),
-        (vec!["grit=80"], "grit"),
     ] {
         let mut c = hopper();
         c.args(["export", "lammps", "--preset", "smoke", "--out"])
