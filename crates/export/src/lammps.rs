@@ -454,6 +454,23 @@ mod tests {
         }
     }
 
+    /// The first line of `text` that starts with `prefix`.
+    fn line(text: &str, prefix: &str) -> String {
+        text.lines()
+            .find(|l| l.starts_with(prefix))
+            .unwrap_or_else(|| panic!("no line starts with {prefix:?}"))
+            .to_string()
+    }
+
+    /// The data file's atom lines.
+    fn atoms(d: &Deck) -> Vec<&str> {
+        d.data
+            .lines()
+            .skip_while(|l| !l.starts_with("Atoms"))
+            .skip(2)
+            .collect()
+    }
+
     #[test]
     fn the_deck_carries_the_cases_law_walls_schedule_and_bed() {
         let c = case(&[("mu_g", "0.2"), ("mu_w", "0.5")]);
@@ -465,13 +482,7 @@ mod tests {
             k.kn, k.gamma_n
         )));
         // μw at the sidewalls, μg at the glass, the orifice open (no floor), z fixed.
-        let wall_line = |name: &str| {
-            d.input
-                .lines()
-                .find(|l| l.starts_with(&format!("fix             {name} ")))
-                .unwrap_or_else(|| panic!("no fix {name}"))
-                .to_string()
-        };
+        let wall_line = |name: &str| line(&d.input, &format!("fix             {name} "));
         assert!(wall_line("wR").contains(" 0.5 1 region wallR"));
         assert!(wall_line("glass").contains(" 0.2 1 zplane 0.0 ${B}"));
         assert!(d.input.contains("boundary        f m f"));
@@ -482,12 +493,7 @@ mod tests {
         assert!(d.driver.contains(&format!("MEAS = {}\n", st.measure)));
         assert!(d.driver.contains("PERIODIC_Z = False"));
         assert!(d.driver.contains("def hopper_run(lmpptr):"));
-        let atoms: Vec<&str> = d
-            .data
-            .lines()
-            .skip_while(|l| !l.starts_with("Atoms"))
-            .skip(2)
-            .collect();
+        let atoms = atoms(&d);
         assert_eq!(atoms.len(), 2);
         assert!(atoms[0].starts_with("1 1 0.0016 ") && atoms[0].ends_with(" -0.002 0.01 0.006"));
         assert!(d.data.contains("2 atoms\n1 atom types"));
@@ -518,25 +524,14 @@ mod tests {
         b.fixed = 1;
         let d = deck(&c, &b, "test").expect("deck");
         assert!(d.input.contains("pair_style      granular"));
-        let coeff = |types: &str| {
-            d.input
-                .lines()
-                .find(|l| l.starts_with(&format!("pair_coeff      {types} ")))
-                .unwrap_or_else(|| panic!("no pair_coeff {types}"))
-                .to_string()
-        };
+        let coeff = |types: &str| line(&d.input, &format!("pair_coeff      {types} "));
         assert!(coeff("1 1").ends_with(&format!(" {:?}", c.spec().mu_p)));
         assert!(coeff("1 2").ends_with(" 0.55"));
         assert!(d.input.contains("fix             frz grit freeze"));
         assert!(d.input.contains("neigh_modify    exclude type 2 2"));
         assert!(d.data.contains("2 atoms\n2 atom types"));
         // Bead id 7 is the grit: the second line of Atoms (ids in bed-id order).
-        let atoms: Vec<&str> = d
-            .data
-            .lines()
-            .skip_while(|l| !l.starts_with("Atoms"))
-            .skip(2)
-            .collect();
+        let atoms = atoms(&d);
         assert!(atoms[0].starts_with("1 1 ") && atoms[1].starts_with("2 2 "));
         // A grit bed for a case without grit (or the reverse) is not this case's.
         let plain = case(&[]);

@@ -320,21 +320,9 @@ function jobView(id) {
     if (r.entries.some((e) => e.rank != null)) $("#ranking tbody").innerHTML = rankingRows(r.entries);
   };
 
-  $("#report-download").onclick = async () => {
-    const blob = await (await api(`/v1/jobs/${encodeURIComponent(id)}/report`)).blob();
-    const a = document.createElement("a");
-    a.href = URL.createObjectURL(blob);
-    a.download = `hopper-report-${id}.html`;
-    a.click();
-  };
+  $("#report-download").onclick = () => downloadRoute(`/v1/jobs/${encodeURIComponent(id)}/report`, `hopper-report-${id}.html`);
   // Every case with its parameters, ṁ, a0…b1 with SEs and objectives, for pandas (issue 20).
-  $("#cases-download").onclick = async () => {
-    const blob = await (await api(`/v1/jobs/${encodeURIComponent(id)}/cases.csv`)).blob();
-    const a = document.createElement("a");
-    a.href = URL.createObjectURL(blob);
-    a.download = `${id}-cases.csv`;
-    a.click();
-  };
+  $("#cases-download").onclick = () => downloadRoute(`/v1/jobs/${encodeURIComponent(id)}/cases.csv`, `${id}-cases.csv`);
   $("#job-cancel").onclick = async () => {
     await api(`/v1/jobs/${encodeURIComponent(id)}/cancel`, { method: "POST" });
   };
@@ -367,6 +355,21 @@ function jobView(id) {
   }, $("#job-error"));
 }
 
+// ---- downloads ------------------------------------------------------------------------------
+
+/** Saves `blob` as a file named `name` (the browser's download). */
+function download(blob, name) {
+  const a = document.createElement("a");
+  a.href = URL.createObjectURL(blob);
+  a.download = name;
+  a.click();
+}
+
+/** Fetches an API route with the token and saves the answer as `name`. */
+async function downloadRoute(path, name) {
+  download(await (await api(path)).blob(), name);
+}
+
 // ---- one case -----------------------------------------------------------------------------
 
 function caseView(id) {
@@ -386,23 +389,13 @@ function caseView(id) {
     <pre id="case-export-cmds" class="muted"></pre>`;
   // Exports (issue 20): the field in the project's CSV, the spec (for `hopper simulate
   // spec.json --snapshots S`), and the command that writes this case as a LAMMPS deck.
-  const save = async (path, name) => {
-    const blob = await (await api(path)).blob();
-    const a = document.createElement("a");
-    a.href = URL.createObjectURL(blob);
-    a.download = name;
-    a.click();
-  };
   const short = id.slice(0, 12);
-  $("#profile-download").onclick = () => save(`/v1/cases/${encodeURIComponent(id)}/profile`, `profile-${short}.csv`);
+  $("#profile-download").onclick = () => downloadRoute(`/v1/cases/${encodeURIComponent(id)}/profile`, `profile-${short}.csv`);
   $("#spec-download").onclick = async () => {
     const c = await getJson(`/v1/cases/${encodeURIComponent(id)}?view=summary`);
-    const a = document.createElement("a");
-    a.href = URL.createObjectURL(new Blob([JSON.stringify(c.spec, null, 1)], { type: "application/json" }));
-    a.download = `spec-${short}.json`;
-    a.click();
+    download(new Blob([JSON.stringify(c.spec, null, 1)], { type: "application/json" }), `spec-${short}.json`);
   };
-  if (job) $("#job-cases-download").onclick = () => save(`/v1/jobs/${encodeURIComponent(job)}/cases.csv`, `${job}-cases.csv`);
+  if (job) $("#job-cases-download").onclick = () => downloadRoute(`/v1/jobs/${encodeURIComponent(job)}/cases.csv`, `${job}-cases.csv`);
   $("#case-export-cmds").textContent =
     `hopper export lammps --case-id ${id} --api ${location.origin} --out lammps-${short}/   # a LAMMPS deck of this case\n` +
     `hopper simulate spec-${short}.json --snapshots 0.05 --out run-${short}/   # particle snapshots (ParaView, OVITO)`;
