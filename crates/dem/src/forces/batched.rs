@@ -48,18 +48,31 @@ pub(super) fn contact_lanes(c: &Consts, a: &Lanes, o: &mut LanesOut) {
             mu: c.friction.for_pair(imi, imj),
         };
         let shear = [a.shear[0][l], a.shear[1][l], a.shear[2][l]];
-        let Eq31 { fn_s, ft, shear } = eq31(&c.law, &touch, shear);
-        let [nx, ny, nz] = n;
-        let [ftx, fty, ftz] = ft;
-        for k in 0..3 {
-            o.shear[k][l] = shear[k];
-            o.f[k][l] = fn_s * n[k] + ft[k];
-        }
-        o.c[0][l] = ny * ftz - nz * fty;
-        o.c[1][l] = nz * ftx - nx * ftz;
-        o.c[2][l] = nx * fty - ny * ftx;
+        put_lane(
+            [&mut o.f, &mut o.c, &mut o.shear],
+            l,
+            n,
+            eq31(&c.law, &touch, shear),
+        );
         o.overlap[l] = delta / a.rsum[l];
     }
+}
+
+/// Lane `l` of a batch's result from eq 3.1's: the force on the first body (F_n n + F_t),
+/// n × F_t (the friction torque over −r) and the new history, into `[f, c, shear]`.
+#[inline(always)]
+pub(super) fn put_lane(out: [&mut [[f64; LANES]; 3]; 3], l: usize, n: [f64; 3], r: Eq31) {
+    let [f, c, sh] = out;
+    let Eq31 { fn_s, ft, shear } = r;
+    let [nx, ny, nz] = n;
+    let [ftx, fty, ftz] = ft;
+    for k in 0..3 {
+        sh[k][l] = shear[k];
+        f[k][l] = fn_s * n[k] + ft[k];
+    }
+    c[0][l] = ny * ftz - nz * fty;
+    c[1][l] = nz * ftx - nx * ftz;
+    c[2][l] = nx * fty - ny * ftx;
 }
 
 /// The law's constants as the batched kernel reads them.

@@ -14,6 +14,7 @@
 
 mod batched;
 mod scalar;
+mod walls;
 
 use crate::config::SystemConfig;
 use crate::contact::{eq31, hooke_history, ContactInput, Eq31, Law, Touch};
@@ -26,6 +27,7 @@ use rayon::prelude::*;
 use scalar::*;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Mutex;
+pub(crate) use walls::{walls_batched, WallChunk};
 
 /// Where a body is and how big: all that the test "do these two touch?" reads, 32 bytes, so
 /// that the neighbours of a slab of rows stay in the first-level cache while every listed
@@ -87,6 +89,11 @@ struct Out<'s> {
     roll: &'s mut [Vec3],
     entry_base: usize,
 }
+/// Whether contacts carry more than eq 3.1 (rolling resistance or adhesion): such contacts go
+/// through the scalar kernels with the extensions, plain ones through the batched kernels.
+pub(crate) fn has_extensions(cfg: &SystemConfig) -> bool {
+    cfg.rolling.is_on() || cfg.adhesion.surface_energy_j_m2 > 0.0
+}
 /// Pair forces of every listed pair into `acc` (zeroed by the caller), with the history in
 /// `nl` updated. With rolling resistance or adhesion on, rows go through the scalar kernel
 /// with the extensions ([`row`]); without them, through the batched plain eq 3.1.
@@ -99,7 +106,7 @@ pub(crate) fn pair_pass(
     periods: Periods,
 ) -> PassStats {
     // Extensions go through the scalar path; eq 3.1 alone through the batched one.
-    let ext = cfg.rolling.is_on() || cfg.adhesion.surface_energy_j_m2 > 0.0;
+    let ext = has_extensions(cfg);
     let NeighborList {
         offsets,
         j: js,

@@ -33,6 +33,8 @@ impl System {
         let step = StepConsts::of(cfg);
         let law = Law::new(&cfg.law, cfg.dt);
         let wall_roll_on = !self.wall_roll.is_empty();
+        // Plain wall contacts run batched, per chunk, before the chunk's kicks.
+        let batched_walls = !forces::has_extensions(cfg);
         let nchunks = n.div_ceil(CHUNK);
         let pp = &mut self.p;
         let x_ref = &self.nl.x_ref;
@@ -64,6 +66,16 @@ impl System {
                     let base = c * CHUNK;
                     let mut max_ov: f64 = 0.0;
                     let mut drift = DriftOut::default();
+                    if batched_walls {
+                        let chunk = forces::WallChunk {
+                            spheres,
+                            bodies,
+                            masks: wall_mask.get(base..base + force.len()).unwrap_or(&[]),
+                            walls,
+                            law: &law,
+                        };
+                        max_ov = forces::walls_batched(&chunk, acc, wshear);
+                    }
                     for k in 0..force.len() {
                         let i = base + k;
                         // Taken, and zeroed for the next pass.
@@ -74,7 +86,11 @@ impl System {
                         let (ri, im, ii) = (sphere.r, body.im, body.ii);
                         // Only the walls that were within reach at the last rebuild (the others'
                         // histories are zero): most beads touch none.
-                        let mut mask = wall_mask.get(i).copied().unwrap_or(0);
+                        let mut mask = if batched_walls {
+                            0
+                        } else {
+                            wall_mask.get(i).copied().unwrap_or(0)
+                        };
                         while mask != 0 {
                             let w = mask.trailing_zeros() as usize;
                             mask &= mask - 1;
