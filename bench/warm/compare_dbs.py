@@ -2,7 +2,9 @@
 """Case-by-case comparison of two calibration databases of the same grid (e.g. cold full-length
 vs warm-started adaptive): ṁ difference in units of the combined SE, and the front-layer field
 compared with `hopper compare` (χ²/dof with both SEs) over the preset's resolved range.
-usage: compare_dbs.py REF.db NEW.db HOPPER_BIN R_MIN R_MAX"""
+usage: compare_dbs.py REF.db[,REF2.db…] NEW.db HOPPER_BIN R_MIN R_MAX
+(several reference databases, comma-separated, are read as one: e.g. cold runs of a few cases
+made as separate jobs)"""
 import json, math, os, sqlite3, subprocess, sys, tempfile
 
 ref, new, hopper, rmin, rmax = sys.argv[1:6]
@@ -17,7 +19,8 @@ def cases(db):
         out[(s['mu_g'], s['mu_p'], s['mu_w'])] = (m, se, prof, r)
     return out
 
-a, b = cases(ref), cases(new)
+a = {k: v for db in ref.split(',') for k, v in cases(db).items()}
+b = cases(new)
 tmp = tempfile.mkdtemp()
 zs, chis, steps_a, steps_b, wall_a, wall_b = [], [], 0, 0, 0.0, 0.0
 print(f"{'mu_g':>5} {'mu_p':>4} {'mu_w':>4} | {'ref g/s':>13} | {'new g/s':>13} | {'z':>5} | field chi2/dof  mean|rel|")
