@@ -48,6 +48,7 @@ mod team;
 mod walls;
 
 pub use error::{Error, Result};
+pub use forces::Listing;
 pub use params::{
     collision_time, damping_for_restitution, kn_for_collision_time, Adhesion, ContactLaw, Friction,
     RollingModel,

@@ -96,8 +96,26 @@ pub(super) enum Rows<'a> {
 /// features: the lanes then run 8, 4 or 2 wide. Additions, multiplications, divisions and
 /// square roots round the same in every width (nothing is fused or reassociated), so the
 /// three give bit-identical results.
-#[multiversion::multiversion(targets("x86_64+avx512f+avx512vl+avx2+fma", "x86_64+avx2+fma",))]
+///
+/// On a CPU with AVX-512 the near entries are listed by [`super::wide::near_rows`] (unless
+/// the kernel asks for the portable listing), with the same results.
 pub(super) fn rows_batched(k: &Kernel<'_>, rows: Rows<'_>, out: &mut Out<'_>, s: &mut PassStats) {
+    #[cfg(target_arch = "x86_64")]
+    if let (Rows::Near(r), true) = (&rows, k.wide) {
+        #[allow(unsafe_code)]
+        // SAFETY: `k.wide` is set only where `wide::available()` said the CPU has the
+        // features `near_rows` is compiled for.
+        unsafe {
+            super::wide::near_rows(k, r.clone(), out, s)
+        };
+        return;
+    }
+    rows_portable(k, rows, out, s);
+}
+
+/// [`rows_batched`] with the listing one pair at a time.
+#[multiversion::multiversion(targets("x86_64+avx512f+avx512vl+avx2+fma", "x86_64+avx2+fma",))]
+fn rows_portable(k: &Kernel<'_>, rows: Rows<'_>, out: &mut Out<'_>, s: &mut PassStats) {
     match rows {
         Rows::Near(r) => rows_batched_in(
             k,
@@ -170,20 +188,25 @@ pub(super) fn rows_batched_in(
     }
     if n > 0 {
         gather_motion(k, &queued[..n], out.entry_base, &mut lanes);
-        // Unused lanes repeat lane 0, so they compute something finite; they are dropped.
-        for l in n..LANES {
-            for a in 0..3 {
-                lanes.d[a][l] = lanes.d[a][0];
-                lanes.v[a][l] = lanes.v[a][0];
-                lanes.arm[a][l] = lanes.arm[a][0];
-                lanes.shear[a][l] = lanes.shear[a][0];
-            }
-            lanes.rsum[l] = lanes.rsum[0];
-            lanes.im[0][l] = lanes.im[0][0];
-            lanes.im[1][l] = lanes.im[1][0];
-        }
+        pad_lanes(&mut lanes, n);
         contact_lanes(&c, &lanes, &mut res);
         scatter(k, &queued[..n], &res, out, s);
+    }
+}
+
+/// Unused lanes `n..` repeat lane 0, so they compute something finite; they are dropped.
+#[inline(always)]
+pub(super) fn pad_lanes(lanes: &mut Lanes, n: usize) {
+    for l in n..LANES {
+        for a in 0..3 {
+            lanes.d[a][l] = lanes.d[a][0];
+            lanes.v[a][l] = lanes.v[a][0];
+            lanes.arm[a][l] = lanes.arm[a][0];
+            lanes.shear[a][l] = lanes.shear[a][0];
+        }
+        lanes.rsum[l] = lanes.rsum[0];
+        lanes.im[0][l] = lanes.im[0][0];
+        lanes.im[1][l] = lanes.im[1][0];
     }
 }
 

@@ -15,6 +15,8 @@
 mod batched;
 mod scalar;
 mod walls;
+#[cfg(target_arch = "x86_64")]
+mod wide;
 
 use crate::config::SystemConfig;
 use crate::contact::{eq31, hooke_history, ContactInput, Eq31, Law, Touch};
@@ -77,9 +79,13 @@ struct Kernel<'a> {
     offsets: &'a [u32],
     split: &'a [u32],
     js: &'a [u32],
+    /// The row of each entry.
+    row_of: &'a [u32],
     cfg: &'a SystemConfig,
     image: MinImage,
     has_roll_hist: bool,
+    /// List the near entries in AVX-512 registers ([`wide`]); set only where the CPU can.
+    wide: bool,
 }
 /// A view of `acc`, `shear` and `roll` that starts at `acc_base` / `entry_base`.
 struct Out<'s> {
@@ -88,6 +94,32 @@ struct Out<'s> {
     shear: &'s mut [Vec3],
     roll: &'s mut [Vec3],
     entry_base: usize,
+}
+/// How the batched kernel lists the pairs: both ways give bit-identical forces.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Listing {
+    /// The widest this CPU has (AVX-512 where present).
+    #[default]
+    Fastest,
+    /// One pair at a time, on every CPU: the reference the wide listing is tested against.
+    Portable,
+}
+impl Listing {
+    /// Whether [`Listing::Fastest`] is the AVX-512 listing on this CPU.
+    pub fn fastest_is_wide() -> bool {
+        wide_available()
+    }
+}
+/// Whether the CPU runs the AVX-512 listing (detected once; cheap after).
+fn wide_available() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        wide::available()
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
 }
 /// Whether contacts carry more than eq 3.1 (rolling resistance or adhesion): such contacts go
 /// through the scalar kernels with the extensions, plain ones through the batched kernels.
@@ -104,12 +136,14 @@ pub(crate) fn pair_pass(
     nl: &mut NeighborList,
     cfg: &SystemConfig,
     periods: Periods,
+    listing: Listing,
 ) -> PassStats {
     // Extensions go through the scalar path; eq 3.1 alone through the batched one.
     let ext = has_extensions(cfg);
     let NeighborList {
         offsets,
         j: js,
+        row_of,
         shear,
         roll,
         split,
@@ -124,9 +158,11 @@ pub(crate) fn pair_pass(
         offsets,
         split,
         js,
+        row_of,
         cfg,
         image: MinImage::new(&periods),
         has_roll_hist: !roll.is_empty(),
+        wide: listing == Listing::Fastest && wide_available(),
     };
     let m = blocks.len().saturating_sub(1);
     let mut stats = PassStats::default();

@@ -23,6 +23,9 @@ pub(crate) const CHUNK: usize = 256;
 pub(crate) struct NeighborList {
     pub offsets: Vec<u32>,
     pub j: Vec<u32>,
+    /// The row of each entry (the `i` of the pair), so that a kernel can take the entries of
+    /// consecutive rows eight at a time without walking `offsets`.
+    pub row_of: Vec<u32>,
     pub shear: Vec<Vec3>,
     /// Rolling-spring history, empty unless the rolling model keeps one.
     pub roll: Vec<Vec3>,
@@ -80,6 +83,16 @@ impl MinImage {
             }
         }
         m
+    }
+
+    /// The period along y (`axis` 0) or z (1); 0 on an open axis.
+    pub fn len(&self, axis: usize) -> f64 {
+        self.len[axis]
+    }
+
+    /// The half-period and the period along y (`axis` 0) or z (1).
+    pub fn half_len(&self, axis: usize) -> (f64, f64) {
+        (self.half[axis], self.len[axis])
     }
 
     /// The nearest image of one difference along y (`axis` 0) or z (1), with selects instead
@@ -169,6 +182,7 @@ pub(crate) fn rebuild(
     let mut nl = old;
     nl.offsets.clear();
     nl.j.clear();
+    nl.row_of.clear();
     nl.shear.clear();
     nl.roll.clear();
     nl.split.clear();
@@ -203,6 +217,8 @@ pub(crate) fn rebuild(
         nl.j.reserve_exact(total);
         nl.shear.reserve_exact(total);
         nl.j.resize(total, 0);
+        nl.row_of.reserve_exact(total);
+        nl.row_of.resize(total, 0);
         nl.shear.resize(total, Vec3::zeros());
         if bp.has_roll {
             nl.roll.reserve_exact(total);
@@ -215,13 +231,20 @@ pub(crate) fn rebuild(
         };
         split_ranges(&mut nl.j, &pieces)
             .into_par_iter()
+            .zip(split_ranges(&mut nl.row_of, &pieces))
             .zip(split_ranges(&mut nl.shear, &pieces))
             .zip(roll_parts)
-            .zip(&chunks)
-            .for_each(|(((j, shear), roll), c)| {
+            .zip(chunks.par_iter().enumerate())
+            .for_each(|((((j, row_of), shear), roll), (ci, c))| {
                 j.copy_from_slice(&c.js);
                 shear.copy_from_slice(&c.shear);
                 roll.copy_from_slice(&c.roll);
+                let mut at = 0;
+                for (r, &count) in c.counts.iter().enumerate() {
+                    let count = count as usize;
+                    row_of[at..at + count].fill((ci * CHUNK + r) as u32);
+                    at += count;
+                }
             });
     });
     nl.blocks = block_bounds(&writes_below, MIN_BLOCK);

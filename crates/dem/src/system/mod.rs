@@ -17,7 +17,7 @@ use rayon::prelude::*;
 
 use crate::contact::{hooke_history, ContactInput, Law, Touch};
 use crate::error::{invalid, Result};
-use crate::forces::{self, Acc, Body, Sphere};
+use crate::forces::{self, Acc, Body, Listing, Sphere};
 use crate::neighbor::{self, min_image, BuildParams, CellGrid, NeighborList, Periods, CHUNK};
 use crate::particles::Particles;
 use crate::walls::Wall;
@@ -59,6 +59,8 @@ pub struct System {
     time: f64,
     max_r: f64,
     need_rebuild: bool,
+    /// How the pair kernel lists the pairs (the same forces either way).
+    listing: Listing,
 }
 
 impl System {
@@ -164,6 +166,7 @@ impl System {
             time: 0.0,
             max_r,
             need_rebuild: true,
+            listing: Listing::default(),
         };
         let pool = sys.pool.clone();
         pool.install(|| {
@@ -242,6 +245,13 @@ impl System {
             }
             self.rebuild_wall_masks();
         }
+    }
+
+    /// Chooses how the pair kernel lists the pairs: [`Listing::Fastest`] (the default) or
+    /// [`Listing::Portable`], for tests and benchmarks that compare the two. The forces, and
+    /// so the trajectory, are the same either way.
+    pub fn set_listing(&mut self, listing: Listing) {
+        self.listing = listing;
     }
 
     /// Call after moving particles by hand, so the lists are rebuilt before the next force.

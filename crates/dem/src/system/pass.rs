@@ -23,6 +23,7 @@ impl System {
             &mut self.nl,
             &self.cfg,
             periods,
+            self.listing,
         );
         self.contacts = pass.contacts;
         let t1 = Instant::now();

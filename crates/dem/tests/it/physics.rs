@@ -236,10 +236,17 @@ fn falling_pile(threads: usize, rolling: RollingModel, sort_every: u32) -> Syste
 
 /// Spheres on a jittered lattice above a floor in a box, not yet stepped.
 fn pile(threads: usize, rolling: RollingModel, sort_every: u32) -> System {
+    pile_in(threads, rolling, sort_every, false)
+}
+
+/// [`pile`], or with `periodic` the box periodic in z instead of walled there and the
+/// spheres moving sideways (so that pairs meet through the boundary).
+fn pile_in(threads: usize, rolling: RollingModel, sort_every: u32, periodic: bool) -> System {
     let l = law(0.9, 5e-4);
     let side = 0.015;
     let mut walls = vec![Wall::plane(Vec3::zeros(), Vec3::y(), 0.5)];
-    for a in [0usize, 2] {
+    let walled: &[usize] = if periodic { &[0] } else { &[0, 2] };
+    for &a in walled {
         let mut nrm = Vec3::zeros();
         nrm[a] = 1.0;
         walls.push(Wall::plane(Vec3::zeros(), nrm, 0.3));
@@ -252,12 +259,21 @@ fn pile(threads: usize, rolling: RollingModel, sort_every: u32) -> System {
         for ix in 0..n {
             for iz in 0..n {
                 let jitter = ((ix * 7 + iy * 13 + iz * 29) % 11) as f64 / 11.0 - 0.5;
+                let z = if periodic {
+                    (iz as f64 + 0.5) * (side / n as f64)
+                } else {
+                    (iz as f64 + 0.5) * spacing - 0.1 * R * jitter
+                };
                 let c = Vec3::new(
                     (ix as f64 + 0.5) * spacing + 0.1 * R * jitter,
                     (iy as f64 + 0.5) * spacing + R,
-                    (iz as f64 + 0.5) * spacing - 0.1 * R * jitter,
+                    z,
                 );
                 p.push_sphere(c, R * (1.0 + 0.1 * jitter), RHO);
+                if periodic {
+                    let k = p.len() - 1;
+                    p.vel[k] = Vec3::new(0.1 * jitter, 0.0, 0.3 * jitter);
+                }
             }
         }
     }
@@ -265,6 +281,9 @@ fn pile(threads: usize, rolling: RollingModel, sort_every: u32) -> System {
     cfg.threads = threads;
     cfg.rolling = rolling;
     cfg.sort_every = sort_every;
+    if periodic {
+        cfg.domain.periodic_z = Some((0.0, side));
+    }
     System::new(p, walls, cfg).unwrap()
 }
 
@@ -622,6 +641,33 @@ fn plain_and_extension_paths_agree_bitwise() {
         assert!(ext.stats.rebuilds > 10 && ext.p.len() > 500);
         // `==` on f64: a torque of −0 on one path and +0 on the other is the same number.
         assert_eq!(plain, by_id(&ext), "{rolling:?}");
+    }
+}
+
+/// The pair kernel lists pairs two ways — eight at a time in AVX-512 registers where the CPU
+/// has them, one at a time everywhere — and both must give the same forces to the bit: a
+/// falling pile in a closed box, and one periodic in z (so that pairs wrap and the rows
+/// across the boundary cut the wide listing's runs), followed 3000 steps either way.
+#[test]
+fn wide_and_portable_listings_agree_bitwise() {
+    if !Listing::fastest_is_wide() {
+        eprintln!("this CPU has no AVX-512: both listings are the portable one here");
+    }
+    for periodic in [false, true] {
+        let run = |listing: Listing| {
+            let mut sys = if periodic {
+                pile_in(1, RollingModel::None, 5, true)
+            } else {
+                pile(1, RollingModel::None, 5)
+            };
+            sys.set_listing(listing);
+            sys.run(3000);
+            sys
+        };
+        let (wide, portable) = (run(Listing::Fastest), run(Listing::Portable));
+        assert!(wide.stats.rebuilds > 10 && wide.p.len() > 500);
+        assert!(wide.stats.max_overlap_over_d > 0.0, "the pile touches");
+        assert_eq!(by_id(&wide), by_id(&portable), "periodic {periodic}");
     }
 }
 
