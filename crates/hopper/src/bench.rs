@@ -32,6 +32,8 @@ pub struct BenchLine {
     /// Peak resident memory of the process so far (MB), from /proc/self/status VmHWM.
     pub peak_rss_mb: Option<f64>,
     pub flow_time_before_timing_s: f64,
+    /// How the pair kernel listed the pairs: `avx512` or `portable` (the same forces).
+    pub listing: String,
     /// Key of the settled bed the case started from (file `bed-KEY.json` in the bed
     /// directory), so that a peer code can be run from the very same bed.
     pub bed_key: String,
@@ -52,6 +54,7 @@ pub fn bench(
     flow_s: f64,
     steps: u64,
     thread_counts: &[usize],
+    listing: dem::Listing,
     opts: RunOptions<'_>,
 ) -> Result<Vec<BenchLine>> {
     let mut opts = opts;
@@ -60,6 +63,8 @@ pub fn bench(
     let d = case.derived();
     let warm_threads = thread_counts.iter().copied().max().unwrap_or(1);
     let mut sys = build_system(&case, bed.to_particles(spec.rho_kg_m3), warm_threads, true)?;
+    sys.set_listing(listing);
+    let wide = listing == dem::Listing::Fastest && dem::Listing::fastest_is_wide();
     let flow_steps = (flow_s / d.dt).round() as u64;
     sys.run(flow_steps);
     let mut out = Vec::new();
@@ -89,6 +94,7 @@ pub fn bench(
             state_bytes_per_particle: sys.memory_bytes() as f64 / bed.mobile as f64,
             peak_rss_mb: peak_rss_mb(),
             flow_time_before_timing_s: sys.time() - steps as f64 * d.dt,
+            listing: if wide { "avx512" } else { "portable" }.into(),
             bed_key: bed.key.clone(),
         });
     }

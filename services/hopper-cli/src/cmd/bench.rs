@@ -29,6 +29,16 @@ pub struct BenchArgs {
     /// `--steps` times, printing the peak memory (for `paper`, whose bed takes hours).
     #[arg(long)]
     pub memory: bool,
+    /// How the pair kernel lists pairs: `fastest` (AVX-512 where the CPU has it) or
+    /// `portable` (one pair at a time), to time the two side by side. Same forces either way.
+    #[arg(long, value_enum, default_value_t = ListingArg::Fastest)]
+    pub listing: ListingArg,
+}
+
+#[derive(Clone, Copy, clap::ValueEnum)]
+pub enum ListingArg {
+    Fastest,
+    Portable,
 }
 
 pub fn run(args: BenchArgs) -> anyhow::Result<std::process::ExitCode> {
@@ -54,11 +64,16 @@ pub fn run(args: BenchArgs) -> anyhow::Result<std::process::ExitCode> {
         println!("{}", serde_json::to_string(&line)?);
         return Ok(std::process::ExitCode::SUCCESS);
     }
+    let listing = match args.listing {
+        ListingArg::Fastest => dem::Listing::Fastest,
+        ListingArg::Portable => dem::Listing::Portable,
+    };
     let lines = hopper::bench::bench(
         &spec,
         args.flow_s,
         args.steps,
         &counts,
+        listing,
         RunOptions {
             threads: all,
             bed_dir: Some(args.bed_dir.unwrap_or_else(default_bed_dir)),
