@@ -92,8 +92,8 @@ pub(super) enum Rows<'a> {
 /// The plain kernel over `rows`: pairs apart have their history reset; pairs in overlap are
 /// queued, evaluated [`LANES`] at a time and added to the bodies in queue order.
 ///
-/// Compiled for AVX-512, for AVX2 and for the baseline, and chosen at run time by the CPU's
-/// features: the lanes then run 8, 4 or 2 wide. Additions, multiplications, divisions and
+/// The portable listing ([`rows_portable`]) is compiled for AVX-512, for AVX2 and for the
+/// baseline, and chosen at run time by the CPU's features: the lanes then run 8, 4 or 2 wide. Additions, multiplications, divisions and
 /// square roots round the same in every width (nothing is fused or reassociated), so the
 /// three give bit-identical results.
 ///

@@ -128,7 +128,7 @@ impl System {
         let v3 = std::mem::size_of::<Vec3>();
         let n = self.p.len();
         n * Particles::bytes_per_particle()
-            + self.nl.j.capacity() * 4
+            + (self.nl.j.capacity() + self.nl.row_of.capacity()) * 4
             + self.nl.shear.capacity() * v3
             + self.nl.roll.capacity() * v3
             + (self.nl.offsets.capacity() + self.nl.split.capacity()) * 4
