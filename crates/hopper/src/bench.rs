@@ -32,7 +32,8 @@ pub struct BenchLine {
     /// Peak resident memory of the process so far (MB), from /proc/self/status VmHWM.
     pub peak_rss_mb: Option<f64>,
     pub flow_time_before_timing_s: f64,
-    /// How the pair kernel listed the pairs: `avx512` or `portable` (the same forces).
+    /// How the pair kernel listed the pairs: `avx512`, `portable` (the same forces) or
+    /// `scalar` (rolling resistance or adhesion on).
     pub listing: String,
     /// Key of the settled bed the case started from (file `bed-KEY.json` in the bed
     /// directory), so that a peer code can be run from the very same bed.
@@ -64,7 +65,6 @@ pub fn bench(
     let warm_threads = thread_counts.iter().copied().max().unwrap_or(1);
     let mut sys = build_system(&case, bed.to_particles(spec.rho_kg_m3), warm_threads, true)?;
     sys.set_listing(listing);
-    let wide = listing == dem::Listing::Fastest && dem::Listing::fastest_is_wide();
     let flow_steps = (flow_s / d.dt).round() as u64;
     sys.run(flow_steps);
     let mut out = Vec::new();
@@ -94,7 +94,7 @@ pub fn bench(
             state_bytes_per_particle: sys.memory_bytes() as f64 / bed.mobile as f64,
             peak_rss_mb: peak_rss_mb(),
             flow_time_before_timing_s: sys.time() - steps as f64 * d.dt,
-            listing: if wide { "avx512" } else { "portable" }.into(),
+            listing: sys.listing_in_use().into(),
             bed_key: bed.key.clone(),
         });
     }

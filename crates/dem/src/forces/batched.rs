@@ -93,9 +93,9 @@ pub(super) enum Rows<'a> {
 /// queued, evaluated [`LANES`] at a time and added to the bodies in queue order.
 ///
 /// The portable listing ([`rows_portable`]) is compiled for AVX-512, for AVX2 and for the
-/// baseline, and chosen at run time by the CPU's features: the lanes then run 8, 4 or 2 wide. Additions, multiplications, divisions and
-/// square roots round the same in every width (nothing is fused or reassociated), so the
-/// three give bit-identical results.
+/// baseline, and chosen at run time by the CPU's features: the lanes then run 8, 4 or 2
+/// wide. Additions, multiplications, divisions and square roots round the same in every
+/// width (nothing is fused or reassociated), so the three give bit-identical results.
 ///
 /// On a CPU with AVX-512 the near entries are listed by [`super::wide::near_rows`] (unless
 /// the kernel asks for the portable listing), with the same results.

@@ -109,6 +109,11 @@ impl Listing {
     pub fn fastest_is_wide() -> bool {
         wide_available()
     }
+    /// Whether a pass with this choice lists plain pairs in AVX-512 registers: the one rule
+    /// that the pair pass follows and that [`crate::System::listing_in_use`] reports.
+    pub(crate) fn runs_wide(self) -> bool {
+        self == Listing::Fastest && wide_available()
+    }
 }
 /// Whether the CPU runs the AVX-512 listing (detected once; cheap after).
 fn wide_available() -> bool {
@@ -162,7 +167,7 @@ pub(crate) fn pair_pass(
         cfg,
         image: MinImage::new(&periods),
         has_roll_hist: !roll.is_empty(),
-        wide: listing == Listing::Fastest && wide_available(),
+        wide: listing.runs_wide(),
     };
     let m = blocks.len().saturating_sub(1);
     let mut stats = PassStats::default();

@@ -254,6 +254,19 @@ impl System {
         self.listing = listing;
     }
 
+    /// How the pair pass lists pairs with this system's settings, for reports: `"avx512"`
+    /// (the wide listing), `"portable"` (one pair at a time) or `"scalar"` (rolling
+    /// resistance or adhesion on: the scalar kernel with the extensions, whatever the choice).
+    pub fn listing_in_use(&self) -> &'static str {
+        if forces::has_extensions(&self.cfg) {
+            "scalar"
+        } else if self.listing.runs_wide() {
+            "avx512"
+        } else {
+            "portable"
+        }
+    }
+
     /// Call after moving particles by hand, so the lists are rebuilt before the next force.
     pub fn invalidate_neighbors(&mut self) {
         self.need_rebuild = true;

@@ -671,6 +671,27 @@ fn wide_and_portable_listings_agree_bitwise() {
     }
 }
 
+/// What a report says of the listing is what the pass runs: the choice, the CPU, and the
+/// scalar kernel wherever rolling resistance is on (whatever the choice).
+#[test]
+fn listing_in_use_names_the_kernel_the_pass_runs() {
+    let [plain, rolling] = both_kernels();
+    let mut sys = pile(1, plain, 5);
+    let fastest = if Listing::fastest_is_wide() {
+        "avx512"
+    } else {
+        "portable"
+    };
+    assert_eq!(sys.listing_in_use(), fastest);
+    sys.set_listing(Listing::Portable);
+    assert_eq!(sys.listing_in_use(), "portable");
+    let mut sys = pile(1, rolling, 5);
+    for listing in [Listing::Fastest, Listing::Portable] {
+        sys.set_listing(listing);
+        assert_eq!(sys.listing_in_use(), "scalar");
+    }
+}
+
 /// An oblique pair–pair collision whose tangential speed friction can stop: the contact
 /// slides at first (the tangential force at the Coulomb bound μ|Fn|), then sticks (below it),
 /// and the tangential impulse stays within μ times the normal one, |Jt| ≤ μ Jn, as eq 3.1's
