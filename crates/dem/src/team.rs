@@ -18,7 +18,9 @@
 //! (and if that has not happened within [`START_TIMEOUT`], cancels them and runs without).
 //! One that starts late, or on the run's own thread, returns at once.
 
-use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use rayon::prelude::*;
+use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
+use std::sync::Mutex;
 use std::time::{Duration, Instant};
 
 /// How long a run waits for the pool's other threads to pick their keep-alive jobs up.
@@ -68,10 +70,107 @@ fn keep_alive(started: &AtomicUsize, done: &AtomicBool, main: Option<usize>) {
     }
 }
 
+/// Runs `f` once on every task, on up to `home.len() − 1` threads of the current pool, and
+/// returns each thread's accumulator (from `init`), in thread order. Thread k starts on its
+/// home run `tasks[home[k]..home[k + 1]]` and takes from its front; a thread that runs out
+/// takes the last task of the nearest run that still has some. Contiguous home runs keep a
+/// thread on the same particles from one pass to the next, so that what it wrote stays in
+/// its core's cache; taking one task at a time from the back evens out what the cut
+/// mispredicts and a core that the host slows down, to within one task. Which thread runs
+/// a task changes no result: a caller that needs a fixed order keeps per-task output in the
+/// task and folds it afterwards.
+pub(crate) fn run_homes<T: Send, A: Send>(
+    tasks: &mut [T],
+    home: &[usize],
+    init: &(impl Fn() -> A + Sync),
+    f: &(impl Fn(&mut A, &mut T) + Sync),
+) -> Vec<A> {
+    let parts = home.len().saturating_sub(1);
+    if parts <= 1 {
+        let mut a = init();
+        tasks.iter_mut().for_each(|t| f(&mut a, t));
+        return vec![a];
+    }
+    // Per home run, its next task from the front and one past its last from the back.
+    let runs: Vec<AtomicU64> = home
+        .windows(2)
+        .map(|w| AtomicU64::new(pack(w[0], w[1])))
+        .collect();
+    let cells: Vec<Mutex<&mut T>> = tasks.iter_mut().map(Mutex::new).collect();
+    let run_one = |a: &mut A, b: usize| {
+        // A task is claimed once, so its lock is never contended nor poisoned by another
+        // claim; a panic inside `f` propagates through rayon before this could be seen.
+        if let Some(Ok(mut t)) = cells.get(b).map(Mutex::lock) {
+            f(a, &mut t);
+        }
+    };
+    (0..parts)
+        .into_par_iter()
+        .with_max_len(1)
+        .map(|k| {
+            let mut a = init();
+            while let Some(b) = claim(&runs[k], true) {
+                run_one(&mut a, b);
+            }
+            for dist in 1..parts {
+                for other in [k + dist, k.wrapping_sub(dist)] {
+                    if let Some(run) = runs.get(other) {
+                        while let Some(b) = claim(run, false) {
+                            run_one(&mut a, b);
+                        }
+                    }
+                }
+            }
+            a
+        })
+        .collect()
+}
+
+fn pack(front: usize, back: usize) -> u64 {
+    ((front as u64) << 32) | back as u64
+}
+
+/// Takes the next task of a run from its front (or its back), if it has one left.
+fn claim(run: &AtomicU64, front: bool) -> Option<usize> {
+    let mut cur = run.load(Ordering::Acquire);
+    loop {
+        let (f, b) = ((cur >> 32) as usize, (cur & 0xffff_ffff) as usize);
+        if f >= b {
+            return None;
+        }
+        let (next, got) = if front {
+            (pack(f + 1, b), f)
+        } else {
+            (pack(f, b - 1), b - 1)
+        };
+        match run.compare_exchange_weak(cur, next, Ordering::AcqRel, Ordering::Acquire) {
+            Ok(_) => return Some(got),
+            Err(seen) => cur = seen,
+        }
+    }
+}
+
+/// Home runs (for [`run_homes`]) over `n_chunks` chunks of `chunk` particles, for a pass
+/// that follows one whose threads started at the rows `rows` (its `parts + 1` bounds): each
+/// bound moved to the nearest chunk boundary, so that a thread finds in its own cache what
+/// it wrote in the pass before.
+pub(crate) fn chunk_homes(rows: &[usize], chunk: usize, n_chunks: usize) -> Vec<usize> {
+    let mut h: Vec<usize> = rows
+        .iter()
+        .map(|&r| ((r + chunk / 2) / chunk.max(1)).min(n_chunks))
+        .collect();
+    if let Some(last) = h.last_mut() {
+        *last = n_chunks;
+    }
+    if let Some(first) = h.first_mut() {
+        *first = 0;
+    }
+    h
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
-    use rayon::prelude::*;
 
     /// Parallel work inside the body runs, on every thread of the pool, and the call
     /// returns (no keep-alive is left spinning on the stack of a job the body waits for).
@@ -92,5 +191,47 @@ mod tests {
             let one: u64 = (0..10_000u64).map(|x| x % 7).sum();
             assert_eq!(sum, 200 * one, "threads {threads}");
         }
+    }
+
+    /// Every task runs exactly once, from any cut into home runs (empty ones included) and on
+    /// any number of threads, and each thread's accumulator holds what it ran.
+    #[test]
+    fn run_homes_runs_every_task_once() {
+        for (threads, home) in [
+            (1, vec![0, 37]),
+            (2, vec![0, 30, 37]),
+            (2, vec![0, 0, 37]),
+            (3, vec![0, 5, 5, 37]),
+            (8, vec![0, 1, 2, 3, 4, 5, 6, 7, 37]),
+        ] {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .expect("pool");
+            let mut tasks: Vec<(usize, u32)> = (0..37).map(|b| (b, 0)).collect();
+            let parts = pool.install(|| {
+                run_homes(&mut tasks, &home, &Vec::new, &|ran: &mut Vec<usize>, t| {
+                    t.1 += 1;
+                    ran.push(t.0);
+                })
+            });
+            assert_eq!(parts.len(), home.len() - 1, "{home:?}");
+            assert!(tasks.iter().all(|t| t.1 == 1), "{home:?}: {tasks:?}");
+            let mut ran: Vec<usize> = parts.into_iter().flatten().collect();
+            ran.sort_unstable();
+            assert_eq!(ran, (0..37).collect::<Vec<_>>(), "{home:?}");
+        }
+    }
+
+    /// The cut of a pass over chunks follows the rows where the pass before started its
+    /// threads, to the nearest chunk, and always spans all chunks.
+    #[test]
+    fn chunk_homes_round_to_the_nearest_chunk() {
+        assert_eq!(chunk_homes(&[0, 7808], 256, 31), vec![0, 31]);
+        assert_eq!(chunk_homes(&[0, 3900, 7808], 256, 31), vec![0, 15, 31]);
+        assert_eq!(chunk_homes(&[0, 3850, 7808], 256, 31), vec![0, 15, 31]);
+        assert_eq!(chunk_homes(&[0, 3830, 7808], 256, 31), vec![0, 15, 31]);
+        assert_eq!(chunk_homes(&[0, 3700, 7808], 256, 31), vec![0, 14, 31]);
+        assert_eq!(chunk_homes(&[0, 0], 256, 0), vec![0, 0]);
     }
 }

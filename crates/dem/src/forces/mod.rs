@@ -25,10 +25,7 @@ use crate::params::Friction;
 use crate::slices::split_ranges;
 use crate::Vec3;
 use batched::*;
-use rayon::prelude::*;
 use scalar::*;
-use std::sync::atomic::{AtomicU64, Ordering};
-use std::sync::Mutex;
 pub(crate) use walls::{walls_batched, WallChunk};
 
 /// Where a body is and how big: all that the test "do these two touch?" reads, 32 bytes, so
@@ -142,7 +139,7 @@ pub(crate) fn pair_pass(
     cfg: &SystemConfig,
     periods: Periods,
     listing: Listing,
-) -> PassStats {
+) -> (PassStats, Vec<usize>) {
     // Extensions go through the scalar path; eq 3.1 alone through the batched one.
     let ext = has_extensions(cfg);
     let NeighborList {
@@ -171,6 +168,7 @@ pub(crate) fn pair_pass(
     };
     let m = blocks.len().saturating_sub(1);
     let mut stats = PassStats::default();
+    let mut home_rows = vec![0, blocks.last().copied().unwrap_or(0)];
     for phase in 0..2 {
         let tasks: Vec<usize> = (phase..m).step_by(2).collect();
         if tasks.is_empty() {
@@ -214,7 +212,15 @@ pub(crate) fn pair_pass(
             )
             .collect();
         let threads = rayon::current_num_threads();
-        let part = run_split(&mut work, threads, &|t: &mut Task<'_>| {
+        let home = home_split(&work, threads);
+        if phase == 0 {
+            // Where each thread's rows start, for the per-particle pass after this one.
+            home_rows = home
+                .iter()
+                .map(|&h| work.get(h).map_or(home_rows[1], |t| t.rows.start))
+                .collect();
+        }
+        let part = run_split(&mut work, &home, &|t: &mut Task<'_>| {
             let mut s = PassStats::default();
             if ext {
                 for i in t.rows.clone() {
@@ -245,7 +251,7 @@ pub(crate) fn pair_pass(
     } else {
         rows_batched(&k, Rows::Far(far_rows), &mut out, &mut stats);
     }
-    stats
+    (stats, home_rows)
 }
 /// One block of a phase: its rows and what it may write.
 struct Task<'s> {
@@ -254,60 +260,33 @@ struct Task<'s> {
     weight: usize,
     out: Out<'s>,
 }
-/// Runs `tasks` (ascending blocks) on up to `threads` threads. Each thread starts on a home
-/// run of contiguous blocks of about equal expected cost (`NeighborList::block_weight`) and
-/// takes them from the front; a thread that runs out takes the last block of the nearest
-/// run that still has some. Contiguous home runs keep a thread on the same particles in
-/// both phases — and on the same index range as the per-particle passes, which rayon also
-/// splits in halves — so the force sums stay in that core's cache; taking from the back
-/// evens out what the weights mispredict and a core that the host slows down. Which thread
-/// runs a block does not change any result.
+/// Where each of up to `threads` threads starts on `tasks` (ascending blocks): contiguous
+/// home runs of about equal expected cost (`NeighborList::block_weight`), as the `home`
+/// bounds of [`crate::team::run_homes`]. Contiguous runs keep a thread on the same particles
+/// in both phases, and on the same ones in the per-particle pass after them, which is cut
+/// at the same rows.
+fn home_split(tasks: &[Task<'_>], threads: usize) -> Vec<usize> {
+    if threads <= 1 || tasks.len() <= 1 {
+        return vec![0, tasks.len()];
+    }
+    home_runs(
+        &tasks.iter().map(|t| t.weight).collect::<Vec<_>>(),
+        threads.min(tasks.len()),
+    )
+}
+/// Runs `tasks` from the `home` runs of [`home_split`] (see [`crate::team::run_homes`]).
+/// Which thread runs a block does not change any result, and the statistics are a sum and a
+/// maximum, the same in any order.
 fn run_split(
     tasks: &mut [Task<'_>],
-    threads: usize,
+    home: &[usize],
     f: &(impl Fn(&mut Task<'_>) -> PassStats + Sync),
 ) -> PassStats {
-    if threads <= 1 || tasks.len() <= 1 {
-        return tasks
-            .iter_mut()
-            .map(f)
-            .fold(PassStats::default(), PassStats::merge);
-    }
-    let parts = threads.min(tasks.len());
-    let home = home_runs(&tasks.iter().map(|t| t.weight).collect::<Vec<_>>(), parts);
-    // Per home run, its next block from the front and one past its last from the back.
-    let runs: Vec<AtomicU64> = home
-        .windows(2)
-        .map(|w| AtomicU64::new(pack(w[0], w[1])))
-        .collect();
-    let cells: Vec<Mutex<&mut Task<'_>>> = tasks.iter_mut().map(Mutex::new).collect();
-    let run_one = |b: usize| match cells[b].lock() {
-        Ok(mut t) => f(&mut t),
-        // A block is claimed once, so its lock is never contended nor poisoned by another
-        // claim; a panic inside `f` propagates through rayon before this could be seen.
-        Err(_) => PassStats::default(),
-    };
-    (0..parts)
-        .into_par_iter()
-        .with_max_len(1)
-        .map(|k| {
-            let mut s = PassStats::default();
-            while let Some(b) = claim(&runs[k], true) {
-                s = s.merge(run_one(b));
-            }
-            for dist in 1..parts {
-                for other in [k + dist, k.wrapping_sub(dist)] {
-                    if let Some(run) = runs.get(other) {
-                        while let Some(b) = claim(run, false) {
-                            s = s.merge(run_one(b));
-                        }
-                    }
-                }
-            }
-
-            s
-        })
-        .reduce(PassStats::default, PassStats::merge)
+    crate::team::run_homes(tasks, home, &PassStats::default, &|s: &mut PassStats, t| {
+        *s = s.merge(f(t));
+    })
+    .into_iter()
+    .fold(PassStats::default(), PassStats::merge)
 }
 /// Cuts blocks of cost `weights` into `parts` contiguous runs of about equal cost (each one
 /// block at least): the `parts + 1` bounds.
@@ -336,32 +315,11 @@ fn home_runs(weights: &[usize], parts: usize) -> Vec<usize> {
     bounds.push(weights.len());
     bounds
 }
-fn pack(front: usize, back: usize) -> u64 {
-    ((front as u64) << 32) | back as u64
-}
-/// Takes the next block of a run from its front (or its back), if it has one left.
-fn claim(run: &AtomicU64, front: bool) -> Option<usize> {
-    let mut cur = run.load(Ordering::Acquire);
-    loop {
-        let (f, b) = ((cur >> 32) as usize, (cur & 0xffff_ffff) as usize);
-        if f >= b {
-            return None;
-        }
-        let (next, got) = if front {
-            (pack(f + 1, b), f)
-        } else {
-            (pack(f, b - 1), b - 1)
-        };
-        match run.compare_exchange_weak(cur, next, Ordering::AcqRel, Ordering::Acquire) {
-            Ok(_) => return Some(got),
-            Err(seen) => cur = seen,
-        }
-    }
-}
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::neighbor::block_bounds;
+    use std::sync::Mutex;
 
     /// A row of block b writes below the end of block b + 1.
     #[test]
@@ -433,7 +391,8 @@ mod tests {
                 .collect();
             let ran = Mutex::new(Vec::new());
             let stats = pool.install(|| {
-                run_split(&mut tasks, threads, &|t: &mut Task<'_>| {
+                let home = home_split(&tasks, threads);
+                run_split(&mut tasks, &home, &|t: &mut Task<'_>| {
                     ran.lock().expect("lock").push(t.rows.start);
                     PassStats {
                         contacts: t.weight,

@@ -171,20 +171,22 @@ pub(crate) fn rebuild(
         forward,
         all_mobile,
     };
+    // One chunk per task (a chunk's scan is a hundred microseconds or so): rayon would
+    // otherwise hand each thread runs of several chunks, and one thread waits out the end of
+    // the other's run at every rebuild.
     let chunks: Vec<ChunkRows> = pool.install(|| {
         (0..nchunks)
             .into_par_iter()
+            .with_max_len(1)
             .map(|c| scan_rows(&scan, c * CHUNK, ((c + 1) * CHUNK).min(n)))
             .collect()
     });
     let total: usize = chunks.iter().map(|c| c.js.len()).sum();
     drop(hist);
     let mut nl = old;
+    // (The entries keep their length: every one is overwritten below, so only a change of
+    // length is filled, not a megabyte of zeros on one thread first.)
     nl.offsets.clear();
-    nl.j.clear();
-    nl.row_of.clear();
-    nl.shear.clear();
-    nl.roll.clear();
     nl.split.clear();
     nl.far_rows.clear();
     nl.offsets.reserve_exact(n + 1);
@@ -213,17 +215,14 @@ pub(crate) fn rebuild(
         })
         .collect();
     pool.install(|| {
-        // (Exactly: a doubling would keep twice the entries' memory for good.)
-        nl.j.reserve_exact(total);
-        nl.shear.reserve_exact(total);
-        nl.j.resize(total, 0);
-        nl.row_of.reserve_exact(total);
-        nl.row_of.resize(total, 0);
-        nl.shear.resize(total, Vec3::zeros());
-        if bp.has_roll {
-            nl.roll.reserve_exact(total);
-            nl.roll.resize(total, Vec3::zeros());
-        }
+        resize_exact(&mut nl.j, total, 0);
+        resize_exact(&mut nl.row_of, total, 0);
+        resize_exact(&mut nl.shear, total, Vec3::zeros());
+        resize_exact(
+            &mut nl.roll,
+            if bp.has_roll { total } else { 0 },
+            Vec3::zeros(),
+        );
         let roll_parts = if bp.has_roll {
             split_ranges(&mut nl.roll, &pieces)
         } else {
@@ -260,6 +259,14 @@ pub(crate) fn rebuild(
     nl.x_ref.clear();
     nl.x_ref.extend_from_slice(bp.pos);
     nl
+}
+/// Sets `v`'s length to `len`, growing it to exactly that (a doubling would keep twice the
+/// entries' memory for good); the elements it keeps are left as they are.
+fn resize_exact<T: Clone>(v: &mut Vec<T>, len: usize, fill: T) {
+    if len > v.len() {
+        v.reserve_exact(len - v.len());
+    }
+    v.resize(len, fill);
 }
 /// Entries with `j − i` beyond this are "far": after a sort along the grid only pairs across
 /// the periodic boundary are, and they are few.

@@ -35,25 +35,30 @@ pub(super) struct CellOrdered {
 }
 
 impl CellOrdered {
+    /// One parallel pass fills the four columns, allocated with their padding (one group of
+    /// lanes, read past a range's end and never kept): four passes and a growth copy of
+    /// each column were a tenth of a two-thread rebuild's serial tail.
     pub(super) fn of(grid: &CellGrid, bp: &BuildParams<'_>) -> Self {
-        let col = |f: &(dyn Fn(usize) -> f64 + Sync)| -> Vec<f64> {
-            grid.order
-                .par_iter()
-                .with_min_len(CHUNK)
-                .map(|&j| f(j as usize))
-                .collect()
+        let n = grid.order.len() + SCAN_LANES;
+        let mut c = CellOrdered {
+            x: vec![0.0; n],
+            y: vec![0.0; n],
+            z: vec![0.0; n],
+            r: vec![0.0; n],
         };
-        // One group of lanes of padding, read past a range's end and never kept.
-        let pad = |mut v: Vec<f64>| {
-            v.resize(v.len() + SCAN_LANES, 0.0);
-            v
-        };
-        CellOrdered {
-            x: pad(col(&|j| bp.pos[j].x)),
-            y: pad(col(&|j| bp.pos[j].y)),
-            z: pad(col(&|j| bp.pos[j].z)),
-            r: pad(col(&|j| bp.radius[j])),
-        }
+        c.x.par_chunks_mut(CHUNK)
+            .zip(c.y.par_chunks_mut(CHUNK))
+            .zip(c.z.par_chunks_mut(CHUNK))
+            .zip(c.r.par_chunks_mut(CHUNK))
+            .zip(grid.order.par_chunks(CHUNK))
+            .for_each(|((((x, y), z), r), order)| {
+                for (k, &j) in order.iter().enumerate() {
+                    let j = j as usize;
+                    let p = bp.pos[j];
+                    (x[k], y[k], z[k], r[k]) = (p.x, p.y, p.z, bp.radius[j]);
+                }
+            });
+        c
     }
 }
 

@@ -142,47 +142,45 @@ impl System {
         let nw = self.walls.len();
         let reach = self.cfg.skin;
         let (walls, p) = (&self.walls, &self.p);
-        // Per particle, independent: in parallel (a rebuild's serial tail limits two threads).
-        self.wall_mask = (0..p.len())
-            .into_par_iter()
-            .with_min_len(CHUNK)
-            .map(|i| {
-                if p.inv_mass[i] == 0.0 {
-                    return 0;
-                }
-                let mut m = 0u16;
-                for (w, wall) in walls.iter().enumerate() {
-                    if wall.enabled
-                        && wall
-                            .separation_within(&p.pos[i], p.radius[i] + reach)
-                            .is_some()
-                    {
-                        m |= 1 << w;
+        let n = p.len();
+        let nchunks = n.div_ceil(CHUNK);
+        self.wall_mask.resize(n, 0);
+        let shear_parts = chunks_or_empty(&mut self.wall_shear, CHUNK * nw.max(1), nchunks);
+        let roll_parts = chunks_or_empty(&mut self.wall_roll, CHUNK * nw.max(1), nchunks);
+        // Per particle and independent, in one parallel pass (a rebuild's serial tail, and
+        // each fork-join, is what a second core waits for).
+        self.wall_mask
+            .par_chunks_mut(CHUNK)
+            .zip(shear_parts)
+            .zip(roll_parts)
+            .enumerate()
+            .for_each(|(c, ((masks, shear), roll))| {
+                for (k, mask) in masks.iter_mut().enumerate() {
+                    let i = c * CHUNK + k;
+                    let mut m = 0u16;
+                    if p.inv_mass[i] != 0.0 {
+                        for (w, wall) in walls.iter().enumerate() {
+                            if wall.enabled
+                                && wall
+                                    .separation_within(&p.pos[i], p.radius[i] + reach)
+                                    .is_some()
+                            {
+                                m |= 1 << w;
+                            }
+                        }
+                    }
+                    *mask = m;
+                    for hist in [&mut *shear, &mut *roll] {
+                        let Some(h) = hist.get_mut(k * nw..(k + 1) * nw) else {
+                            continue;
+                        };
+                        for (w, h) in h.iter_mut().enumerate() {
+                            if m & (1 << w) == 0 && *h != Vec3::zeros() {
+                                *h = Vec3::zeros();
+                            }
+                        }
                     }
                 }
-                m
-            })
-            .collect();
-        if nw == 0 {
-            return;
-        }
-        let mask = &self.wall_mask;
-        let clear = |i: usize, shear: &mut [Vec3]| {
-            for (w, h) in shear.iter_mut().enumerate() {
-                if mask[i] & (1 << w) == 0 && *h != Vec3::zeros() {
-                    *h = Vec3::zeros();
-                }
-            }
-        };
-        self.wall_shear
-            .par_chunks_mut(nw)
-            .enumerate()
-            .with_min_len(CHUNK)
-            .for_each(|(i, h)| clear(i, h));
-        self.wall_roll
-            .par_chunks_mut(nw)
-            .enumerate()
-            .with_min_len(CHUNK)
-            .for_each(|(i, h)| clear(i, h));
+            });
     }
 }

@@ -16,7 +16,7 @@ impl System {
         if self.bodies.len() != n || self.spheres.len() != n || self.acc.len() != n {
             self.refill_bodies();
         }
-        let pass = forces::pair_pass(
+        let (pass, home_rows) = forces::pair_pass(
             &self.spheres,
             &self.bodies,
             &mut self.acc,
@@ -43,16 +43,17 @@ impl System {
         let wall_shear_parts = chunks_or_empty(&mut self.wall_shear, CHUNK * nw, nchunks);
         let body_parts = chunks_or_empty(&mut self.bodies, CHUNK, nchunks);
         let sphere_parts = chunks_or_empty(&mut self.spheres, CHUNK, nchunks);
-        let chunk_out: Vec<(f64, DriftOut)> = pp
+        // One task per chunk, each thread starting on the rows it summed the forces of.
+        let mut tasks: Vec<ChunkTask<'_>> = pp
             .force
-            .par_chunks_mut(CHUNK)
-            .zip(pp.torque.par_chunks_mut(CHUNK))
-            .zip(pp.vel.par_chunks_mut(CHUNK))
-            .zip(pp.omega.par_chunks_mut(CHUNK))
-            .zip(pp.pos.par_chunks_mut(CHUNK))
+            .chunks_mut(CHUNK)
+            .zip(pp.torque.chunks_mut(CHUNK))
+            .zip(pp.vel.chunks_mut(CHUNK))
+            .zip(pp.omega.chunks_mut(CHUNK))
+            .zip(pp.pos.chunks_mut(CHUNK))
             .zip(wall_shear_parts)
             .zip(wall_roll_parts)
-            .zip(self.acc.par_chunks_mut(CHUNK))
+            .zip(self.acc.chunks_mut(CHUNK))
             .zip(body_parts)
             .zip(sphere_parts)
             .enumerate()
@@ -63,105 +64,140 @@ impl System {
                         ((((((((force, torque), vel), omega), pos), wshear), wroll), acc), bodies),
                         spheres,
                     ),
-                )| {
-                    let base = c * CHUNK;
-                    let mut max_ov: f64 = 0.0;
-                    let mut drift = DriftOut::default();
-                    if batched_walls {
-                        let chunk = forces::WallChunk {
-                            spheres,
-                            bodies,
-                            masks: wall_mask.get(base..base + force.len()).unwrap_or(&[]),
-                            walls,
-                            law: &law,
-                        };
-                        max_ov = forces::walls_batched(&chunk, acc, wshear);
-                    }
-                    for k in 0..force.len() {
-                        let i = base + k;
-                        // Taken, and zeroed for the next pass.
-                        let Acc { mut f, mut t } = std::mem::take(&mut acc[k]);
-                        // Within a run the motion lives in the kernel's records alone: this
-                        // pass reads and writes 200 bytes a bead instead of 400.
-                        let (body, sphere) = (&mut bodies[k], &mut spheres[k]);
-                        let (ri, im, ii) = (sphere.r, body.im, body.ii);
-                        // Only the walls that were within reach at the last rebuild (the others'
-                        // histories are zero): most beads touch none.
-                        let mut mask = if batched_walls {
-                            0
-                        } else {
-                            wall_mask.get(i).copied().unwrap_or(0)
-                        };
-                        while mask != 0 {
-                            let w = mask.trailing_zeros() as usize;
-                            mask &= mask - 1;
-                            let wall = &walls[w];
-                            let hs = &mut wshear[k * nw + w];
-                            let Some((dist, nrm)) = wall.separation_within(&sphere.x, ri) else {
-                                if *hs != Vec3::zeros() {
-                                    *hs = Vec3::zeros();
-                                }
-                                if wall_roll_on {
-                                    wroll[k * nw + w] = Vec3::zeros();
-                                }
-                                continue;
-                            };
-                            let delta = ri - dist;
-                            max_ov = max_ov.max(0.5 * delta / ri);
-                            let m = 1.0 / im;
-                            let input = ContactInput {
-                                touch: Touch {
-                                    n: nrm.into(),
-                                    delta,
-                                    v: body.v.into(),
-                                    arm: (ri * body.w).into(),
-                                    m_eff: m,
-                                    mu: wall.mu,
-                                },
-                                w_rel: body.w,
-                                r_eff: ri,
-                                i_roll: 1.0 / ii + m * ri * ri,
-                                inv_i_sum: ii,
-                            };
-                            let out = hooke_history(
-                                &input,
-                                &law,
-                                &cfg.rolling,
-                                &cfg.adhesion,
-                                hs,
-                                if wall_roll_on {
-                                    Some(&mut wroll[k * nw + w])
-                                } else {
-                                    None
-                                },
-                            );
-                            f += out.force;
-                            t += -ri * out.n_cross_ft + out.m_roll;
-                        }
-                        if im > 0.0 && kick {
-                            let forcing = (f, t, im, ii);
-                            half_kick(step, forcing, &mut body.v, &mut body.w);
-                            if fuse_next {
-                                let motion = (&mut sphere.x, &mut body.v, &mut body.w);
-                                kick_drift_one(step, forcing, motion, &x_ref[i], &mut drift);
-                            }
-                        }
-                        // At the end of a call the particles get the state, and the force
-                        // for the next call's first kick.
-                        if !fuse_next {
-                            force[k] = f;
-                            torque[k] = t;
-                            (pos[k], vel[k], omega[k]) = (sphere.x, body.v, body.w);
-                        }
-                    }
-                    (max_ov, drift)
+                )| ChunkTask {
+                    c,
+                    force,
+                    torque,
+                    vel,
+                    omega,
+                    pos,
+                    wshear,
+                    wroll,
+                    acc,
+                    bodies,
+                    spheres,
+                    out: (0.0, DriftOut::default()),
                 },
             )
             .collect();
+        let home = crate::team::chunk_homes(&home_rows, CHUNK, tasks.len());
+        crate::team::run_homes(
+            &mut tasks,
+            &home,
+            &|| (),
+            &|_: &mut (), task: &mut ChunkTask<'_>| {
+                let ChunkTask {
+                    c,
+                    ref mut force,
+                    ref mut torque,
+                    ref mut vel,
+                    ref mut omega,
+                    ref mut pos,
+                    ref mut wshear,
+                    ref mut wroll,
+                    ref mut acc,
+                    ref mut bodies,
+                    ref mut spheres,
+                    ..
+                } = *task;
+                let base = c * CHUNK;
+                let mut max_ov: f64 = 0.0;
+                let mut drift = DriftOut::default();
+                if batched_walls {
+                    let chunk = forces::WallChunk {
+                        spheres,
+                        bodies,
+                        masks: wall_mask.get(base..base + force.len()).unwrap_or(&[]),
+                        walls,
+                        law: &law,
+                    };
+                    max_ov = forces::walls_batched(&chunk, acc, wshear);
+                }
+                for k in 0..force.len() {
+                    let i = base + k;
+                    // Taken, and zeroed for the next pass.
+                    let Acc { mut f, mut t } = std::mem::take(&mut acc[k]);
+                    // Within a run the motion lives in the kernel's records alone: this
+                    // pass reads and writes 200 bytes a bead instead of 400.
+                    let (body, sphere) = (&mut bodies[k], &mut spheres[k]);
+                    let (ri, im, ii) = (sphere.r, body.im, body.ii);
+                    // Only the walls that were within reach at the last rebuild (the others'
+                    // histories are zero): most beads touch none.
+                    let mut mask = if batched_walls {
+                        0
+                    } else {
+                        wall_mask.get(i).copied().unwrap_or(0)
+                    };
+                    while mask != 0 {
+                        let w = mask.trailing_zeros() as usize;
+                        mask &= mask - 1;
+                        let wall = &walls[w];
+                        let hs = &mut wshear[k * nw + w];
+                        let Some((dist, nrm)) = wall.separation_within(&sphere.x, ri) else {
+                            if *hs != Vec3::zeros() {
+                                *hs = Vec3::zeros();
+                            }
+                            if wall_roll_on {
+                                wroll[k * nw + w] = Vec3::zeros();
+                            }
+                            continue;
+                        };
+                        let delta = ri - dist;
+                        max_ov = max_ov.max(0.5 * delta / ri);
+                        let m = 1.0 / im;
+                        let input = ContactInput {
+                            touch: Touch {
+                                n: nrm.into(),
+                                delta,
+                                v: body.v.into(),
+                                arm: (ri * body.w).into(),
+                                m_eff: m,
+                                mu: wall.mu,
+                            },
+                            w_rel: body.w,
+                            r_eff: ri,
+                            i_roll: 1.0 / ii + m * ri * ri,
+                            inv_i_sum: ii,
+                        };
+                        let out = hooke_history(
+                            &input,
+                            &law,
+                            &cfg.rolling,
+                            &cfg.adhesion,
+                            hs,
+                            if wall_roll_on {
+                                Some(&mut wroll[k * nw + w])
+                            } else {
+                                None
+                            },
+                        );
+                        f += out.force;
+                        t += -ri * out.n_cross_ft + out.m_roll;
+                    }
+                    if im > 0.0 && kick {
+                        let forcing = (f, t, im, ii);
+                        half_kick(step, forcing, &mut body.v, &mut body.w);
+                        if fuse_next {
+                            let motion = (&mut sphere.x, &mut body.v, &mut body.w);
+                            kick_drift_one(step, forcing, motion, &x_ref[i], &mut drift);
+                        }
+                    }
+                    // At the end of a call the particles get the state, and the force
+                    // for the next call's first kick.
+                    if !fuse_next {
+                        force[k] = f;
+                        torque[k] = t;
+                        (pos[k], vel[k], omega[k]) = (sphere.x, body.v, body.w);
+                    }
+                }
+                task.out = (max_ov, drift);
+            },
+        );
         let t2 = Instant::now();
         self.stats.max_overlap_over_d = self.stats.max_overlap_over_d.max(pass.max_overlap_over_d);
+        // In chunk order, whoever ran them: the flux is a sum.
         let mut drift = DriftOut::default();
-        for (m, d) in chunk_out {
+        for (m, d) in tasks.into_iter().map(|t| t.out) {
             self.stats.max_overlap_over_d = self.stats.max_overlap_over_d.max(m);
             drift = drift.merge(d);
         }
@@ -170,4 +206,21 @@ impl System {
         self.copies_ahead = fuse_next;
         fuse_next.then_some(drift)
     }
+}
+
+/// One chunk of the per-particle pass: its particles' slices and what it reports.
+struct ChunkTask<'a> {
+    c: usize,
+    force: &'a mut [Vec3],
+    torque: &'a mut [Vec3],
+    vel: &'a mut [Vec3],
+    omega: &'a mut [Vec3],
+    pos: &'a mut [Vec3],
+    wshear: &'a mut [Vec3],
+    wroll: &'a mut [Vec3],
+    acc: &'a mut [Acc],
+    bodies: &'a mut [Body],
+    spheres: &'a mut [Sphere],
+    /// Largest wall overlap / d, and the next step's drift.
+    out: (f64, DriftOut),
 }

@@ -311,15 +311,18 @@ fn both_kernels() -> [RollingModel; 2] {
     ]
 }
 
-/// Both kernels give the same bits on one and two threads.
+/// Both kernels give the same bits on one, two and three threads (three: home runs that do
+/// not halve the particles).
 #[test]
 fn bit_identical_on_one_and_two_threads() {
     for rolling in both_kernels() {
         let a = falling_pile(1, rolling, 5);
-        let b = falling_pile(2, rolling, 5);
         assert!(a.p.len() > 500);
         assert!(a.stats.sorts > 1, "the run reordered particles");
-        assert_eq!(by_id(&a), by_id(&b), "{rolling:?}");
+        for threads in [2, 3] {
+            let b = falling_pile(threads, rolling, 5);
+            assert_eq!(by_id(&a), by_id(&b), "{rolling:?}, {threads} threads");
+        }
     }
 }
 
