@@ -220,6 +220,13 @@ pub(crate) fn pair_pass(
                 .map(|&h| work.get(h).map_or(home_rows[1], |t| t.rows.start))
                 .collect();
         }
+        // Each thread takes its own blocks from the front and others' from the back: the
+        // costliest first, so that what is left to run when a thread runs dry is a cheap
+        // block. The blocks of a phase write disjoint memory, so their order changes nothing.
+        // (On one thread there is no end to even out.)
+        for w in home.windows(2).filter(|_| home.len() > 2) {
+            work[w[0]..w[1]].sort_by_key(|t| std::cmp::Reverse(t.weight));
+        }
         let part = run_split(&mut work, &home, &|t: &mut Task<'_>| {
             let mut s = PassStats::default();
             if ext {
