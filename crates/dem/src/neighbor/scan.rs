@@ -36,8 +36,9 @@ pub(super) struct CellOrdered {
 
 impl CellOrdered {
     /// One parallel pass fills the four columns, allocated with their padding (one group of
-    /// lanes, read past a range's end and never kept): four passes and a growth copy of
-    /// each column were a tenth of a two-thread rebuild's serial tail.
+    /// lanes, read past a range's end and never kept): four passes, and a growth copy of
+    /// each column after them, took 4–5 µs a step on two threads (averaged over rebuilds),
+    /// no less than on one.
     pub(super) fn of(grid: &CellGrid, bp: &BuildParams<'_>) -> Self {
         let n = grid.order.len() + SCAN_LANES;
         let mut c = CellOrdered {
