@@ -41,6 +41,8 @@ mod forces;
 mod neighbor;
 mod params;
 mod particles;
+#[cfg(target_arch = "x86_64")]
+mod simd;
 mod slices;
 mod stats;
 mod system;

@@ -23,12 +23,8 @@
 use super::*;
 use std::arch::x86_64::*;
 
-/// Whether this CPU can run [`near_rows`].
-pub(super) fn available() -> bool {
-    std::arch::is_x86_feature_detected!("avx512f")
-        && std::arch::is_x86_feature_detected!("avx512vl")
-        && std::arch::is_x86_feature_detected!("avx512dq")
-}
+pub(super) use crate::simd::available;
+use crate::simd::wrap;
 
 // The listing reads a sphere as four doubles x, y, z, r (one aligned 32-byte load) and a
 // history as three.
@@ -93,19 +89,6 @@ impl Staged {
         self.rsum.copy_within(LANES.., 0);
         self.queued.copy_within(LANES.., 0);
     }
-}
-
-/// One difference component through [`MinImage::wrap`]: the same two selects, lane by lane.
-#[inline(always)]
-unsafe fn wrap(x: __m512d, half: f64, len: f64) -> __m512d {
-    let (h, l) = (_mm512_set1_pd(half), _mm512_set1_pd(len));
-    let x = _mm512_mask_sub_pd(x, _mm512_cmp_pd_mask::<_CMP_GT_OQ>(x, h), x, l);
-    _mm512_mask_add_pd(
-        x,
-        _mm512_cmp_pd_mask::<_CMP_LT_OQ>(x, _mm512_set1_pd(-half)),
-        x,
-        l,
-    )
 }
 
 /// The near entries of `rows`, as [`rows_batched`] evaluates them, with the listing in

@@ -14,6 +14,9 @@ pub(crate) struct CellGrid {
     pub order: Vec<u32>,
     pub start: Vec<u32>,
     pub cell_of: Vec<u32>,
+    /// Per cell, its highest particle index (0 if empty): the last of its run, since the
+    /// counting sort fills each cell in ascending index.
+    pub(super) top: Vec<u32>,
     /// `order` is the identity: the particles were just renumbered along the grid, so each
     /// cell's run is a range of consecutive indices, ascending with the cell.
     pub sorted: bool,
@@ -75,6 +78,7 @@ impl CellGrid {
             order: Vec::new(),
             start: Vec::new(),
             cell_of: Vec::new(),
+            top: Vec::new(),
             sorted: false,
         };
         let ncell = dims[0] * dims[1] * dims[2];
@@ -103,10 +107,33 @@ impl CellGrid {
         }
         grid.order = order;
         grid.start = count;
+        grid.fill_tops();
         grid
     }
 
-    #[inline]
+    /// After the particles were renumbered along this grid (in the order `order` had, which
+    /// the caller may have taken): `order` becomes the identity.
+    pub fn renumbered(&mut self) {
+        self.order = (0..self.cell_of.len() as u32).collect();
+        self.sorted = true;
+        self.fill_tops();
+    }
+
+    fn fill_tops(&mut self) {
+        let (start, order) = (&self.start, &self.order);
+        self.top = start
+            .windows(2)
+            .map(|w| {
+                if w[0] < w[1] {
+                    order[w[1] as usize - 1]
+                } else {
+                    0
+                }
+            })
+            .collect();
+    }
+
+    #[inline(always)]
     pub(super) fn coords(&self, p: &Vec3) -> [usize; 3] {
         let mut c = [0usize; 3];
         // `as usize` truncates, which is the floor of a non-negative value, and saturates
@@ -185,6 +212,53 @@ impl CellGrid {
                 );
                 if row == own {
                     s = s.max(i + 1);
+                }
+                if s < e {
+                    f(s..e);
+                }
+            }
+        }
+    }
+
+    /// [`CellGrid::for_each_near`] for a scan that keeps only the `j > i`: the same ranges,
+    /// less the cells at either end of a row of three whose particles all have `j ≤ i`, and
+    /// less the `j ≤ i` that open the first cell left.
+    ///
+    /// Why this is exact. The counting sort fills each cell in ascending index, so a cell's
+    /// last particle is its highest and its `j > i` are a suffix of its run. Between sorts the
+    /// particles move a fraction of a cell, so most of the cells that come before `i`'s in
+    /// the grid hold only lower indices, and about half the candidates of the full stencil
+    /// are left out unseen; the ranges that remain still hold every `j > i` of the 27 cells.
+    #[inline]
+    pub fn for_each_near_above(
+        &self,
+        i: usize,
+        p: &Vec3,
+        mut f: impl FnMut(std::ops::Range<usize>),
+    ) {
+        let [cx, cy, cz] = self.coords(p);
+        let [nx, _, nz] = self.dims;
+        let i = i as u32;
+        let top = &self.top;
+        let (x_lo, x_hi) = (cx.saturating_sub(1), (cx + 1).min(nx - 1));
+        for y in self.around(1, cy).into_iter().flatten() {
+            for z in self.around(2, cz).into_iter().flatten() {
+                let row = (y * nz + z) * nx;
+                // (An empty cell's top is 0, never above i.)
+                let (mut lo, mut hi) = (row + x_lo, row + x_hi);
+                while lo <= hi && top[lo] <= i {
+                    lo += 1;
+                }
+                while hi > lo && top[hi] <= i {
+                    hi -= 1;
+                }
+                if lo > hi {
+                    continue;
+                }
+                let (first_end, e) = (self.start[lo + 1] as usize, self.start[hi + 1] as usize);
+                let mut s = self.start[lo] as usize;
+                while s < first_end && self.order[s] <= i {
+                    s += 1;
                 }
                 if s < e {
                     f(s..e);

@@ -4,6 +4,8 @@
 mod grid;
 mod history;
 mod scan;
+#[cfg(target_arch = "x86_64")]
+mod wide;
 
 use rayon::prelude::*;
 
@@ -130,6 +132,9 @@ pub(crate) struct BuildParams<'a> {
     pub skin: f64,
     pub periods: Periods,
     pub has_roll: bool,
+    /// Test the candidates in AVX-512 registers where the CPU has them (the same pairs as
+    /// the portable test; false asks for the portable one, to compare the two).
+    pub wide: bool,
 }
 /// Builds the new list from `grid` and carries the history of `old` (whose indices map to the
 /// new ones through `inv_perm`, when the particles were reordered). The new list reuses the
@@ -178,7 +183,7 @@ pub(crate) fn rebuild(
         (0..nchunks)
             .into_par_iter()
             .with_max_len(1)
-            .map(|c| scan_rows(&scan, c * CHUNK, ((c + 1) * CHUNK).min(n)))
+            .map(|c| scan_chunk(&scan, c * CHUNK, ((c + 1) * CHUNK).min(n)))
             .collect()
     });
     let total: usize = chunks.iter().map(|c| c.js.len()).sum();
@@ -352,6 +357,7 @@ mod tests {
                 skin: 0.0003,
                 periods,
                 has_roll: false,
+                wide: false,
             };
             let full = CellGrid::build(&pos, h, periods);
             let mut fwd = CellGrid::build(&pos, h, periods);
@@ -363,6 +369,88 @@ mod tests {
             assert_eq!(a.offsets, b.offsets, "{periods:?}");
             assert_eq!(a.j, b.j, "{periods:?}");
             assert_eq!(a.far_rows, b.far_rows, "{periods:?}");
+        }
+    }
+
+    /// The pairs of a list as (lower, higher) ids through `id`, sorted: lists built on
+    /// different numberings of the same particles compare as sets of pairs.
+    fn pairs(nl: &NeighborList, id: &[u32]) -> Vec<(u32, u32)> {
+        let mut out = Vec::new();
+        for i in 0..nl.offsets.len() - 1 {
+            for &j in &nl.j[nl.offsets[i] as usize..nl.offsets[i + 1] as usize] {
+                let (a, b) = (id[i], id[j as usize]);
+                out.push((a.min(b), a.max(b)));
+            }
+        }
+        out.sort_unstable();
+        out
+    }
+
+    /// The scan of particles in no order (the 19 rebuilds of 20 between sorts, trimmed to
+    /// the cells that hold a higher index) lists the pairs of the forward scan of the same
+    /// particles sorted along the grid; and the AVX-512 candidate test lists, entry by
+    /// entry, what the portable one lists, sorted or not, periodic or not.
+    #[test]
+    fn every_scan_lists_the_same_pairs() {
+        if !scan::wide_available() {
+            eprintln!("this CPU has no AVX-512: both candidate tests are the portable one here");
+        }
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(2)
+            .build()
+            .expect("pool");
+        let periodic: [Periods; 2] = [
+            [None, None, None],
+            [None, Some((0.0, 0.012)), Some((0.0, 0.005))],
+        ];
+        for periods in periodic {
+            let (pos, rad) = cloud();
+            let h = 2.0 * 0.0004 * 1.3 + 0.0003;
+            let n = pos.len();
+            let inv_mass = vec![1.0; n];
+            // Sorted along the grid: `sorted` holds the old id of each new index.
+            let sorted = CellGrid::build(&pos, h, periods).order;
+            let spos: Vec<Vec3> = sorted.iter().map(|&o| pos[o as usize]).collect();
+            let srad: Vec<f64> = sorted.iter().map(|&o| rad[o as usize]).collect();
+            let identity: Vec<u32> = (0..n as u32).collect();
+            let list = |pos: &[Vec3], rad: &[f64], forward: bool, wide: bool| {
+                let bp = BuildParams {
+                    pos,
+                    radius: rad,
+                    inv_mass: &inv_mass,
+                    skin: 0.0003,
+                    periods,
+                    has_roll: false,
+                    wide,
+                };
+                let mut grid = CellGrid::build(pos, h, periods);
+                if forward {
+                    grid.renumbered();
+                }
+                rebuild(&bp, &grid, NeighborList::default(), None, &pool)
+            };
+            let fwd = list(&spos, &srad, true, false);
+            assert!(fwd.j.len() > 3 * n, "{} pairs", fwd.j.len());
+            // The cloud in its generated order is far from the grid's.
+            let full = list(&pos, &rad, false, false);
+            assert_eq!(pairs(&full, &identity), pairs(&fwd, &sorted), "{periods:?}");
+            // Sorted but scanned in full, as after a sort with a grid moved since: the trim
+            // leaves out whole cells here, and the list is the forward scan's entry by entry.
+            let trimmed = list(&spos, &srad, false, false);
+            assert_eq!(trimmed.offsets, fwd.offsets, "{periods:?}");
+            assert_eq!(trimmed.j, fwd.j, "{periods:?}");
+            let cases = [
+                (&pos, &rad, false),
+                (&spos, &srad, false),
+                (&spos, &srad, true),
+            ];
+            for (p, r, forward) in cases {
+                let (a, b) = (list(p, r, forward, false), list(p, r, forward, true));
+                assert_eq!(a.offsets, b.offsets, "{periods:?} forward {forward}");
+                assert_eq!(a.j, b.j, "{periods:?} forward {forward}");
+                assert_eq!(a.split, b.split, "{periods:?} forward {forward}");
+                assert_eq!(a.blocks, b.blocks, "{periods:?} forward {forward}");
+            }
         }
     }
 }

@@ -143,12 +143,87 @@ pub(super) fn test_range(
     }
 }
 
-/// The rows `i0..i1`: their neighbours, history, near/far split and reach.
-///
-/// Compiled for AVX-512, for AVX2 and for the baseline, chosen at run time; the candidate
-/// tests are exact comparisons, so every width lists the same pairs.
+/// How the candidates of a range are tested: [`test_range`]'s lane arrays, which the compiler
+/// vectorizes as it can, or AVX-512 registers ([`super::wide`]). Both do the same exact
+/// comparisons, so both list the same pairs.
+pub(super) trait CandidateTest: Copy {
+    /// What a row's tests share (its particle, broadcast into lanes), made once per row
+    /// rather than once per range.
+    type Row;
+    /// The particle at `p` of radius `rp` whose candidates are tested next.
+    fn row(self, p: &Vec3, rp: f64, skin: f64, image: &MinImage) -> Self::Row;
+    /// Calls `keep(k)` for every `k` of `range` (cell order) within the cutoff, in order.
+    fn test<F: FnMut(usize)>(
+        self,
+        row: &Self::Row,
+        cells: &CellOrdered,
+        range: std::ops::Range<usize>,
+        keep: F,
+    );
+}
+
+/// [`test_range`]: every CPU.
+#[derive(Clone, Copy)]
+pub(super) struct Portable;
+
+impl CandidateTest for Portable {
+    type Row = (Vec3, f64, f64, MinImage);
+
+    #[inline(always)]
+    fn row(self, p: &Vec3, rp: f64, skin: f64, image: &MinImage) -> Self::Row {
+        (*p, rp, skin, *image)
+    }
+
+    #[inline(always)]
+    fn test<F: FnMut(usize)>(
+        self,
+        row: &Self::Row,
+        cells: &CellOrdered,
+        range: std::ops::Range<usize>,
+        keep: F,
+    ) {
+        let (p, rp, skin, image) = row;
+        test_range(cells, range, p, *rp, *skin, image, keep);
+    }
+}
+
+/// Whether [`scan_chunk`] can test in AVX-512 registers on this CPU.
+pub(super) fn wide_available() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        super::wide::available()
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
+}
+
+/// The rows `i0..i1` (a chunk): with the AVX-512 candidate test where the CPU has it and
+/// the scan asks for it ([`BuildParams::wide`]), else the portable one.
+pub(super) fn scan_chunk(sc: &Scan<'_>, i0: usize, i1: usize) -> ChunkRows {
+    #[cfg(target_arch = "x86_64")]
+    if sc.bp.wide && wide_available() {
+        #[allow(unsafe_code)]
+        // SAFETY: `available()` said the CPU has the features `scan_rows` is compiled for.
+        return unsafe { super::wide::scan_rows(sc, i0, i1) };
+    }
+    scan_rows(sc, i0, i1)
+}
+
+/// [`rows_with`] and the portable test, compiled for AVX-512, for AVX2 and for the baseline,
+/// chosen at run time; the candidate tests are exact comparisons, so every width lists the
+/// same pairs.
 #[multiversion::multiversion(targets("x86_64+avx512f+avx512vl+avx2+fma", "x86_64+avx2+fma",))]
 pub(super) fn scan_rows(sc: &Scan<'_>, i0: usize, i1: usize) -> ChunkRows {
+    rows_with(sc, i0, i1, Portable)
+}
+
+/// The rows `i0..i1`: their neighbours, history, near/far split and reach, the candidates
+/// tested by `t`. Inlined into each caller, so that it is compiled with the caller's CPU
+/// features.
+#[inline(always)]
+pub(super) fn rows_with<T: CandidateTest>(sc: &Scan<'_>, i0: usize, i1: usize, t: T) -> ChunkRows {
     let (bp, grid) = (sc.bp, sc.grid);
     let rows = i1 - i0;
     let mut out = ChunkRows {
@@ -178,22 +253,29 @@ pub(super) fn scan_rows(sc: &Scan<'_>, i0: usize, i1: usize) -> ChunkRows {
         };
         // Each pair once: mobile–mobile from the lower index, mobile–fixed from the mobile
         // side (fixed grit has no rows, so it never scans its cells).
+        let tr = t.row(&pi, ri, bp.skin, &sc.image);
         if sc.forward {
             grid.for_each_forward(i, &pi, |range| {
-                test_range(sc.cells, range, &pi, ri, bp.skin, &sc.image, |k| {
+                t.test(&tr, sc.cells, range, |k| {
                     keep(k as u32, true, &mut out.js);
                 });
             });
         } else if bp.inv_mass[i] != 0.0 {
-            grid.for_each_near(&pi, |range| {
-                test_range(sc.cells, range, &pi, ri, bp.skin, &sc.image, |k| {
+            let mut scan = |range| {
+                t.test(&tr, sc.cells, range, |k| {
                     let j = grid.order[k];
                     let ju = j as usize;
-                    // Half of them are the other row's: no branch on that either.
+                    // Some of them are the other row's: no branch on that either.
                     let mine = ju > i || (!sc.all_mobile && bp.inv_mass[ju] == 0.0 && ju != i);
                     keep(j, mine, &mut out.js);
                 });
-            });
+            };
+            // With fixed grit a row keeps its fixed `j` below i too: the whole stencil.
+            if sc.all_mobile {
+                grid.for_each_near_above(i, &pi, &mut scan);
+            } else {
+                grid.for_each_near(&pi, &mut scan);
+            }
         }
         out.js.extend_from_slice(&buf[..m]);
         let row = &mut out.js[row_start..];

@@ -72,8 +72,7 @@ impl System {
             permute_hist(&mut self.wall_shear);
             permute_hist(&mut self.wall_roll);
             // The cell runs now hold consecutive new indices.
-            grid.order = (0..perm.len() as u32).collect();
-            grid.sorted = true;
+            grid.renumbered();
             self.stats.sorts += 1;
             inv_perm = Some(inv);
         }
@@ -84,6 +83,7 @@ impl System {
             skin: self.cfg.skin,
             periods,
             has_roll: self.cfg.rolling.keeps_history(),
+            wide: self.listing.runs_wide(),
         };
         let old = std::mem::take(&mut self.nl);
         self.nl = neighbor::rebuild(&bp, &grid, old, inv_perm.as_deref(), &self.pool);
