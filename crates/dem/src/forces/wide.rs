@@ -10,7 +10,10 @@
 //! rows are four to five entries long) are read at once: their spheres whole and transposed
 //! into lanes (hardware gathers measured slower on this project's AMD host), one vector
 //! compare, and register compresses stored whole at the queue's end (compress-to-memory is
-//! slow on some cores).
+//! slow on some cores). The motion of a full batch of touching pairs is read the same way
+//! ([`motion_across`]): after the listing was widened, the scalar gather of the bodies was the
+//! hottest loop left in the pass, and reading them whole took 7 % off the pair stage (timed in
+//! one process against the scalar gather, alternating 500 steps at a time).
 //!
 //! Same numbers. Every lane does the scalar loop's arithmetic in the scalar loop's order (the
 //! difference, [`MinImage::wrap`]'s two selects, (x² + y²) + z² against (r_i + r_j)²), nothing
@@ -204,7 +207,7 @@ pub(super) unsafe fn near_rows(
             if n >= LANES {
                 st.take(LANES, &mut lanes);
                 let queued = &st.queued[..LANES];
-                gather_motion(k, queued, out.entry_base, &mut lanes);
+                motion_across(k, &st.queued, out.entry_base, &mut lanes);
                 contact_lanes(&c, &lanes, &mut res);
                 scatter(k, queued, &res, out, s);
                 st.shift();
@@ -252,4 +255,71 @@ unsafe fn spheres_across(spheres: &[Sphere], idx: &[u32], cnt: usize) -> [__m512
         _mm512_permutex2var_pd(xz03, second, xz47),
         _mm512_permutex2var_pd(yr03, second, yr47),
     ]
+}
+
+/// [`gather_motion`] for a full batch in AVX-512 registers: the sixteen bodies (one 64-byte
+/// record each: v, 1/m, ω, 1/I) read whole and transposed into lanes, the radii with
+/// [`spheres_across`], then the same arithmetic lane by lane (v_i − v_j, and r_i ω_i + r_j ω_j
+/// as two products and a sum, nothing fused): the lanes are `gather_motion`'s to the bit.
+#[target_feature(enable = "avx512f,avx512vl,avx512dq,avx2,fma,popcnt")]
+#[inline]
+unsafe fn motion_across(k: &Kernel<'_>, queued: &[u64; 2 * LANES], base: usize, lanes: &mut Lanes) {
+    let (mut is, mut js) = ([0u32; LANES], [0u32; LANES]);
+    for l in 0..LANES {
+        let (i, local) = unpack(queued[l]);
+        is[l] = i as u32;
+        js[l] = k.js[local + base];
+    }
+    let body = |b: u32| {
+        let b: &Body = &k.bodies[b as usize];
+        _mm512_load_pd(b as *const Body as *const f64)
+    };
+    let (bi, bj) = (transpose(is.map(body)), transpose(js.map(body)));
+    let [.., ri] = spheres_across(k.spheres, &is, LANES);
+    let [.., rj] = spheres_across(k.spheres, &js, LANES);
+    for a in 0..3 {
+        let v = _mm512_sub_pd(bi[a], bj[a]);
+        let arm = _mm512_add_pd(_mm512_mul_pd(ri, bi[4 + a]), _mm512_mul_pd(rj, bj[4 + a]));
+        _mm512_storeu_pd(lanes.v[a].as_mut_ptr(), v);
+        _mm512_storeu_pd(lanes.arm[a].as_mut_ptr(), arm);
+    }
+    _mm512_storeu_pd(lanes.im[0].as_mut_ptr(), bi[3]);
+    _mm512_storeu_pd(lanes.im[1].as_mut_ptr(), bj[3]);
+}
+
+// A body is one 64-byte record of eight doubles: v (0..3), 1/m (3), ω (4..7), 1/I (7).
+const _: () = assert!(
+    std::mem::size_of::<Body>() == 64
+        && std::mem::align_of::<Body>() == 64
+        && std::mem::offset_of!(Body, im) == 24
+        && std::mem::offset_of!(Body, w) == 32
+);
+
+/// Eight rows of eight doubles into eight columns: word c of row l becomes lane l of
+/// column c (pairs of rows interleaved, then 128-bit blocks twice).
+#[target_feature(enable = "avx512f,avx512vl,avx512dq,avx2,fma,popcnt")]
+#[inline]
+unsafe fn transpose(r: [__m512d; 8]) -> [__m512d; 8] {
+    // t: per 128-bit block, (row 2m, row 2m + 1) of the even words (lo) and the odd (hi).
+    let lo = |a: usize| _mm512_unpacklo_pd(r[a], r[a + 1]);
+    let hi = |a: usize| _mm512_unpackhi_pd(r[a], r[a + 1]);
+    let t = [lo(0), hi(0), lo(2), hi(2), lo(4), hi(4), lo(6), hi(6)];
+    // u: blocks 0 and 2 (words 0, 4 or 1, 5) and 1 and 3 (words 2, 6 or 3, 7) of four rows.
+    let u = |a: usize, b: usize| {
+        (
+            _mm512_shuffle_f64x2::<0x88>(t[a], t[b]),
+            _mm512_shuffle_f64x2::<0xDD>(t[a], t[b]),
+        )
+    };
+    let ((u04e, u26e), (u15e, u37e)) = (u(0, 2), u(1, 3));
+    let ((u04o, u26o), (u15o, u37o)) = (u(4, 6), u(5, 7));
+    let c = |a: __m512d, b: __m512d| {
+        (
+            _mm512_shuffle_f64x2::<0x88>(a, b),
+            _mm512_shuffle_f64x2::<0xDD>(a, b),
+        )
+    };
+    let ((c0, c4), (c2, c6)) = (c(u04e, u04o), c(u26e, u26o));
+    let ((c1, c5), (c3, c7)) = (c(u15e, u15o), c(u37e, u37o));
+    [c0, c1, c2, c3, c4, c5, c6, c7]
 }
