@@ -1,13 +1,16 @@
 //! The benchmark case of the DEM issue: the `quick` hopper in steady discharge (after at
 //! least 0.5 s of flow) with μg = 0.15, μp = 0.4, μw = 0.4, a fixed number of steps timed
-//! per thread count, with the time per stage.
+//! per thread count, with the time per stage. The counts are timed one after another, or
+//! taking turns a few hundred steps at a time ([`Timing::Interleaved`]) so that on a shared,
+//! noisy host every count samples the same seconds of it: the fair way to time what a second
+//! thread buys.
 
 use std::time::Instant;
 
 use serde::Serialize;
 
 use crate::case::Case;
-use crate::error::Result;
+use crate::error::{Error, Result};
 use crate::run::{build_system, obtain_bed, RunOptions};
 use crate::spec::CaseSpec;
 
@@ -38,6 +41,53 @@ pub struct BenchLine {
     /// Key of the settled bed the case started from (file `bed-KEY.json` in the bed
     /// directory), so that a peer code can be run from the very same bed.
     pub bed_key: String,
+    /// With [`Timing::Interleaved`]: the steps of each turn.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub interleave_steps: Option<u64>,
+    /// With [`Timing::Interleaved`] and one thread among the counts: this count's
+    /// particle-steps/s over one thread's, both timed over the same stretch of the host.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub speedup_vs_1_thread: Option<f64>,
+}
+
+/// How the thread counts share the host's time.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Timing {
+    /// Each count's steps in one stretch, after 200 untimed steps on its pool.
+    InTurn,
+    /// The counts take turns of this many steps (after 20 untimed steps on the count's pool
+    /// at each turn) until each has been timed over all its steps.
+    Interleaved(u64),
+}
+
+/// Steps run untimed on a new pool before its timing starts (its threads woken, the caches
+/// filled with the state).
+const WARM_STEPS_IN_TURN: u64 = 200;
+const WARM_STEPS_PER_TURN: u64 = 20;
+
+/// What the timed steps of one thread count add up to.
+#[derive(Clone, Copy, Default)]
+struct Tally {
+    wall_s: f64,
+    steps: u64,
+    times: dem::StageTimes,
+    rebuilds: u64,
+    /// Simulated time when its first timed step began.
+    started_at_s: Option<f64>,
+}
+
+impl Tally {
+    fn add(&mut self, wall_s: f64, before: &dem::StepStats, after: &dem::StepStats, t0: f64) {
+        self.wall_s += wall_s;
+        self.steps += after.steps - before.steps;
+        self.rebuilds += after.rebuilds - before.rebuilds;
+        let (a, b) = (&after.times, &before.times);
+        self.times.neighbor_s += a.neighbor_s - b.neighbor_s;
+        self.times.pair_force_s += a.pair_force_s - b.pair_force_s;
+        self.times.gather_wall_s += a.gather_wall_s - b.gather_wall_s;
+        self.times.integrate_s += a.integrate_s - b.integrate_s;
+        self.started_at_s.get_or_insert(t0);
+    }
 }
 
 pub fn peak_rss_mb() -> Option<f64> {
@@ -48,16 +98,26 @@ pub fn peak_rss_mb() -> Option<f64> {
 }
 
 /// Settles (or loads) the bed, discharges for `flow_s` on `warm_threads`, then times `steps`
-/// steps for each thread count in turn, continuing the same flow. The spec is validated
-/// here ([`Case::new`]): the CLI's entry point.
+/// steps for each thread count, continuing the same flow (the counts in turn, or taking
+/// turns: `timing`). The trajectory does not depend on the thread count, so whichever count
+/// runs a step, the flow is the same. The spec is validated here ([`Case::new`]): the CLI's
+/// entry point.
 pub fn bench(
     spec: &CaseSpec,
     flow_s: f64,
     steps: u64,
     thread_counts: &[usize],
     listing: dem::Listing,
+    timing: Timing,
     opts: RunOptions<'_>,
 ) -> Result<Vec<BenchLine>> {
+    let (turn, warm) = match timing {
+        Timing::InTurn => (steps, WARM_STEPS_IN_TURN),
+        Timing::Interleaved(0) => {
+            return Err(Error::invalid("interleave", "must be at least 1 step"))
+        }
+        Timing::Interleaved(n) => (n.min(steps), WARM_STEPS_PER_TURN),
+    };
     let mut opts = opts;
     let case = Case::new(spec.clone())?;
     let bed = obtain_bed(&case, &mut opts)?;
@@ -67,38 +127,55 @@ pub fn bench(
     sys.set_listing(listing);
     let flow_steps = (flow_s / d.dt).round() as u64;
     sys.run(flow_steps);
-    let mut out = Vec::new();
-    for &t in thread_counts {
-        sys.set_threads(t)?;
-        sys.run(200);
-        let before = sys.stats;
-        let t0 = Instant::now();
-        sys.run(steps);
-        let wall = t0.elapsed().as_secs_f64();
-        let after = sys.stats;
-        let (listed, contacts) = sys.pair_counts();
-        out.push(BenchLine {
+    let mut tallies = vec![Tally::default(); thread_counts.len()];
+    let mut ends = vec![(0, 0, 0.0, None); thread_counts.len()];
+    let mut timed = 0;
+    while timed < steps {
+        let len = turn.min(steps - timed);
+        for (k, &t) in thread_counts.iter().enumerate() {
+            sys.set_threads(t)?;
+            sys.run(warm);
+            let (before, t_sim) = (sys.stats, sys.time());
+            let t0 = Instant::now();
+            sys.run(len);
+            tallies[k].add(t0.elapsed().as_secs_f64(), &before, &sys.stats, t_sim);
+            let (listed, contacts) = sys.pair_counts();
+            ends[k] = (listed, contacts, sys.memory_bytes() as f64, peak_rss_mb());
+        }
+        timed += len;
+    }
+    let rate = |t: &Tally| bed.mobile as f64 * t.steps as f64 / t.wall_s;
+    let one = thread_counts
+        .iter()
+        .position(|&t| t == 1)
+        .map(|k| rate(&tallies[k]));
+    let interleaved = matches!(timing, Timing::Interleaved(_));
+    Ok(thread_counts
+        .iter()
+        .zip(tallies.iter().zip(&ends))
+        .map(|(&t, (tally, &(listed, contacts, bytes, rss)))| BenchLine {
             preset: spec.preset.name().into(),
             particles: bed.mobile,
-            steps,
+            steps: tally.steps,
             threads: t,
-            particle_steps_per_s: bed.mobile as f64 * steps as f64 / wall,
-            wall_s: wall,
-            neighbor_s: after.times.neighbor_s - before.times.neighbor_s,
-            pair_force_s: after.times.pair_force_s - before.times.pair_force_s,
-            gather_wall_s: after.times.gather_wall_s - before.times.gather_wall_s,
-            integrate_s: after.times.integrate_s - before.times.integrate_s,
-            rebuilds: after.rebuilds - before.rebuilds,
+            particle_steps_per_s: rate(tally),
+            wall_s: tally.wall_s,
+            neighbor_s: tally.times.neighbor_s,
+            pair_force_s: tally.times.pair_force_s,
+            gather_wall_s: tally.times.gather_wall_s,
+            integrate_s: tally.times.integrate_s,
+            rebuilds: tally.rebuilds,
             pairs_listed: listed,
             contacts,
-            state_bytes_per_particle: sys.memory_bytes() as f64 / bed.mobile as f64,
-            peak_rss_mb: peak_rss_mb(),
-            flow_time_before_timing_s: sys.time() - steps as f64 * d.dt,
+            state_bytes_per_particle: bytes / bed.mobile as f64,
+            peak_rss_mb: rss,
+            flow_time_before_timing_s: tally.started_at_s.unwrap_or(0.0),
             listing: sys.listing_in_use().into(),
             bed_key: bed.key.clone(),
-        });
-    }
-    Ok(out)
+            interleave_steps: interleaved.then_some(turn),
+            speedup_vs_1_thread: one.filter(|_| interleaved).map(|r1| rate(tally) / r1),
+        })
+        .collect())
 }
 
 #[derive(Clone, Debug, Serialize)]

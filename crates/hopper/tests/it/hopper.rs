@@ -357,3 +357,51 @@ fn a_cancelled_run_stops_early() {
     // Bed settling (cached after the first test) aside, it returns at once.
     assert!(t0.elapsed().as_secs_f64() < 60.0);
 }
+
+fn bench(timing: hopper::bench::Timing) -> hopper::Result<Vec<hopper::bench::BenchLine>> {
+    hopper::bench::bench(
+        &spec(json!({})),
+        0.01,
+        100,
+        &[1, 2],
+        dem::Listing::Fastest,
+        timing,
+        RunOptions {
+            threads: 2,
+            bed_dir: Some(bed_dir()),
+            progress: None,
+            cancel: None,
+            snapshots: None,
+        },
+    )
+}
+
+/// Taking turns, each thread count is still timed over all of its steps, on one flow that
+/// goes on from turn to turn (a turn is 30 timed steps after 20 untimed ones), and each line
+/// says what it gained over one thread.
+#[test]
+fn interleaved_bench_times_every_count_over_all_its_steps() {
+    use hopper::bench::Timing;
+    let dt = hopper::Case::new(spec(json!({}))).unwrap().derived().dt;
+    let lines = bench(Timing::Interleaved(30)).unwrap();
+    assert_eq!(lines.len(), 2);
+    for l in &lines {
+        assert_eq!(l.steps, 100, "{} threads", l.threads);
+        assert_eq!(l.interleave_steps, Some(30));
+        assert!(l.particle_steps_per_s > 0.0 && l.wall_s > 0.0);
+    }
+    assert_eq!(lines[0].speedup_vs_1_thread, Some(1.0));
+    let gain = lines[1].speedup_vs_1_thread.unwrap();
+    let rates = lines[1].particle_steps_per_s / lines[0].particle_steps_per_s;
+    assert!((gain - rates).abs() < 1e-12 * rates, "{gain} vs {rates}");
+    // The two-thread count's first turn begins one turn and one warm-up after the other's.
+    let lag = lines[1].flow_time_before_timing_s - lines[0].flow_time_before_timing_s;
+    assert!((lag - 50.0 * dt).abs() < 1e-9, "lag {lag} s, dt {dt} s");
+
+    let in_turn = bench(Timing::InTurn).unwrap();
+    assert!(in_turn.iter().all(|l| l.steps == 100
+        && l.interleave_steps.is_none()
+        && l.speedup_vs_1_thread.is_none()));
+    let err = bench(Timing::Interleaved(0)).unwrap_err().to_string();
+    assert!(err.contains("interleave"), "{err}");
+}

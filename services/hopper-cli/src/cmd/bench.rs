@@ -1,5 +1,6 @@
 //! `hopper bench`: particle-steps per second of the benchmark case, one JSON line per
-//! thread count, with the time per stage and the memory held.
+//! thread count, with the time per stage and the memory held (`--interleave` for counts
+//! timed taking turns).
 
 use std::path::PathBuf;
 
@@ -33,6 +34,12 @@ pub struct BenchArgs {
     /// `portable` (one pair at a time), to time the two side by side. Same forces either way.
     #[arg(long, value_enum, default_value_t = ListingArg::Fastest)]
     pub listing: ListingArg,
+    /// Time the thread counts taking turns of this many steps instead of one after another,
+    /// so that every count sees the same stretch of a shared host; each line then gives its
+    /// `speedup_vs_1_thread`. (500 is a good turn: long against a pool's wake-up, short
+    /// against the host's moods.)
+    #[arg(long, value_name = "STEPS")]
+    pub interleave: Option<u64>,
 }
 
 #[derive(Clone, Copy, clap::ValueEnum)]
@@ -74,6 +81,10 @@ pub fn run(args: BenchArgs) -> anyhow::Result<std::process::ExitCode> {
         args.steps,
         &counts,
         listing,
+        match args.interleave {
+            Some(n) => hopper::bench::Timing::Interleaved(n),
+            None => hopper::bench::Timing::InTurn,
+        },
         RunOptions {
             threads: all,
             bed_dir: Some(args.bed_dir.unwrap_or_else(default_bed_dir)),
