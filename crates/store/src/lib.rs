@@ -145,8 +145,25 @@ impl Store {
     /// reads and then writes must upgrade its lock, and SQLite fails that upgrade at once with
     /// SQLITE_BUSY (the busy timeout does not apply) when another writer got there first;
     /// `BEGIN IMMEDIATE` waits for the lock up to the busy timeout instead.
+    ///
+    /// The `BEGIN` runs to its end on a task of its own. A request whose client goes away
+    /// (a worker killed mid-lease) is dropped wherever it waits, and sqlx 0.8's
+    /// `begin_with` has an await between its `BEGIN` and the `Transaction` that would roll
+    /// it back: dropped there, the connection went back to the pool inside a transaction,
+    /// and every later `BEGIN IMMEDIATE` on it failed ("begin_with at non-zero transaction
+    /// depth", a 500 per lease for as long as the pool kept it; seen once in the chaos test).
+    /// Here a caller that goes away drops the finished `Transaction` instead, which rolls it
+    /// back.
     pub(crate) async fn write(&self) -> Result<sqlx::Transaction<'static, sqlx::Sqlite>> {
-        Ok(self.pool.begin_with("BEGIN IMMEDIATE").await?)
+        let pool = self.pool.clone();
+        let begun = tokio::spawn(async move { pool.begin_with("BEGIN IMMEDIATE").await })
+            .await
+            .map_err(|e| match e.try_into_panic() {
+                Ok(panic) => std::panic::resume_unwind(panic),
+                // Cancelled: the runtime is shutting down.
+                Err(_) => Error::Db(sqlx::Error::PoolClosed),
+            })?;
+        Ok(begun?)
     }
 
     /// The journal mode the database runs in (`wal` for [`Store::open`]).

@@ -71,3 +71,62 @@ async fn sixteen_writers_lease_and_complete_without_busy_errors_or_double_leases
     let s = Store::open(&path).await.unwrap();
     assert_eq!(s.job_counts("j").await.unwrap().done, 64);
 }
+
+/// Requests dropped mid-write (an API whose client went away: axum drops the handler's
+/// future wherever it waits) leave no connection of the pool inside a transaction: after
+/// hundreds of leases cancelled at every point of their `BEGIN IMMEDIATE` — some while another
+/// writer holds the lock, so that the `BEGIN` waits — every later lease and result succeeds.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn writes_cancelled_mid_begin_leave_the_pool_usable() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("cancel.db");
+    let cases: Vec<String> = (0..32).map(|i| format!("case{i:02}")).collect();
+    let names: Vec<&str> = cases.iter().map(String::as_str).collect();
+    let s = Store::open(&path).await.unwrap();
+    s.create_job(&job("j", &names, 3)).await.unwrap();
+    let other = Store::open(&path).await.unwrap();
+    for round in 0..400u64 {
+        // Every fourth round another writer holds the lock for a moment.
+        let holder = (round % 4 == 0).then(|| {
+            let other = other.clone();
+            tokio::spawn(async move {
+                let l = other.lease("holder", 60.0).await.unwrap();
+                tokio::time::sleep(std::time::Duration::from_millis(3)).await;
+                l
+            })
+        });
+        let wait = std::time::Duration::from_micros(round % 50 * 20);
+        // Cancelled or not, a lease given here is only held: it expires unused.
+        let _ = tokio::time::timeout(wait, s.lease("cancelled", 0.001)).await;
+        if let Some(h) = holder {
+            if let Some(l) = h.await.unwrap() {
+                s.complete(&l.case_id, &l.lease_token, &done())
+                    .await
+                    .unwrap();
+            }
+        }
+    }
+    tokio::time::sleep(std::time::Duration::from_millis(50)).await;
+    // Each of the pool's connections is taken in turn: none may be stuck in a transaction.
+    let mut errors = Vec::new();
+    while let Some(l) = match s.lease("after", 60.0).await {
+        Ok(l) => l,
+        Err(e) => {
+            errors.push(e.to_string());
+            None
+        }
+    } {
+        if let Err(e) = s.complete(&l.case_id, &l.lease_token, &done()).await {
+            errors.push(e.to_string());
+        }
+    }
+    assert!(errors.is_empty(), "{errors:?}");
+    // Every case ended: done, or failed by the leases that lapsed unused.
+    let c = s.job_counts("j").await.unwrap();
+    assert_eq!(
+        (c.queued, c.running, c.done + c.failed),
+        (0, 0, 32),
+        "{c:?}"
+    );
+    assert!(c.done > 0, "{c:?}");
+}
