@@ -1,6 +1,10 @@
 //! Structure-of-arrays particle storage.
 
 use crate::Vec3;
+use rayon::prelude::*;
+
+/// Particles per task of a parallel gather.
+pub(crate) const GATHER_MIN: usize = 1024;
 
 /// Moment of inertia of a solid sphere is `SPHERE_INERTIA_FACTOR · m r²`.
 pub const SPHERE_INERTIA_FACTOR: f64 = 0.4;
@@ -81,20 +85,33 @@ impl Particles {
     }
 
     /// Reorders every array so that new index `k` holds old particle `perm[k]`.
+    ///
+    /// Each array is gathered in parallel on the current pool, into the memory the array
+    /// before it of the same type gave up (fresh pages for every array cost more than the
+    /// gather): a sort moves every array, and serially it was the longest stretch of a
+    /// rebuild.
     pub(crate) fn permute(&mut self, perm: &[u32]) {
-        fn apply<T: Copy>(v: &mut Vec<T>, perm: &[u32]) {
-            let out: Vec<T> = perm.iter().map(|&p| v[p as usize]).collect();
-            *v = out;
+        fn apply<T: Copy + Send + Sync>(v: &mut Vec<T>, perm: &[u32], spare: &mut Vec<T>) {
+            perm.par_iter()
+                .with_min_len(GATHER_MIN)
+                .map(|&p| v[p as usize])
+                .collect_into_vec(spare);
+            std::mem::swap(v, spare);
         }
-        apply(&mut self.pos, perm);
-        apply(&mut self.vel, perm);
-        apply(&mut self.omega, perm);
-        apply(&mut self.force, perm);
-        apply(&mut self.torque, perm);
-        apply(&mut self.radius, perm);
-        apply(&mut self.inv_mass, perm);
-        apply(&mut self.inv_inertia, perm);
-        apply(&mut self.id, perm);
+        let (mut v3, mut f, mut u) = (Vec::new(), Vec::new(), Vec::new());
+        for v in [
+            &mut self.pos,
+            &mut self.vel,
+            &mut self.omega,
+            &mut self.force,
+            &mut self.torque,
+        ] {
+            apply(v, perm, &mut v3);
+        }
+        for v in [&mut self.radius, &mut self.inv_mass, &mut self.inv_inertia] {
+            apply(v, perm, &mut f);
+        }
+        apply(&mut self.id, perm, &mut u);
     }
 
     /// Bytes of per-particle state held here.

@@ -84,10 +84,21 @@ impl OldHistory {
 
 /// Where a rebuild finds the history of the pairs it lists.
 pub(super) enum History<'a> {
-    /// The particles kept their numbers and every old row lists only `j > i` (no fixed
-    /// grit), ascending: old row `i` is itself the history of row `i`, merged in one walk.
+    /// The particles kept their numbers and which of them are fixed: every pair is listed
+    /// in the same row as at the last build (a mobile–mobile pair from the lower index, a
+    /// mobile–fixed one from the mobile side), ascending, so old row `i` is itself the
+    /// history of row `i`, merged in one walk.
     Same(&'a NeighborList),
-    /// Renumbered (or with grit): re-filed by the new numbers first.
+    /// Renumbered by a sort, the same particles fixed: a pair's old row is that of its
+    /// lower old number (mobile–mobile) or of its mobile particle, found through
+    /// `new_to_old` while the scan runs, in parallel, with no re-filing first.
+    Moved {
+        old: &'a NeighborList,
+        new_to_old: &'a [u32],
+        /// Per particle (new numbers), zero for a fixed one.
+        inv_mass: &'a [f64],
+    },
+    /// Anything else (the fixed particles changed): re-filed by the new numbers first.
     Refiled(OldHistory),
 }
 
@@ -124,6 +135,48 @@ impl History<'_> {
                     shear.push(h);
                     if has_roll {
                         roll.push(old_roll.get(k).copied().filter(|_| hit).unwrap_or_default());
+                    }
+                }
+            }
+            History::Moved {
+                old,
+                new_to_old,
+                inv_mass,
+            } => {
+                let oi = new_to_old[i];
+                let has_old_roll = has_roll && !old.roll.is_empty();
+                for &j in row {
+                    let oj = new_to_old[j as usize];
+                    // Filed under the lower old number, or the mobile side; the other row's
+                    // view of the pair is the opposite displacement.
+                    let (owner, other, flip) = if oi < oj || inv_mass[j as usize] == 0.0 {
+                        (oi, oj, false)
+                    } else {
+                        (oj, oi, true)
+                    };
+                    let (s, e) = (
+                        old.offsets[owner as usize] as usize,
+                        old.offsets[owner as usize + 1] as usize,
+                    );
+                    let found = old.j[s..e].binary_search(&other).ok().map(|k| s + k);
+                    let (mut h, mut r) = found.map_or((Vec3::zeros(), Vec3::zeros()), |k| {
+                        let r = if has_old_roll {
+                            old.roll[k]
+                        } else {
+                            Vec3::zeros()
+                        };
+                        (old.shear[k], r)
+                    });
+                    // As `Refiled` gives it: an all-zero history as +0, a flipped one negated.
+                    if h == Vec3::zeros() && r == Vec3::zeros() {
+                        (h, r) = (Vec3::zeros(), Vec3::zeros());
+                    } else if flip {
+                        (h, r) = (-h, -r);
+                    }
+                    touching += u32::from(h != Vec3::zeros());
+                    shear.push(h);
+                    if has_roll {
+                        roll.push(r);
                     }
                 }
             }

@@ -44,6 +44,10 @@ pub(crate) struct NeighborList {
     pub block_weight: Vec<usize>,
     /// Positions at the last build, for the half-skin rebuild criterion.
     pub x_ref: Vec<Vec3>,
+    /// The fixed particles (`inv_mass == 0`) at the last build, ascending: while they and the
+    /// numbering stay as they were, every pair is listed in the same row as before, so the
+    /// old rows carry the history over as they stand ([`History::Same`]).
+    pub fixed: Vec<u32>,
 }
 
 /// Periods of the domain per axis (x, y, z): `Some((origin, length))` where periodic.
@@ -136,8 +140,32 @@ pub(crate) struct BuildParams<'a> {
     /// the portable test; false asks for the portable one, to compare the two).
     pub wide: bool,
 }
+/// How the particles were renumbered since the old list was built (a spatial sort), both
+/// ways: `new_to_old[new] = old`, `old_to_new[old] = new`.
+#[derive(Clone, Copy)]
+pub(crate) struct Renumbering<'a> {
+    pub new_to_old: &'a [u32],
+    pub old_to_new: &'a [u32],
+}
+
+impl Renumbering<'_> {
+    /// Whether the fixed particles at the old build (`old_fixed`, old numbers) are, renumbered,
+    /// exactly the fixed ones now (`fixed`, new numbers, ascending).
+    fn keeps_fixed(&self, old_fixed: &[u32], fixed: &[u32]) -> bool {
+        if old_fixed.len() != fixed.len() {
+            return false;
+        }
+        let mut moved: Vec<u32> = old_fixed
+            .iter()
+            .filter_map(|&o| self.old_to_new.get(o as usize).copied())
+            .collect();
+        moved.sort_unstable();
+        moved == fixed
+    }
+}
+
 /// Builds the new list from `grid` and carries the history of `old` (whose indices map to the
-/// new ones through `inv_perm`, when the particles were reordered). The new list reuses the
+/// new ones through `renumbering`, when the particles were reordered). The new list reuses the
 /// old one's memory: fresh pages for a megabyte of entries at every rebuild cost more than
 /// filling them.
 ///
@@ -147,15 +175,28 @@ pub(crate) fn rebuild(
     bp: &BuildParams<'_>,
     grid: &CellGrid,
     old: NeighborList,
-    inv_perm: Option<&[u32]>,
+    renumbering: Option<Renumbering<'_>>,
     pool: &rayon::ThreadPool,
 ) -> NeighborList {
     let n = bp.pos.len();
-    let all_mobile = bp.inv_mass.iter().all(|&m| m != 0.0);
-    let hist = if inv_perm.is_none() && all_mobile && old.offsets.len() == n + 1 {
-        History::Same(&old)
-    } else {
-        History::Refiled(OldHistory::collect(&old, n, inv_perm, bp.has_roll))
+    let fixed: Vec<u32> = (0..n as u32)
+        .filter(|&i| bp.inv_mass[i as usize] == 0.0)
+        .collect();
+    let all_mobile = fixed.is_empty();
+    let same_size = old.offsets.len() == n + 1;
+    let hist = match renumbering {
+        None if same_size && fixed == old.fixed => History::Same(&old),
+        Some(r) if same_size && r.keeps_fixed(&old.fixed, &fixed) => History::Moved {
+            old: &old,
+            new_to_old: r.new_to_old,
+            inv_mass: bp.inv_mass,
+        },
+        r => History::Refiled(OldHistory::collect(
+            &old,
+            n,
+            r.map(|r| r.old_to_new),
+            bp.has_roll,
+        )),
     };
     let nchunks = n.div_ceil(CHUNK);
     let cap = reach_cap(n);
@@ -263,6 +304,7 @@ pub(crate) fn rebuild(
         .collect();
     nl.x_ref.clear();
     nl.x_ref.extend_from_slice(bp.pos);
+    nl.fixed = fixed;
     nl
 }
 /// Sets `v`'s length to `len`, growing it to exactly that (a doubling would keep twice the
@@ -450,6 +492,137 @@ mod tests {
                 assert_eq!(a.j, b.j, "{periods:?} forward {forward}");
                 assert_eq!(a.split, b.split, "{periods:?} forward {forward}");
                 assert_eq!(a.blocks, b.blocks, "{periods:?} forward {forward}");
+            }
+        }
+    }
+
+    /// A list of `pos` on a fresh grid, carrying the history of `old` through `renumbering`.
+    fn relist(
+        (pos, rad, inv_mass): (&[Vec3], &[f64], &[f64]),
+        has_roll: bool,
+        old: NeighborList,
+        renumbering: Option<Renumbering<'_>>,
+        pool: &rayon::ThreadPool,
+    ) -> NeighborList {
+        let periods: Periods = [None, Some((0.0, 0.012)), None];
+        let bp = BuildParams {
+            pos,
+            radius: rad,
+            inv_mass,
+            skin: 0.0003,
+            periods,
+            has_roll,
+            wide: false,
+        };
+        let h = 2.0 * 0.0004 * 1.3 + 0.0003;
+        rebuild(
+            &bp,
+            &CellGrid::build(pos, h, periods),
+            old,
+            renumbering,
+            pool,
+        )
+    }
+
+    /// Every history a rebuild carries over, bit for bit, whichever way it finds them: old
+    /// rows merged as they stand (the same numbers), looked up through the renumbering while
+    /// the scan runs (a sort), or re-filed first (the fixed particles changed). Some particles
+    /// fixed, histories with zero and negative-zero parts, rolling springs on and off.
+    #[test]
+    fn every_history_path_carries_the_same_bits() {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(2)
+            .build()
+            .expect("pool");
+        let (pos, rad) = cloud();
+        let n = pos.len();
+        let im: Vec<f64> = (0..n).map(|i| if i % 9 == 4 { 0.0 } else { 1.0 }).collect();
+        let mut seed: u64 = 99;
+        let mut next = move || {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (seed >> 11) as f64 / (1u64 << 53) as f64
+        };
+        // A history per entry: a third none, some with a signed-zero part, the rest random.
+        let mut history = |k: usize| -> Vec3 {
+            match k % 3 {
+                0 => Vec3::zeros(),
+                1 => Vec3::new(-0.0, next() - 0.5, 0.0),
+                _ => Vec3::new(next() - 0.5, next() - 0.5, next() - 0.5),
+            }
+        };
+        // The particles moved a little, and the same renumbered along the grid, as a sort does.
+        let moved: Vec<Vec3> = pos
+            .iter()
+            .map(|p| p + Vec3::new(2e-5, -1e-5, 1e-5))
+            .collect();
+        let h = 2.0 * 0.0004 * 1.3 + 0.0003;
+        let order = CellGrid::build(&moved, h, [None, Some((0.0, 0.012)), None]).order;
+        let mut inv = vec![0u32; n];
+        for (new, &o) in order.iter().enumerate() {
+            inv[o as usize] = new as u32;
+        }
+        let gather = |v: &[f64]| -> Vec<f64> { order.iter().map(|&o| v[o as usize]).collect() };
+        let sorted: Vec<Vec3> = order.iter().map(|&o| moved[o as usize]).collect();
+        let (rad1, im1) = (gather(&rad), gather(&im));
+        let r = Renumbering {
+            new_to_old: &order,
+            old_to_new: &inv,
+        };
+        let bits = |v: &[Vec3]| -> Vec<[u64; 3]> {
+            v.iter()
+                .map(|h| [h.x.to_bits(), h.y.to_bits(), h.z.to_bits()])
+                .collect()
+        };
+        let carried = |nl: &NeighborList| nl.shear.iter().filter(|h| **h != Vec3::zeros()).count();
+        for has_roll in [false, true] {
+            let first = relist(
+                (&pos, &rad, &im),
+                has_roll,
+                NeighborList::default(),
+                None,
+                &pool,
+            );
+            let shear: Vec<Vec3> = (0..first.j.len()).map(&mut history).collect();
+            let roll: Vec<Vec3> = (0..first.j.len()).map(&mut history).collect();
+            // The first list with histories, and the fixed set it records (`fix`) altered or not.
+            let old = |fix: &dyn Fn(&mut Vec<u32>)| {
+                let mut nl = relist(
+                    (&pos, &rad, &im),
+                    has_roll,
+                    NeighborList::default(),
+                    None,
+                    &pool,
+                );
+                nl.shear.clone_from(&shear);
+                nl.roll = if has_roll { roll.clone() } else { Vec::new() };
+                fix(&mut nl.fixed);
+                nl
+            };
+            let same = |_: &mut Vec<u32>| {};
+            // A fixed set that does not map onto the new one: the re-filing path.
+            let changed = |f: &mut Vec<u32>| f.push(u32::MAX);
+            for (cloud, renumbering) in [
+                ((&moved, &rad, &im), None),
+                ((&sorted, &rad1, &im1), Some(r)),
+            ] {
+                let (c, rn) = (
+                    (cloud.0.as_slice(), cloud.1.as_slice(), cloud.2.as_slice()),
+                    renumbering,
+                );
+                let fast = relist(c, has_roll, old(&same), rn, &pool);
+                let refiled = relist(c, has_roll, old(&changed), rn, &pool);
+                let case = format!("roll {has_roll}, renumbered {}", rn.is_some());
+                assert!(
+                    carried(&fast) > n / 2,
+                    "{case}: {} histories carried",
+                    carried(&fast)
+                );
+                assert_eq!(fast.j, refiled.j, "{case}");
+                assert_eq!(bits(&fast.shear), bits(&refiled.shear), "{case}");
+                assert_eq!(bits(&fast.roll), bits(&refiled.roll), "{case}");
+                assert_eq!(fast.block_weight, refiled.block_weight, "{case}");
             }
         }
     }

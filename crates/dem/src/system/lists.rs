@@ -50,7 +50,7 @@ impl System {
                     .stats
                     .rebuilds
                     .is_multiple_of(self.cfg.sort_every as u64));
-        let mut inv_perm: Option<Vec<u32>> = None;
+        let mut renumbered: Option<(Vec<u32>, Vec<u32>)> = None;
         if sort_now {
             let perm = std::mem::take(&mut grid.order);
             let mut inv = vec![0u32; perm.len()];
@@ -59,22 +59,28 @@ impl System {
             }
             self.p.permute(&perm);
             let nw = self.walls.len();
-            let permute_hist = |h: &mut Vec<Vec3>| {
-                if h.is_empty() {
-                    return;
+            // Each particle's run of wall histories, gathered as the particles' arrays are.
+            let mut spare: Vec<Vec3> = Vec::new();
+            for h in [&mut self.wall_shear, &mut self.wall_roll] {
+                if h.is_empty() || nw == 0 {
+                    continue;
                 }
-                let mut out = Vec::with_capacity(h.len());
-                for &old in &perm {
-                    out.extend_from_slice(&h[old as usize * nw..(old as usize + 1) * nw]);
-                }
-                *h = out;
-            };
-            permute_hist(&mut self.wall_shear);
-            permute_hist(&mut self.wall_roll);
+                spare.clear();
+                spare.resize(h.len(), Vec3::zeros());
+                let src = &*h;
+                spare
+                    .par_chunks_mut(nw)
+                    .zip(perm.par_iter())
+                    .with_min_len(crate::particles::GATHER_MIN)
+                    .for_each(|(to, &old)| {
+                        to.copy_from_slice(&src[old as usize * nw..(old as usize + 1) * nw]);
+                    });
+                std::mem::swap(h, &mut spare);
+            }
             // The cell runs now hold consecutive new indices.
             grid.renumbered();
             self.stats.sorts += 1;
-            inv_perm = Some(inv);
+            renumbered = Some((perm, inv));
         }
         let bp = BuildParams {
             pos: &self.p.pos,
@@ -86,7 +92,14 @@ impl System {
             wide: self.listing.runs_wide(),
         };
         let old = std::mem::take(&mut self.nl);
-        self.nl = neighbor::rebuild(&bp, &grid, old, inv_perm.as_deref(), &self.pool);
+        let renumbering =
+            renumbered
+                .as_ref()
+                .map(|(new_to_old, old_to_new)| neighbor::Renumbering {
+                    new_to_old,
+                    old_to_new,
+                });
+        self.nl = neighbor::rebuild(&bp, &grid, old, renumbering, &self.pool);
         self.rebuild_wall_masks();
         self.refill_bodies();
     }
