@@ -1,7 +1,7 @@
 //! Keeps a run's pool threads awake between its parallel sections.
 //!
-//! Why. A step has three short parallel sections (the two phases of the pair pass and the
-//! per-particle pass), each tens of microseconds long, with serial work between them. A
+//! Why. A step has two short parallel sections (the pair pass, both of its phases in one,
+//! and the per-particle pass), each tens of microseconds long, with serial work between them. A
 //! rayon worker that finds no work for about twenty microseconds goes to sleep, and waking it
 //! costs another 30–80 µs on a virtual machine: measured on the 2-core development machine,
 //! a `join` of two 60 µs halves separated by 20 µs of serial work took 121 µs instead of 80.
@@ -85,38 +85,71 @@ pub(crate) fn run_homes<T: Send, A: Send>(
     init: &(impl Fn() -> A + Sync),
     f: &(impl Fn(&mut A, &mut T) + Sync),
 ) -> Vec<A> {
-    let parts = home.len().saturating_sub(1);
+    run_phases(&mut [tasks], &[home], init, f)
+}
+
+/// [`run_homes`] over several phases of tasks in one parallel section, each phase with its
+/// own home runs: a thread goes on to its runs of the next phase as soon as it finds no task
+/// of this one left to claim, without waiting for the others to finish theirs. So a task of
+/// a later phase can start while tasks of an earlier one still run; one that must not (it
+/// writes what a running one writes) waits inside `f` for what it needs. That wait always
+/// ends: when a thread starts a phase, every task of the earlier phases has been claimed by
+/// a thread that is running it or has run it.
+pub(crate) fn run_phases<T: Send, A: Send>(
+    phases: &mut [&mut [T]],
+    homes: &[&[usize]],
+    init: &(impl Fn() -> A + Sync),
+    f: &(impl Fn(&mut A, &mut T) + Sync),
+) -> Vec<A> {
+    let parts = homes
+        .iter()
+        .map(|h| h.len().saturating_sub(1))
+        .max()
+        .unwrap_or(0);
     if parts <= 1 {
         let mut a = init();
-        tasks.iter_mut().for_each(|t| f(&mut a, t));
+        for tasks in phases.iter_mut() {
+            tasks.iter_mut().for_each(|t| f(&mut a, t));
+        }
         return vec![a];
     }
-    // Per home run, its next task from the front and one past its last from the back.
-    let runs: Vec<AtomicU64> = home
-        .windows(2)
-        .map(|w| AtomicU64::new(pack(w[0], w[1])))
+    // Per phase and home run, its next task from the front and one past its last from the
+    // back.
+    let runs: Vec<Vec<AtomicU64>> = homes
+        .iter()
+        .map(|home| {
+            home.windows(2)
+                .map(|w| AtomicU64::new(pack(w[0], w[1])))
+                .collect()
+        })
         .collect();
-    let cells: Vec<Mutex<&mut T>> = tasks.iter_mut().map(Mutex::new).collect();
-    let run_one = |a: &mut A, b: usize| {
-        // A task is claimed once, so its lock is never contended nor poisoned by another
-        // claim; a panic inside `f` propagates through rayon before this could be seen.
-        if let Some(Ok(mut t)) = cells.get(b).map(Mutex::lock) {
-            f(a, &mut t);
-        }
-    };
+    let cells: Vec<Vec<Mutex<&mut T>>> = phases
+        .iter_mut()
+        .map(|tasks| tasks.iter_mut().map(Mutex::new).collect())
+        .collect();
     (0..parts)
         .into_par_iter()
         .with_max_len(1)
         .map(|k| {
             let mut a = init();
-            while let Some(b) = claim(&runs[k], true) {
-                run_one(&mut a, b);
-            }
-            for dist in 1..parts {
-                for other in [k + dist, k.wrapping_sub(dist)] {
-                    if let Some(run) = runs.get(other) {
-                        while let Some(b) = claim(run, false) {
-                            run_one(&mut a, b);
+            for (runs, cells) in runs.iter().zip(&cells) {
+                let run_one = |a: &mut A, b: usize| {
+                    // A task is claimed once, so its lock is never contended nor poisoned by
+                    // another claim; a panic inside `f` propagates through rayon before this
+                    // could be seen.
+                    if let Some(Ok(mut t)) = cells.get(b).map(Mutex::lock) {
+                        f(a, &mut t);
+                    }
+                };
+                while let Some(b) = runs.get(k).and_then(|run| claim(run, true)) {
+                    run_one(&mut a, b);
+                }
+                for dist in 1..parts {
+                    for other in [k + dist, k.wrapping_sub(dist)] {
+                        if let Some(run) = runs.get(other) {
+                            while let Some(b) = claim(run, false) {
+                                run_one(&mut a, b);
+                            }
                         }
                     }
                 }

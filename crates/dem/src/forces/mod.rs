@@ -6,8 +6,10 @@
 //! particles are numbered along the grid, y slowest, so a row's `j` lie within about one
 //! horizontal slab of `i` in index. The rows are cut into blocks at least that reach long
 //! ([`crate::neighbor::block_bounds`]): a row of block b writes only into blocks b and b + 1.
-//! The even blocks then write disjoint memory and run in parallel, then the odd ones; the few
-//! pairs that reach further (across the periodic boundary) are evaluated last, in order. The
+//! The even blocks then write disjoint memory and run in parallel, then the odd ones, each as
+//! soon as the two even blocks beside it are done (one parallel section, no barrier between
+//! the phases); the few pairs that reach further (across the periodic boundary) are evaluated
+//! last, in order. The
 //! same blocks run in the same order on any number of threads — a thread only decides *who*
 //! runs a block — so every sum is taken in one fixed order and trajectories are bit-identical
 //! on 1 and on N threads.
@@ -22,10 +24,10 @@ use crate::config::SystemConfig;
 use crate::contact::{eq31, hooke_history, ContactInput, Eq31, Law, Touch};
 use crate::neighbor::{MinImage, NeighborList, Periods};
 use crate::params::Friction;
-use crate::slices::split_ranges;
 use crate::Vec3;
 use batched::*;
 use scalar::*;
+use std::sync::atomic::{AtomicBool, Ordering};
 pub(crate) use walls::{walls_batched, WallChunk};
 
 /// Where a body is and how big: all that the test "do these two touch?" reads, 32 bytes, so
@@ -167,81 +169,62 @@ pub(crate) fn pair_pass(
         wide: listing.runs_wide(),
     };
     let m = blocks.len().saturating_sub(1);
-    let mut stats = PassStats::default();
-    let mut home_rows = vec![0, blocks.last().copied().unwrap_or(0)];
-    for phase in 0..2 {
-        let tasks: Vec<usize> = (phase..m).step_by(2).collect();
-        if tasks.is_empty() {
-            continue;
-        }
-        // Block b writes bodies [start(b), end(b + 1)) and owns the entries of its rows.
-        let acc_ranges: Vec<(usize, usize)> = tasks
-            .iter()
-            .map(|&b| (blocks[b], blocks[(b + 2).min(m)]))
-            .collect();
-        let entry_ranges: Vec<(usize, usize)> = tasks
-            .iter()
-            .map(|&b| (offsets[blocks[b]] as usize, offsets[blocks[b + 1]] as usize))
-            .collect();
-        let acc_parts = split_ranges(acc, &acc_ranges);
-        let shear_parts = split_ranges(shear, &entry_ranges);
-        let roll_parts = if k.has_roll_hist {
-            split_ranges(roll, &entry_ranges)
-        } else {
-            tasks.iter().map(|_| <&mut [Vec3]>::default()).collect()
-        };
-        let kr = &k;
-        let mut work: Vec<Task<'_>> = tasks
-            .iter()
-            .zip(acc_parts)
-            .zip(shear_parts)
-            .zip(roll_parts)
-            .zip(acc_ranges.iter().zip(&entry_ranges))
-            .map(
-                |((((&b, acc), shear), roll), (&(acc_base, _), &(entry_base, _)))| Task {
-                    rows: blocks[b]..blocks[b + 1],
-                    weight: block_weight[b],
-                    out: Out {
-                        acc,
-                        acc_base,
-                        shear,
-                        roll,
-                        entry_base,
-                    },
-                },
-            )
-            .collect();
-        let threads = rayon::current_num_threads();
-        let home = home_split(&work, threads);
-        if phase == 0 {
-            // Where each thread's rows start, for the per-particle pass after this one.
-            home_rows = home
-                .iter()
-                .map(|&h| work.get(h).map_or(home_rows[1], |t| t.rows.start))
-                .collect();
-        }
-        // Each thread takes its own blocks from the front and others' from the back: the
-        // costliest first, so that what is left to run when a thread runs dry is a cheap
-        // block. The blocks of a phase write disjoint memory, so their order changes nothing.
-        // (On one thread there is no end to even out.)
+    // The even blocks, then the odd ones, each phase cut into home runs per thread; within
+    // a run the costliest first, so that what is left to run when a thread runs dry is a
+    // cheap block (on one thread there is no end to even out, and the order is ascending).
+    let threads = rayon::current_num_threads();
+    let mut phases: [Vec<Block>; 2] = [0, 1].map(|phase| {
+        (phase..m)
+            .step_by(2)
+            .map(|b| Block {
+                b,
+                rows: blocks[b]..blocks[b + 1],
+                weight: block_weight[b],
+            })
+            .collect()
+    });
+    let homes = phases.each_ref().map(|p| home_split(p, threads));
+    // Where each thread's rows start, for the per-particle pass after this one.
+    let end = blocks.last().copied().unwrap_or(0);
+    let home_rows: Vec<usize> = homes[0]
+        .iter()
+        .map(|&h| phases[0].get(h).map_or(end, |t| t.rows.start))
+        .collect();
+    for (tasks, home) in phases.iter_mut().zip(&homes) {
         for w in home.windows(2).filter(|_| home.len() > 2) {
-            work[w[0]..w[1]].sort_by_key(|t| std::cmp::Reverse(t.weight));
+            tasks[w[0]..w[1]].sort_by_key(|t| std::cmp::Reverse(t.weight));
         }
-        let part = run_split(&mut work, &home, &|t: &mut Task<'_>| {
-            let mut s = PassStats::default();
-            if ext {
-                for i in t.rows.clone() {
-                    let range = kr.offsets[i] as usize..kr.split[i] as usize;
-                    row(kr, i, range, &mut t.out, &mut s);
-                }
-            } else {
-                rows_batched(kr, Rows::Near(t.rows.clone()), &mut t.out, &mut s);
-            }
-            s
-        });
-        stats = stats.merge(part);
     }
+    let shared = Shared::new(acc, shear, roll, k.has_roll_hist);
+    let kr = &k;
+    let [even, odd] = &mut phases;
+    let mut stats = run_split([even, odd], &homes, m, &|t: &Block| {
+        let mut s = PassStats::default();
+        let acc_range = (blocks[t.b], blocks[(t.b + 2).min(m)]);
+        let entry_range = (
+            kr.offsets[blocks[t.b]] as usize,
+            kr.offsets[blocks[t.b + 1]] as usize,
+        );
+        // SAFETY: block b writes only the bodies of blocks b and b + 1 (`block_bounds`) and
+        // the entries of its own rows. The entries of two blocks never overlap. `run_split`
+        // runs an odd block only once both even blocks beside it have finished, and the
+        // blocks of one parity write disjoint bodies; so no two blocks that run at once
+        // write the same body (proved in `Shared::out`'s comment, tested by
+        // `run_split_runs_every_block_once_after_its_neighbours`).
+        #[allow(unsafe_code)]
+        let mut out = unsafe { shared.out(acc_range, entry_range) };
+        if ext {
+            for i in t.rows.clone() {
+                let range = kr.offsets[i] as usize..kr.split[i] as usize;
+                row(kr, i, range, &mut out, &mut s);
+            }
+        } else {
+            rows_batched(kr, Rows::Near(t.rows.clone()), &mut out, &mut s);
+        }
+        s
+    });
     // The far entries, in row order, on one thread.
+    let (acc, shear, roll) = shared.into_inner();
     let mut out = Out {
         acc,
         acc_base: 0,
@@ -260,19 +243,19 @@ pub(crate) fn pair_pass(
     }
     (stats, home_rows)
 }
-/// One block of a phase: its rows and what it may write.
-struct Task<'s> {
+/// One block of rows of the pair pass.
+struct Block {
+    b: usize,
     rows: std::ops::Range<usize>,
     /// Its expected cost, for splitting a phase between threads.
     weight: usize,
-    out: Out<'s>,
 }
 /// Where each of up to `threads` threads starts on `tasks` (ascending blocks): contiguous
 /// home runs of about equal expected cost (`NeighborList::block_weight`), as the `home`
-/// bounds of [`crate::team::run_homes`]. Contiguous runs keep a thread on the same particles
+/// bounds of [`crate::team::run_phases`]. Contiguous runs keep a thread on the same particles
 /// in both phases, and on the same ones in the per-particle pass after them, which is cut
 /// at the same rows.
-fn home_split(tasks: &[Task<'_>], threads: usize) -> Vec<usize> {
+fn home_split(tasks: &[Block], threads: usize) -> Vec<usize> {
     if threads <= 1 || tasks.len() <= 1 {
         return vec![0, tasks.len()];
     }
@@ -281,19 +264,138 @@ fn home_split(tasks: &[Task<'_>], threads: usize) -> Vec<usize> {
         threads.min(tasks.len()),
     )
 }
-/// Runs `tasks` from the `home` runs of [`home_split`] (see [`crate::team::run_homes`]).
-/// Which thread runs a block does not change any result, and the statistics are a sum and a
-/// maximum, the same in any order.
+/// Runs the even blocks and then the odd ones of `m` blocks from the `homes` runs of
+/// [`home_split`], in one parallel section ([`crate::team::run_phases`]): a thread that finds
+/// no even block left goes on to odd ones, each once both even blocks beside it (b − 1 and
+/// b + 1) have finished, instead of every thread waiting for the last even block. The sums
+/// of every body are so taken in the order of two separate phases: its block's and the
+/// block before's, even first. Which thread runs a block does not change any result, and
+/// the statistics are a sum and a maximum, the same in any order.
 fn run_split(
-    tasks: &mut [Task<'_>],
-    home: &[usize],
-    f: &(impl Fn(&mut Task<'_>) -> PassStats + Sync),
+    [even, odd]: [&mut [Block]; 2],
+    homes: &[Vec<usize>; 2],
+    m: usize,
+    f: &(impl Fn(&Block) -> PassStats + Sync),
 ) -> PassStats {
-    crate::team::run_homes(tasks, home, &PassStats::default, &|s: &mut PassStats, t| {
-        *s = s.merge(f(t));
-    })
+    let done: Vec<AtomicBool> = (0..m).map(|_| AtomicBool::new(false)).collect();
+    let wait = |b: usize| {
+        if let Some(d) = done.get(b) {
+            let mut spins = 0u32;
+            while !d.load(Ordering::Acquire) {
+                spins += 1;
+                if spins < 1 << 12 {
+                    std::hint::spin_loop();
+                } else {
+                    std::thread::yield_now();
+                }
+            }
+        }
+    };
+    let homes = [homes[0].as_slice(), homes[1].as_slice()];
+    crate::team::run_phases(
+        &mut [even, odd],
+        &homes,
+        &PassStats::default,
+        &|s: &mut PassStats, t: &mut Block| {
+            if t.b % 2 == 1 {
+                wait(t.b - 1);
+                wait(t.b + 1);
+            }
+            *s = s.merge(f(t));
+            done[t.b].store(true, Ordering::Release);
+        },
+    )
     .into_iter()
     .fold(PassStats::default(), PassStats::merge)
+}
+/// The arrays the blocks of the pair pass write, shared by the blocks that run at once:
+/// each takes its own window with [`Shared::out`].
+struct Shared<'s> {
+    acc: *mut Acc,
+    acc_len: usize,
+    shear: *mut Vec3,
+    roll: *mut Vec3,
+    entries: usize,
+    has_roll: bool,
+    _arrays: std::marker::PhantomData<&'s mut [Acc]>,
+}
+// SAFETY: `Shared` hands out windows of arrays that are `Send` (plain numbers); which
+// windows may be live at once is `Shared::out`'s contract.
+#[allow(unsafe_code)]
+unsafe impl Sync for Shared<'_> {}
+impl<'s> Shared<'s> {
+    fn new(
+        acc: &'s mut [Acc],
+        shear: &'s mut [Vec3],
+        roll: &'s mut [Vec3],
+        has_roll: bool,
+    ) -> Self {
+        debug_assert!(!has_roll || roll.len() == shear.len());
+        Shared {
+            acc_len: acc.len(),
+            acc: acc.as_mut_ptr(),
+            entries: shear.len(),
+            shear: shear.as_mut_ptr(),
+            roll: if has_roll {
+                roll.as_mut_ptr()
+            } else {
+                std::ptr::null_mut()
+            },
+            has_roll,
+            _arrays: std::marker::PhantomData,
+        }
+    }
+    /// The window of bodies `acc` and of entries `entries` (half-open index ranges).
+    ///
+    /// # Safety
+    /// While the returned `Out` lives, no other `Out` of this `Shared` may overlap it in
+    /// bodies or in entries. The pair pass keeps this so: block b's windows are the bodies of
+    /// blocks b and b + 1 and the entries of block b's rows, so two even blocks (or two odd
+    /// ones) never overlap, an odd block b overlaps only the even blocks b − 1 and b + 1,
+    /// and [`run_split`] starts it only after both have finished (their `Out`s dropped, the
+    /// `Release` store of `done` after them, the `Acquire` load before it).
+    #[allow(unsafe_code)]
+    unsafe fn out(&self, acc: (usize, usize), entries: (usize, usize)) -> Out<'_> {
+        assert!(acc.0 <= acc.1 && acc.1 <= self.acc_len, "bodies {acc:?}");
+        assert!(
+            entries.0 <= entries.1 && entries.1 <= self.entries,
+            "entries {entries:?}"
+        );
+        let n = entries.1 - entries.0;
+        // SAFETY: in bounds (asserted), from one live `&mut` each; not aliased by the
+        // caller's contract above.
+        unsafe {
+            Out {
+                acc: std::slice::from_raw_parts_mut(self.acc.add(acc.0), acc.1 - acc.0),
+                acc_base: acc.0,
+                shear: std::slice::from_raw_parts_mut(self.shear.add(entries.0), n),
+                roll: if self.has_roll {
+                    std::slice::from_raw_parts_mut(self.roll.add(entries.0), n)
+                } else {
+                    &mut []
+                },
+                entry_base: entries.0,
+            }
+        }
+    }
+    /// The whole arrays again, once no window is live.
+    fn into_inner(self) -> (&'s mut [Acc], &'s mut [Vec3], &'s mut [Vec3]) {
+        // SAFETY: `self` is consumed, so no window can be taken from it any more, and the
+        // windows taken borrowed it, so none outlives this call; the pointers and lengths
+        // came from these slices, which `'s` keeps alive.
+        #[allow(unsafe_code)]
+        unsafe {
+            (
+                std::slice::from_raw_parts_mut(self.acc, self.acc_len),
+                std::slice::from_raw_parts_mut(self.shear, self.entries),
+                if self.has_roll {
+                    std::slice::from_raw_parts_mut(self.roll, self.entries)
+                } else {
+                    &mut []
+                },
+            )
+        }
+    }
 }
 /// Cuts blocks of cost `weights` into `parts` contiguous runs of about equal cost (each one
 /// block at least): the `parts + 1` bounds.
@@ -372,50 +474,65 @@ mod tests {
     }
 
     /// Every block is run exactly once, whatever the number of threads and however the
-    /// threads steal from each other.
+    /// threads steal from each other; and no odd block starts before both even blocks
+    /// beside it have finished (what makes the blocks that run at once write disjoint
+    /// memory).
     #[test]
-    fn run_split_runs_every_block_once() {
+    fn run_split_runs_every_block_once_after_its_neighbours() {
         let weights: Vec<usize> = (0..37).map(|b| 1 + (b * 31) % 17).collect();
+        let m = weights.len();
         for threads in [1, 2, 3, 8] {
             let pool = rayon::ThreadPoolBuilder::new()
                 .num_threads(threads)
                 .build()
                 .expect("pool");
-            let mut tasks: Vec<Task<'_>> = weights
-                .iter()
-                .enumerate()
-                .map(|(b, &weight)| Task {
-                    rows: b..b + 1,
-                    weight,
-                    out: Out {
-                        acc: &mut [],
-                        acc_base: 0,
-                        shear: &mut [],
-                        roll: &mut [],
-                        entry_base: 0,
-                    },
-                })
-                .collect();
-            let ran = Mutex::new(Vec::new());
+            let mut phases: [Vec<Block>; 2] = [0, 1].map(|phase| {
+                (phase..m)
+                    .step_by(2)
+                    .map(|b| Block {
+                        b,
+                        rows: b..b + 1,
+                        weight: weights[b],
+                    })
+                    .collect()
+            });
+            // Each block's start and end on one clock, a counter.
+            let clock = std::sync::atomic::AtomicUsize::new(0);
+            let spans = Mutex::new(vec![(usize::MAX, usize::MAX); m]);
             let stats = pool.install(|| {
-                let home = home_split(&tasks, threads);
-                run_split(&mut tasks, &home, &|t: &mut Task<'_>| {
-                    ran.lock().expect("lock").push(t.rows.start);
+                let homes = phases.each_ref().map(|p| home_split(p, threads));
+                let [even, odd] = &mut phases;
+                run_split([even, odd], &homes, m, &|t: &Block| {
+                    let start = clock.fetch_add(1, Ordering::SeqCst);
+                    // Long enough that a neighbour still running would be seen.
+                    std::thread::sleep(std::time::Duration::from_micros(50 * t.weight as u64));
+                    let end = clock.fetch_add(1, Ordering::SeqCst);
+                    let mut s = spans.lock().expect("lock");
+                    assert_eq!(s[t.b], (usize::MAX, usize::MAX), "block {} ran twice", t.b);
+                    s[t.b] = (start, end);
                     PassStats {
                         contacts: t.weight,
                         max_overlap_over_d: t.rows.start as f64,
                     }
                 })
             });
-            let mut ran = ran.into_inner().expect("lock");
-            ran.sort_unstable();
-            assert_eq!(
-                ran,
-                (0..weights.len()).collect::<Vec<_>>(),
-                "{threads} threads"
+            let spans = spans.into_inner().expect("lock");
+            assert!(
+                spans.iter().all(|s| s.0 != usize::MAX),
+                "{threads} threads: {spans:?}"
             );
+            for b in (1..m).step_by(2) {
+                for e in [b - 1, b + 1].into_iter().filter(|&e| e < m) {
+                    assert!(
+                        spans[e].1 < spans[b].0,
+                        "{threads} threads: odd block {b} {:?} began before even block {e} {:?} ended",
+                        spans[b],
+                        spans[e]
+                    );
+                }
+            }
             assert_eq!(stats.contacts, weights.iter().sum::<usize>());
-            assert_eq!(stats.max_overlap_over_d, (weights.len() - 1) as f64);
+            assert_eq!(stats.max_overlap_over_d, (m - 1) as f64);
         }
     }
 }
